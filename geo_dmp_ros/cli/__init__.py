@@ -1,0 +1,1 @@
+"""geo_dmp_ros.cli"""

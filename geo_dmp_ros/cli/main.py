@@ -1,0 +1,75 @@
+"""The ``geo-dmp`` command: offline work without ROS (reproduce, encode, plan, bag tools,
+experiments, benchmarks) plus the ROS client ``grind``.
+
+Each command module in :data:`COMMAND_MODULES` exposes up to three dicts mapping a name to a
+:class:`Command`: ``COMMANDS`` (top level), ``EXPERIMENTS`` (``geo-dmp experiment NAME``) and
+``BENCHES`` (``geo-dmp bench NAME``). Modules are imported only when their command runs, so a
+command that needs no simulator or ROS never loads them.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+#: Modules under geo_dmp_ros.cli that contribute commands.
+COMMAND_MODULES: tuple[str, ...] = ("skill_cmds",)
+
+
+@dataclass(frozen=True)
+class Command:
+    """One subcommand: ``add_args(parser)`` declares its options, ``run(args)`` returns an exit code."""
+
+    help: str
+    add_args: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+
+
+class CliError(Exception):
+    """A user-facing error: printed as one line, exit code 2."""
+
+
+def _collect() -> tuple[dict[str, Command], dict[str, Command], dict[str, Command]]:
+    commands: dict[str, Command] = {}
+    experiments: dict[str, Command] = {}
+    benches: dict[str, Command] = {}
+    for name in COMMAND_MODULES:
+        mod = importlib.import_module(f"geo_dmp_ros.cli.{name}")
+        commands.update(getattr(mod, "COMMANDS", {}))
+        experiments.update(getattr(mod, "EXPERIMENTS", {}))
+        benches.update(getattr(mod, "BENCHES", {}))
+    return commands, experiments, benches
+
+
+def build_parser() -> argparse.ArgumentParser:
+    commands, experiments, benches = _collect()
+    parser = argparse.ArgumentParser(prog="geo-dmp", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, cmd in sorted(commands.items()):
+        p = sub.add_parser(name, help=cmd.help, description=cmd.help)
+        cmd.add_args(p)
+        p.set_defaults(_run=cmd.run)
+    for group, table in (("experiment", experiments), ("bench", benches)):
+        gp = sub.add_parser(group, help=f"run a {group}: {', '.join(sorted(table))}")
+        gsub = gp.add_subparsers(dest="name", required=True, metavar="NAME")
+        for name, cmd in sorted(table.items()):
+            p = gsub.add_parser(name, help=cmd.help, description=cmd.help)
+            cmd.add_args(p)
+            p.set_defaults(_run=cmd.run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args._run(args) or 0)
+    except (CliError, ValueError, FileNotFoundError, OSError) as exc:
+        print(f"geo-dmp {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""ROS-free, simulator-free skill core: numpy and scipy only."""
