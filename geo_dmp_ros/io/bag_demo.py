@@ -1,0 +1,233 @@
+"""Demonstrations in bags: tool poses (PoseStamped) and the F/T sensor's wrench (WrenchStamped).
+
+:func:`read_demo_bag` turns a recorded bag into a :class:`Demonstration`;
+:func:`write_demo_bag` writes one as synthetic messages (no ROS needed), so tests and the
+shipped sample bags can be produced offline.
+
+Conventions (DESIGN.md topic contract): ``tool_pose`` is the tool centre point in the world
+frame; ``ft_sensor/wrench`` is the force the environment exerts on the tool, in the tool frame,
+so the normal force the tool presses with is ``fn = -force.z``. ROS quaternions are (x, y, z, w);
+the core's are (w, x, y, z): the reorder happens here and only here for bag data (this layer
+must not import the rclpy-side conversions module).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ..core.demonstration import Demonstration
+from .bag_reader import BagInfo, open_bag, read_topics
+from .bag_writer import BagSummary, BagWriter, default_typestore
+
+POSE_TYPE = "geometry_msgs/msg/PoseStamped"
+WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
+#: Epoch of synthetic bags written by :func:`write_demo_bag` (2024-01-01T00:00:00Z), ns.
+DEFAULT_START_NS = 1_704_067_200 * 10**9
+#: Pose samples further than this outside the wrench's time span are dropped, seconds.
+MAX_FORCE_EXTRAPOLATION = 0.05
+
+
+def _stamp_ns(header: Any) -> int:
+    return int(header.stamp.sec) * 10**9 + int(header.stamp.nanosec)
+
+
+def _times(raws: list[Any], msgs: list[Any], source: str) -> np.ndarray:
+    if source == "header":
+        return np.array([_stamp_ns(m.header) for m in msgs], dtype=np.int64)
+    return np.array([r.log_time_ns for r in raws], dtype=np.int64)
+
+
+def _header_usable(msgs: list[Any]) -> bool:
+    """Header stamps are usable when all are set and they never go backwards."""
+    st = np.array([_stamp_ns(m.header) for m in msgs], dtype=np.int64)
+    return bool(np.all(st > 0) and np.all(np.diff(st) >= 0))
+
+
+def _sorted_unique(t: np.ndarray) -> np.ndarray:
+    """Indices that sort ``t`` and keep the first sample of each repeated stamp."""
+    order = np.argsort(t, kind="stable")
+    keep = np.ones(len(order), dtype=bool)
+    keep[1:] = np.diff(t[order]) > 0
+    return order[keep]
+
+
+def read_demo_bag(
+    path: str | os.PathLike[str] | BagInfo,
+    pose_topic: str = "tool_pose",
+    wrench_topic: str = "ft_sensor/wrench",
+    time_source: str = "auto",
+) -> Demonstration:
+    """Read a demonstration from a bag.
+
+    Parameters
+    ----------
+    path : str, PathLike or BagInfo
+        Bag folder or lone ``.mcap`` (see :func:`geo_dmp_ros.io.bag_reader.open_bag`).
+    pose_topic : str
+        ``geometry_msgs/msg/PoseStamped`` topic of the tool pose, world frame.
+    wrench_topic : str
+        ``geometry_msgs/msg/WrenchStamped`` topic of the F/T sensor, tool frame.
+    time_source : {"auto", "header", "receive"}
+        Header stamps, receive (log) times, or header stamps when both topics have them set
+        and non-decreasing (``auto``).
+
+    Returns
+    -------
+    Demonstration
+        ``t`` (N,) seconds from the first pose sample (t[0] = 0), ``p`` (N, 3) metres,
+        ``q`` (N, 4) unit quaternions (w, x, y, z), ``fn`` (N,) newtons: ``-force.z``
+        linearly interpolated onto the pose times. Pose samples are sorted by time and
+        repeated stamps keep their first sample; pose samples more than
+        :data:`MAX_FORCE_EXTRAPOLATION` outside the wrench's time span are dropped (the
+        force there is unknown), those within it take the nearest end value.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the bag does not exist.
+    ValueError
+        If the bag is incomplete, corrupt (see ``open_bag``), lacks a topic (the message names
+        it), a topic has the wrong type or too few messages, the pose frames are mixed, or the
+        samples are invalid (NaN, non-unit quaternions: see ``Demonstration.from_arrays``).
+    """
+    if time_source not in ("auto", "header", "receive"):
+        raise ValueError(f"time_source must be auto, header or receive, got {time_source!r}")
+    info = path if isinstance(path, BagInfo) else open_bag(path)
+    names = {"pose": info.resolve_topic(pose_topic), "wrench": info.resolve_topic(wrench_topic)}
+    for key, want in (("pose", POSE_TYPE), ("wrench", WRENCH_TYPE)):
+        got = info.topics[names[key]].msgtype
+        if got != want:
+            raise ValueError(f"{info.path}: topic {names[key]} is {got}, expected {want}")
+    data = read_topics(info, [names["pose"], names["wrench"]])
+    pose_raw = [r for r, _ in data[names["pose"]]]
+    pose = [m for _, m in data[names["pose"]]]
+    wr_raw = [r for r, _ in data[names["wrench"]]]
+    wr = [m for _, m in data[names["wrench"]]]
+    if len(pose) < 3:
+        raise ValueError(f"{info.path}: topic {names['pose']} has {len(pose)} messages (at least 3 needed)")
+    if len(wr) < 2:
+        raise ValueError(f"{info.path}: topic {names['wrench']} has {len(wr)} messages (at least 2 needed)")
+    frames = sorted({m.header.frame_id for m in pose})
+    if len(frames) > 1:
+        raise ValueError(f"{info.path}: topic {names['pose']} mixes frames {frames}")
+
+    source = time_source
+    if source == "auto":
+        source = "header" if _header_usable(pose) and _header_usable(wr) else "receive"
+    tp = _times(pose_raw, pose, source)
+    tw = _times(wr_raw, wr, source)
+    ip = _sorted_unique(tp)
+    iw = _sorted_unique(tw)
+    tp, tw = tp[ip], tw[iw]
+    p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in pose], dtype=float)[ip]
+    # ROS (x, y, z, w) -> core (w, x, y, z)
+    q = np.array(
+        [[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z] for m in pose],
+        dtype=float,
+    )[ip]
+    fn_w = -np.array([m.wrench.force.z for m in wr], dtype=float)[iw]
+
+    tol = int(MAX_FORCE_EXTRAPOLATION * 1e9)
+    inside = (tp >= tw[0] - tol) & (tp <= tw[-1] + tol)
+    if inside.sum() < 3:
+        raise ValueError(
+            f"{info.path}: {names['pose']} and {names['wrench']} hardly overlap in time "
+            f"({int(inside.sum())} pose samples within the wrench's span, {source} times)"
+        )
+    tp, p, q = tp[inside], p[inside], q[inside]
+    t0 = tp[0]
+    # Interpolate in seconds relative to t0: epoch nanoseconds do not fit a float exactly.
+    t = (tp - t0) * 1e-9
+    fn = np.interp(t, (tw - t0) * 1e-9, fn_w)
+    try:
+        return Demonstration.from_arrays(t, p, q, fn)
+    except ValueError as exc:
+        raise ValueError(f"{info.path}: {exc}") from None
+
+
+def write_demo_bag(
+    path: str | os.PathLike[str],
+    demo: Demonstration,
+    *,
+    pose_topic: str = "tool_pose",
+    wrench_topic: str = "ft_sensor/wrench",
+    start_ns: int = DEFAULT_START_NS,
+    frame_id: str = "world",
+    tool_frame: str = "tool",
+    wrench_rate: float | None = None,
+) -> BagSummary:
+    """Write a demonstration as a bag of PoseStamped and WrenchStamped messages.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        Bag folder to create (must not exist).
+    demo : Demonstration
+        Times (s), positions (m), quaternions (w, x, y, z) and normal force (N).
+    pose_topic, wrench_topic : str
+        Topic names.
+    start_ns : int
+        Stamp of ``demo.t == 0``, nanoseconds since the epoch; header stamps and log times
+        are ``start_ns + t``.
+    frame_id, tool_frame : str
+        Header frames of the poses and of the wrenches.
+    wrench_rate : float, optional
+        Write the wrench at this rate (Hz), force linearly interpolated over the demo's time
+        span, as a 1 kHz sensor would; default: one wrench per pose sample.
+
+    Returns
+    -------
+    BagSummary
+
+    Raises
+    ------
+    FileExistsError
+        If ``path`` exists.
+    ValueError
+        On a non-positive wrench rate or a start time that puts a stamp before the epoch.
+    """
+    store = default_typestore()
+    T = store.types
+    t = np.asarray(demo.t, dtype=float)
+    stamps = start_ns + np.round(t * 1e9).astype(np.int64)
+    if stamps.min() < 0:
+        raise ValueError("start_ns + t must not be negative")
+    if wrench_rate is None:
+        tw, fw, wstamps = t, np.asarray(demo.fn, dtype=float), stamps
+    else:
+        if not wrench_rate > 0:
+            raise ValueError(f"wrench_rate must be > 0 Hz, got {wrench_rate!r}")
+        tw = np.arange(t[0], t[-1] + 0.5 / wrench_rate, 1.0 / wrench_rate)
+        fw = np.interp(tw, t, demo.fn)
+        wstamps = start_ns + np.round(tw * 1e9).astype(np.int64)
+
+    def header(ns: int, frame: str) -> Any:
+        return T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](int(ns // 10**9), int(ns % 10**9)), frame)
+
+    Vec = T["geometry_msgs/msg/Vector3"]
+    events: list[tuple[int, int, bytes]] = []  # (time, order, data): write in time order
+    for k, ns in enumerate(stamps):
+        w, x, y, z = (float(v) for v in demo.q[k])
+        msg = T[POSE_TYPE](
+            header(int(ns), frame_id),
+            T["geometry_msgs/msg/Pose"](
+                T["geometry_msgs/msg/Point"](*(float(v) for v in demo.p[k])),
+                T["geometry_msgs/msg/Quaternion"](x, y, z, w),  # core wxyz -> ROS xyzw
+            ),
+        )
+        events.append((int(ns), 0, store.serialize_cdr(msg, POSE_TYPE)))
+    for k, ns in enumerate(wstamps):
+        msg = T[WRENCH_TYPE](
+            header(int(ns), tool_frame),
+            T["geometry_msgs/msg/Wrench"](Vec(0.0, 0.0, -float(fw[k])), Vec(0.0, 0.0, 0.0)),
+        )
+        events.append((int(ns), 1, store.serialize_cdr(msg, WRENCH_TYPE)))
+    events.sort(key=lambda e: (e[0], e[1]))
+    with BagWriter(Path(path)) as bag:
+        chans = (bag.add_topic(pose_topic, POSE_TYPE), bag.add_topic(wrench_topic, WRENCH_TYPE))
+        for seq, (ns, which, data) in enumerate(events):
+            bag.write(chans[which], data, ns, ns, seq)
+    return bag.close()
