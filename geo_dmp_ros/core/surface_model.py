@@ -1,0 +1,586 @@
+"""Encoding of a free-form surface from several demonstrations (Section II, METHOD.md 1-2).
+
+Pipeline of :func:`encode`:
+
+1. **Pool** the demonstrations into one point set {y_i, q_i, f_i}: each is thinned to an even
+   spacing along its path (so slow stretches do not weigh more), and demonstrations that repeat
+   the same pass are replaced by their DTW mean (:mod:`geo_dmp_ros.core.dtw`).
+2. **Projection frame** (:mod:`geo_dmp_ros.core.projection_frame`): the paper's XOY plane, or
+   (``"auto"``, the default) a PCA plane oriented by the demonstrated tool axes, checked to be a
+   height field.
+3. **Density**: the along-path spacing and the gap between passes (from the distance of probe
+   points inside the data's convex hull to the nearest data point) set the kernel spacing, the
+   support radius and the orientation radius unless given.
+4. **Surface** S(u, v) and **force** f(u, v) by :mod:`geo_dmp_ros.core.kernel_field` (``lwr`` =
+   the paper, ``ridge`` = regularized least squares, the default: it measures better, see
+   ``geo-dmp experiment surface``).
+5. **Orientation** by :mod:`geo_dmp_ros.core.orientation_field` (``mean`` = the paper,
+   ``relative`` = relative to the encoded surface frame, the default).
+6. **Support**: a query farther than the support radius (in the plane) from every demonstration
+   point is refused with ValueError: the model never extrapolates silently.
+
+The model is plain data: :meth:`SurfaceModel.to_state` / :meth:`SurfaceModel.from_state` give a
+JSON-ready dict plus named arrays (the file format lives in
+:mod:`geo_dmp_ros.io.surface_model_file`).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.ndimage import uniform_filter1d
+from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import QhullError
+
+from . import quaternion as quat
+from .demonstration import Demonstration
+from .dtw import dtw_mean
+from .kernel_field import FIT_METHODS, KernelField, fit_field, make_grid
+from .orientation_field import ORIENTATION_METHODS, OrientationField, surface_frames
+from .projection_frame import (
+    ProjectionFrame,
+    check_height_field,
+    frame_from_normal,
+    frame_pca,
+    frame_xoy,
+)
+
+Array = NDArray[np.float64]
+
+FRAME_KINDS = ("auto", "pca", "xoy", "mean_normal")
+#: Defaults chosen by the surface experiment (see README / results of `geo-dmp experiment surface`).
+DEFAULT_SURFACE_METHOD = "ridge"
+DEFAULT_FORCE_METHOD = "ridge"
+DEFAULT_ORIENTATION_METHOD = "relative"
+
+
+# ----------------------------------------------------------------------------------------------
+# Pooling
+# ----------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PointSet:
+    """Pooled demonstration points.
+
+    Attributes
+    ----------
+    p : ndarray, shape (N, 3)
+        Positions, metres, world frame.
+    q : ndarray, shape (N, 4)
+        Orientations (w, x, y, z).
+    f : ndarray, shape (N,)
+        Normal force, newtons.
+    pass_id : ndarray of int, shape (N,)
+        Which pooled pass (a demonstration or a DTW mean of repeats) each point comes from.
+    """
+
+    p: Array
+    q: Array
+    f: Array
+    pass_id: NDArray[np.intp]
+
+    def __len__(self) -> int:
+        return len(self.p)
+
+
+def thin_by_arc_length(demo: Demonstration, spacing: float) -> Demonstration:
+    """Keep the first sample of every ``spacing`` metres of path (all samples if spacing <= 0).
+
+    The arc length is measured on a lightly smoothed copy of the positions so that sensor
+    noise does not inflate it; the kept samples are the original ones.
+    """
+    if spacing <= 0 or len(demo) < 3:
+        return demo
+    smooth = uniform_filter1d(demo.p, size=min(9, len(demo)), axis=0, mode="nearest")
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(smooth, axis=0), axis=1))])
+    bins = np.floor(s / spacing).astype(np.int64)
+    keep = np.flatnonzero(np.concatenate([[True], bins[1:] != bins[:-1]]))
+    if keep[-1] != len(demo) - 1:
+        keep = np.append(keep, len(demo) - 1)
+    if len(keep) < 3:
+        keep = np.unique(np.linspace(0, len(demo) - 1, 3).astype(int))
+    return Demonstration(demo.t[keep], demo.p[keep], demo.q[keep], demo.fn[keep])
+
+
+def find_repeats(demos: Sequence[Demonstration], tol: float) -> list[list[int]]:
+    """Group demonstrations that retrace the same pass.
+
+    Two demonstrations repeat each other when the mean distance from the points of each to the
+    nearest point of the other is below ``tol`` (metres) both ways. Groups are the connected
+    components of that relation.
+
+    Returns
+    -------
+    list of list of int
+        Indices into ``demos``, every index in exactly one group, in input order.
+    """
+    n = len(demos)
+    trees = [cKDTree(d.p) for d in demos]
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    lo = np.array([d.p.min(axis=0) for d in demos]) if n else np.zeros((0, 3))
+    hi = np.array([d.p.max(axis=0) for d in demos]) if n else np.zeros((0, 3))
+    for i in range(n):
+        for j in range(i + 1, n):
+            # Bounding boxes farther apart than tol cannot be repeats: skip the tree queries.
+            if np.any(lo[i] - hi[j] > tol) or np.any(lo[j] - hi[i] > tol):
+                continue
+            dij = trees[j].query(demos[i].p)[0].mean()
+            if dij >= tol:
+                continue
+            dji = trees[i].query(demos[j].p)[0].mean()
+            if dji < tol:
+                parent[root(j)] = root(i)
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(root(i), []).append(i)
+    return list(groups.values())
+
+
+def pool_demonstrations(
+    demos: Sequence[Demonstration],
+    spacing: float = 0.001,
+    merge_repeats: bool = True,
+    repeat_tol: float = 0.006,
+    dtw_band: float | None = None,
+) -> PointSet:
+    """Pool demonstrations into one point set (step 1 of :func:`encode`).
+
+    Parameters
+    ----------
+    demos : sequence of Demonstration
+        At least one.
+    spacing : float
+        Thin each demonstration to one sample per ``spacing`` metres of path (0 keeps all).
+    merge_repeats : bool
+        Replace demonstrations that retrace the same pass (:func:`find_repeats`) by their DTW
+        mean (:func:`geo_dmp_ros.core.dtw.dtw_mean`).
+    repeat_tol : float
+        Metres; see :func:`find_repeats`.
+    dtw_band : float, optional
+        Sakoe-Chiba band for the DTW (fraction), None for the full matrix.
+
+    Raises
+    ------
+    ValueError
+        On no demonstrations, non-finite values or bad parameters.
+    """
+    if len(demos) == 0:
+        raise ValueError("no demonstrations to encode")
+    if not (np.isfinite(spacing) and spacing >= 0):
+        raise ValueError(f"pool spacing must be >= 0 metres, got {spacing}")
+    for k, d in enumerate(demos):
+        if not isinstance(d, Demonstration):
+            raise ValueError(f"demonstration {k}: expected a Demonstration, got {type(d).__name__}")
+        for name, arr in (("positions", d.p), ("orientations", d.q), ("force", d.fn)):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"demonstration {k}: {name} contain NaN or inf")
+    thinned = [thin_by_arc_length(d, spacing) for d in demos]
+    passes: list[Demonstration]
+    if merge_repeats and len(thinned) > 1:
+        passes = []
+        for group in find_repeats(thinned, repeat_tol):
+            members = [thinned[i] for i in group]
+            passes.append(members[0] if len(members) == 1 else dtw_mean(members, band=dtw_band))
+    else:
+        passes = list(thinned)
+    p = np.concatenate([d.p for d in passes])
+    q = np.concatenate([d.q for d in passes])
+    f = np.concatenate([d.fn for d in passes])
+    pid = np.concatenate([np.full(len(d), k, dtype=np.intp) for k, d in enumerate(passes)])
+    return PointSet(p, quat.canonical(q), f, pid)
+
+
+# ----------------------------------------------------------------------------------------------
+# Density and support
+# ----------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Density:
+    """How densely the demonstrations cover the plane.
+
+    Attributes
+    ----------
+    track : float
+        Median distance between neighbouring points (along a pass), metres.
+    gap : float
+        Twice the 90th percentile of the distance from a point inside the data's convex hull
+        to the nearest data point: about the spacing between passes, metres.
+    """
+
+    track: float
+    gap: float
+
+
+def estimate_density(uv: ArrayLike, max_probes: int = 40_000) -> Density:
+    """Estimate :class:`Density` from plane coordinates uv (N, 2) in metres.
+
+    Raises
+    ------
+    ValueError
+        If the points do not span an area (fewer than 3 or all on a line).
+    """
+    x = np.asarray(uv, float)
+    if len(x) < 3:
+        raise ValueError(f"need at least 3 demonstration points, got {len(x)}")
+    tree = cKDTree(x)
+    d_nn = tree.query(x, k=2)[0][:, 1]
+    track = float(np.median(d_nn))
+    try:
+        hull = Delaunay(x[np.unique(np.round(x / max(track, 1e-9)), axis=0, return_index=True)[1]])
+    except QhullError:
+        raise ValueError("the demonstration points lie on a line: several passes side by side are needed to encode a surface") from None
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    area = float(np.prod(hi - lo))
+    step = max(np.sqrt(area / max_probes), 0.25 * track, 1e-6)
+    gu = np.arange(lo[0], hi[0] + step, step)
+    gv = np.arange(lo[1], hi[1] + step, step)
+    probes = np.stack(np.meshgrid(gu, gv, indexing="ij"), axis=-1).reshape(-1, 2)
+    probes = probes[hull.find_simplex(probes) >= 0]
+    if len(probes) < 10:
+        raise ValueError("the demonstration points cover no area: several passes side by side are needed to encode a surface")
+    dist = tree.query(probes)[0]
+    gap = float(2.0 * np.percentile(dist, 90))
+    return Density(track, max(gap, track))
+
+
+@dataclass(frozen=True)
+class Support:
+    """Where the model may answer: within ``radius`` (plane metres) of a demonstration point.
+
+    Attributes
+    ----------
+    uv : ndarray, shape (N, 2)
+        Demonstration points in the plane.
+    radius : float
+        Metres.
+    """
+
+    uv: Array
+    radius: float
+    _tree: cKDTree = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        x = np.asarray(self.uv, float)
+        if x.ndim != 2 or x.shape[1] != 2 or len(x) == 0 or not np.all(np.isfinite(x)):
+            raise ValueError(f"Support: need finite uv of shape (N, 2), got {x.shape}")
+        if not (np.isfinite(self.radius) and self.radius > 0):
+            raise ValueError(f"Support: radius must be positive, got {self.radius}")
+        object.__setattr__(self, "uv", x)
+        object.__setattr__(self, "_tree", cKDTree(x))
+
+    def distance(self, uv: ArrayLike) -> Array:
+        """Plane distance (Q,) from uv (Q, 2) to the nearest demonstration point, metres."""
+        return self._tree.query(np.atleast_2d(np.asarray(uv, float)))[0]
+
+    def contains(self, uv: ArrayLike) -> Array:
+        """Whether each uv (Q, 2) is in the support, (Q,) bool."""
+        return self.distance(uv) <= self.radius
+
+    def area(self, cell: float | None = None) -> float:
+        """Area of the support (union of discs), square metres, counted on a grid of ``cell``."""
+        c = self.radius / 4.0 if cell is None else cell
+        lo = self.uv.min(axis=0) - self.radius
+        hi = self.uv.max(axis=0) + self.radius
+        # Cap the probe count: coarsen the cell on huge regions.
+        c = max(c, float(np.sqrt(np.prod(hi - lo) / 250_000)))
+        gu = np.arange(lo[0], hi[0], c) + 0.5 * c
+        gv = np.arange(lo[1], hi[1], c) + 0.5 * c
+        probes = np.stack(np.meshgrid(gu, gv, indexing="ij"), axis=-1).reshape(-1, 2)
+        return float(np.count_nonzero(self.contains(probes)) * c * c)
+
+
+# ----------------------------------------------------------------------------------------------
+# The model
+# ----------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SurfaceModel:
+    """An encoded free-form surface: shape, force and tool orientation over a projection plane.
+
+    Attributes
+    ----------
+    frame : ProjectionFrame
+    surface : KernelField
+        Height h = S(u, v) above the plane, metres.
+    force : KernelField
+        Normal force f(u, v), newtons.
+    orientation : OrientationField
+    support : Support
+    info : dict
+        Parameters and fit statistics (JSON-ready).
+    """
+
+    frame: ProjectionFrame
+    surface: KernelField
+    force: KernelField
+    orientation: OrientationField
+    support: Support
+    info: dict[str, Any]
+
+    # -- geometry ------------------------------------------------------------------------------
+    def project(self, points: ArrayLike) -> tuple[Array, Array]:
+        """World points (Q, 3) -> plane parameters uv (Q, 2) and offset above the encoded
+        surface along the plane normal (Q,), metres (positive = on the tool's side)."""
+        uv, h = self.frame.to_uvh(np.atleast_2d(np.asarray(points, float)))
+        return uv, h - self.surface(uv)
+
+    def lift(self, uv: ArrayLike) -> tuple[Array, Array]:
+        """Surface points (Q, 3) and outward unit normals (Q, 3) at uv (Q, 2) (no support check)."""
+        x = np.atleast_2d(np.asarray(uv, float))
+        h, grad = self.surface.value_and_gradient(x)
+        return self.frame.to_world(x, h), self.frame.normal_to_world(grad[:, 0], grad[:, 1])
+
+    def check_support(self, uv: ArrayLike, what: str = "query") -> None:
+        """Raise ValueError naming ``what`` if any uv (Q, 2) lies outside the support."""
+        x = np.atleast_2d(np.asarray(uv, float))
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{what}: NaN or inf in the coordinates")
+        d = self.support.distance(x)
+        out = d > self.support.radius
+        if np.any(out):
+            k = int(np.argmax(d))
+            p = self.frame.to_world(x[k], 0.0)
+            raise ValueError(
+                f"{what} at plane point ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m is outside the demonstrated "
+                f"region: {1000 * d[k]:.1f} mm from the nearest demonstration point (support radius "
+                f"{1000 * self.support.radius:.1f} mm)"
+            )
+
+    def query(self, uv: ArrayLike, check: bool = True) -> tuple[Array, Array, Array, Array]:
+        """Position, orientation, force and normal at plane parameters.
+
+        Parameters
+        ----------
+        uv : array_like, shape (Q, 2)
+        check : bool
+            Refuse queries outside the support (ValueError).
+
+        Returns
+        -------
+        positions : ndarray, shape (Q, 3)
+            On the encoded surface, metres.
+        orientations : ndarray, shape (Q, 4)
+            Tool orientation (w, x, y, z).
+        forces : ndarray, shape (Q,)
+            Newtons.
+        normals : ndarray, shape (Q, 3)
+            Outward unit normals of the encoded surface.
+        """
+        x = np.atleast_2d(np.asarray(uv, float))
+        if check:
+            self.check_support(x)
+        pts, nrm = self.lift(x)
+        frames = surface_frames(self.frame, nrm) if self.orientation.method == "relative" else None
+        q = self.orientation.evaluate(pts, frames)
+        return pts, q, self.force(x), nrm
+
+    # -- persistence ---------------------------------------------------------------------------
+    def to_state(self) -> tuple[dict[str, Any], dict[str, Array]]:
+        """JSON-ready parameters and named arrays that :meth:`from_state` rebuilds the model from."""
+        meta = {
+            "frame": self.frame.to_dict(),
+            "surface": self.surface.to_dict(),
+            "force": self.force.to_dict(),
+            "orientation": {"method": self.orientation.method, "radius": self.orientation.radius,
+                            "max_neighbours": self.orientation.max_neighbours},
+            "support": {"radius": self.support.radius},
+            "info": self.info,
+        }
+        arrays = {
+            "surface_weights": self.surface.weights,
+            "force_weights": self.force.weights,
+            "orientation_points": self.orientation.points,
+            "orientation_q": self.orientation.q,
+            "support_uv": self.support.uv,
+        }
+        return meta, arrays
+
+    @classmethod
+    def from_state(cls, meta: dict[str, Any], arrays: dict[str, Array]) -> "SurfaceModel":
+        """Rebuild a model; raises ValueError naming what is missing or inconsistent."""
+        try:
+            o = meta["orientation"]
+            return cls(
+                ProjectionFrame.from_dict(meta["frame"]),
+                KernelField.from_dict(meta["surface"], arrays["surface_weights"]),
+                KernelField.from_dict(meta["force"], arrays["force_weights"]),
+                OrientationField(str(o["method"]), arrays["orientation_points"], arrays["orientation_q"],
+                                 float(o["radius"]), int(o["max_neighbours"])),
+                Support(arrays["support_uv"], float(meta["support"]["radius"])),
+                dict(meta.get("info", {})),
+            )
+        except KeyError as exc:
+            raise ValueError(f"surface model: missing entry {exc}") from None
+        except TypeError as exc:
+            raise ValueError(f"surface model: malformed entry ({exc})") from None
+
+
+def choose_frame(kind: str, points: Array, outward: Array) -> ProjectionFrame:
+    """The projection frame of ``kind`` (one of :data:`FRAME_KINDS`) for points (N, 3) with
+    outward normals (N, 3), checked to be a height field (ValueError otherwise).
+
+    ``auto`` tries the PCA plane, then the plane normal to the mean tool axis, then XOY, and
+    takes the first that passes the height-field check.
+    """
+    if kind not in FRAME_KINDS:
+        raise ValueError(f"unknown projection frame {kind!r}; choose one of {', '.join(FRAME_KINDS)}")
+    mean_out = outward.mean(axis=0)
+    makers = {
+        "pca": lambda: frame_pca(points, outward_hint=mean_out),
+        "mean_normal": lambda: frame_from_normal(points, mean_out, "mean_normal"),
+        "xoy": lambda: frame_xoy(points),
+    }
+    order = ["pca", "mean_normal", "xoy"] if kind == "auto" else [kind]
+    errors = []
+    for name in order:
+        try:
+            fr = makers[name]()
+            check_height_field(fr, points, outward)
+            return fr
+        except ValueError as exc:
+            errors.append(str(exc))
+    raise ValueError("; ".join(errors) if len(errors) == 1 else "no projection plane works: " + " | ".join(errors))
+
+
+def _rms(x: Array) -> float:
+    return float(np.sqrt(np.mean(np.square(x)))) if len(x) else 0.0
+
+
+def encode(
+    demos: Sequence[Demonstration],
+    surface_method: str = DEFAULT_SURFACE_METHOD,
+    force_method: str = DEFAULT_FORCE_METHOD,
+    orientation_method: str = DEFAULT_ORIENTATION_METHOD,
+    frame: str = "auto",
+    spacing: float | None = None,
+    width_factor: float = 1.0,
+    smoothing: float | None = None,
+    force_smoothing: float | None = None,
+    support_radius: float | None = None,
+    orientation_radius: float | None = None,
+    max_neighbours: int = 64,
+    orientation_thin: float | None = None,
+    pool_spacing: float = 0.001,
+    merge_repeats: bool = True,
+    repeat_tol: float = 0.006,
+) -> SurfaceModel:
+    """Encode several demonstrations of a free-form part into a :class:`SurfaceModel`.
+
+    Parameters
+    ----------
+    demos : sequence of Demonstration
+        Passes over the part (tool tip on the surface, z_tool into the part).
+    surface_method, force_method : {"ridge", "lwr"}
+        Fit of S(u, v) and f(u, v): regularized least squares (default) or the paper's LWR.
+    orientation_method : {"relative", "mean"}
+        Orientation field: relative to the encoded surface frame (default) or the paper's
+        distance-weighted intrinsic mean of the raw orientations.
+    frame : {"auto", "pca", "xoy", "mean_normal"}
+        Projection plane (see :func:`choose_frame`).
+    spacing : float, optional
+        Kernel spacing, metres. Automatic when omitted: the gap between passes for LWR (every
+        kernel must see data), gap/5 but at least 3 along-path spacings for ridge.
+    width_factor : float
+        Kernel width / spacing.
+    smoothing, force_smoothing : float, optional
+        Ridge smoothing lengths (metres) of the surface and the force field; automatic
+        (spacing-based) when omitted.
+    support_radius : float, optional
+        Metres; 0.75 x the gap between passes when omitted.
+    orientation_radius : float, optional
+        The radius d of eqs. 5-7, metres: the support radius for "mean", twice it for
+        "relative" (the residual varies slowly) when omitted.
+    max_neighbours : int
+        K of eqs. 5-7.
+    pool_spacing, merge_repeats, repeat_tol
+        See :func:`pool_demonstrations`.
+
+    Returns
+    -------
+    SurfaceModel
+
+    Raises
+    ------
+    ValueError
+        On unknown methods, NaN input, data that are not a height field, data that cover no
+        area, or bad parameters; the message says which.
+    """
+    if surface_method not in FIT_METHODS or force_method not in FIT_METHODS:
+        raise ValueError(f"unknown fit method {surface_method!r}/{force_method!r}; choose from {', '.join(FIT_METHODS)}")
+    if orientation_method not in ORIENTATION_METHODS:
+        raise ValueError(f"unknown orientation method {orientation_method!r}; choose from {', '.join(ORIENTATION_METHODS)}")
+    for name, val in (("spacing", spacing), ("smoothing", smoothing), ("force_smoothing", force_smoothing),
+                      ("support_radius", support_radius), ("orientation_radius", orientation_radius)):
+        if val is not None and not (np.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be a positive number of metres, got {val}")
+    pts = pool_demonstrations(demos, spacing=pool_spacing, merge_repeats=merge_repeats, repeat_tol=repeat_tol)
+    outward = -quat.rotate(pts.q, np.array([0.0, 0.0, 1.0]))
+    fr = choose_frame(frame, pts.p, outward)
+    uv, h = fr.to_uvh(pts.p)
+    dens = estimate_density(uv)
+
+    def auto_spacing(method: str) -> float:
+        if spacing is not None:
+            return spacing
+        if method == "lwr":
+            return dens.gap
+        return max(dens.gap / 5.0, 3.0 * dens.track)
+
+    s_step = auto_spacing(surface_method)
+    f_step = auto_spacing(force_method)
+    s_len = smoothing if smoothing is not None else 0.5 * s_step
+    f_len = force_smoothing if force_smoothing is not None else 0.5 * f_step
+    surf = fit_field(surface_method, make_grid(uv, s_step, width_factor), uv, h, s_len)
+    frc = fit_field(force_method, make_grid(uv, f_step, width_factor), uv, pts.f, f_len)
+
+    r_support = support_radius if support_radius is not None else 0.75 * dens.gap
+    if orientation_radius is not None:
+        r_orient = orientation_radius
+    else:
+        r_orient = r_support if orientation_method == "mean" else 2.0 * r_support
+    # Neighbours are searched in 3-D: a point in the (plane) support must find one.
+    r_orient = max(r_orient, 1.05 * r_support)
+
+    h_fit, grad = surf.value_and_gradient(uv)
+    normals = fr.normal_to_world(grad[:, 0], grad[:, 1])
+    frames = surface_frames(fr, normals) if orientation_method == "relative" else None
+    if orientation_thin is None:
+        # The paper's mean uses every sample; the relative residual is smooth, so a wide radius
+        # over thinned samples averages more passes at the same cost.
+        orientation_thin = 0.0 if orientation_method == "mean" else r_orient / 6.0
+    ori = OrientationField.build(orientation_method, pts.p, pts.q, r_orient, max_neighbours, frames, orientation_thin)
+    sup = Support(uv, r_support)
+
+    resid_h = h_fit - h
+    resid_f = frc(uv) - pts.f
+    tilt = np.degrees(np.arccos(np.clip(np.sum(normals * outward, axis=1), -1.0, 1.0)))
+    info = {
+        "points": int(len(pts)),
+        "passes": int(pts.pass_id.max() + 1),
+        "demonstrations": int(len(demos)),
+        "methods": {"surface": surface_method, "force": force_method, "orientation": orientation_method},
+        "frame_kind": fr.kind,
+        "density": {"track_m": dens.track, "gap_m": dens.gap},
+        "kernels": {"surface": list(surf.grid.shape), "force": list(frc.grid.shape),
+                    "surface_spacing_m": s_step, "force_spacing_m": f_step,
+                    "surface_smoothing_m": s_len if surface_method == "ridge" else 0.0,
+                    "force_smoothing_m": f_len if force_method == "ridge" else 0.0},
+        "support_radius_m": r_support,
+        "orientation_radius_m": r_orient,
+        "support_area_m2": sup.area(),
+        "residuals": {
+            "height_rms_m": _rms(resid_h), "height_max_m": float(np.max(np.abs(resid_h))),
+            "force_rms_n": _rms(resid_f), "force_max_n": float(np.max(np.abs(resid_f))),
+            "tool_axis_vs_fitted_normal_rms_deg": _rms(tilt),
+        },
+    }
+    return SurfaceModel(fr, surf, frc, ori, sup, info)

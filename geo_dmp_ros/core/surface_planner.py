@@ -1,0 +1,202 @@
+"""Grinding references between two points of an encoded surface (eq. 14), and rasters of them.
+
+A pass from a to b is the straight segment (u, v)(t) = (1 - t)(u_a, v_a) + t (u_b, v_b) in the
+projection plane, lifted to the encoded surface, resampled evenly in arc length (the lift
+stretches the segment where the surface is steep), with the tool orientation and the normal
+force taken from the model's fields. Time stamps follow a constant feed rate; the synchronized
+skill re-times it anyway.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import quaternion as quat
+from .demonstration import Demonstration
+from .surface_model import SurfaceModel
+
+Array = NDArray[np.float64]
+
+DEFAULT_STEP = 0.001
+DEFAULT_FEED = 0.02
+DEFAULT_MAX_OFFSET = 0.02
+
+
+def _point(name: str, x: ArrayLike) -> Array:
+    p = np.asarray(x, dtype=float).reshape(-1)
+    if p.shape != (3,) or not np.all(np.isfinite(p)):
+        raise ValueError(f"{name}: expected a finite point (x, y, z) in metres, got {np.asarray(x).tolist()}")
+    return p
+
+
+def locate(model: SurfaceModel, point: ArrayLike, what: str, max_offset: float = DEFAULT_MAX_OFFSET) -> Array:
+    """Project a world point onto the encoded surface and check it lies on the part.
+
+    Parameters
+    ----------
+    model : SurfaceModel
+    point : array_like, shape (3,)
+        World point, metres.
+    what : str
+        Name used in error messages ("start", "goal").
+    max_offset : float
+        Largest allowed distance from the encoded surface along the plane normal, metres.
+
+    Returns
+    -------
+    ndarray, shape (2,)
+        Plane parameters (u, v).
+
+    Raises
+    ------
+    ValueError
+        If the point is not finite, outside the demonstrated region, or farther than
+        ``max_offset`` from the encoded surface.
+    """
+    p = _point(what, point)
+    uv, off = model.project(p[None])
+    model.check_support(uv, what)
+    if abs(off[0]) > max_offset:
+        side = "above" if off[0] > 0 else "below"
+        raise ValueError(
+            f"{what} ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m is {1000 * abs(off[0]):.1f} mm {side} the encoded "
+            f"surface (at most {1000 * max_offset:.1f} mm allowed): not on the part"
+        )
+    return uv[0]
+
+
+def plan_pass(
+    model: SurfaceModel,
+    start: ArrayLike,
+    goal: ArrayLike,
+    step: float = DEFAULT_STEP,
+    feed: float = DEFAULT_FEED,
+    max_offset: float = DEFAULT_MAX_OFFSET,
+) -> Demonstration:
+    """A position-orientation-force reference from ``start`` to ``goal`` over the surface.
+
+    Parameters
+    ----------
+    model : SurfaceModel
+    start, goal : array_like, shape (3,)
+        World points on (or within ``max_offset`` of) the encoded surface, metres.
+    step : float
+        Arc-length spacing of the samples, metres (> 0).
+    feed : float
+        Feed rate, m/s (> 0): t = arc length / feed.
+    max_offset : float
+        See :func:`locate`.
+
+    Returns
+    -------
+    Demonstration
+        Samples evenly spaced in arc length on the encoded surface: t (s), p (m), q, fn (N).
+
+    Raises
+    ------
+    ValueError
+        If start or goal is off the part, the straight path leaves the demonstrated region,
+        start and goal (nearly) coincide, or a parameter is not positive.
+    """
+    for name, val in (("step", step), ("feed", feed), ("max_offset", max_offset)):
+        if not (np.isfinite(val) and val > 0):
+            raise ValueError(f"{name} must be positive, got {val}")
+    uv_a = locate(model, start, "start", max_offset)
+    uv_b = locate(model, goal, "goal", max_offset)
+    chord = float(np.linalg.norm((uv_b - uv_a) / model.frame.scale))
+    if chord < 2 * step:
+        raise ValueError(f"start and goal are {1000 * chord:.2f} mm apart: less than two steps ({1000 * step:.2f} mm); nothing to grind")
+    # A dense polyline to measure the lifted arc length, then one evaluation at the even samples.
+    n_dense = int(np.ceil(chord / step)) * 2 + 1
+    t_dense = np.linspace(0.0, 1.0, n_dense)
+    uv_dense = uv_a + t_dense[:, None] * (uv_b - uv_a)
+    model.check_support(uv_dense, "the straight path from start to goal")
+    p_dense, _ = model.lift(uv_dense)
+    s_dense = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(p_dense, axis=0), axis=1))])
+    length = float(s_dense[-1])
+    n_out = max(int(np.ceil(length / step)), 2) + 1
+    s_out = np.linspace(0.0, length, n_out)
+    t_out = np.interp(s_out, s_dense, t_dense)
+    uv = uv_a + t_out[:, None] * (uv_b - uv_a)
+    p, q, f, _ = model.query(uv, check=False)
+    return Demonstration.from_arrays(s_out / feed, p, quat.make_continuous(q), f)
+
+
+def plan_raster(
+    model: SurfaceModel,
+    start: ArrayLike,
+    goal: ArrayLike,
+    step_over: float,
+    step: float = DEFAULT_STEP,
+    feed: float = DEFAULT_FEED,
+    edge_margin: float | None = None,
+    min_length: float = 0.02,
+    max_offset: float = DEFAULT_MAX_OFFSET,
+) -> list[Demonstration]:
+    """A raster of parallel passes covering the demonstrated region (the paper's a1-a7, b1-b6).
+
+    The first pass runs from ``start`` to ``goal``; further passes are parallel to it, offset
+    by multiples of ``step_over`` on both sides in the projection plane, each clipped to the
+    longest stretch of its line that stays ``edge_margin`` inside the support. Passes
+    alternate direction (boustrophedon), ordered across the part.
+
+    Parameters
+    ----------
+    model : SurfaceModel
+    start, goal : array_like, shape (3,)
+        Define the direction and one line of the raster (both must be on the part).
+    step_over : float
+        Distance between neighbouring passes in the plane, metres (> 0).
+    step, feed, max_offset
+        As in :func:`plan_pass`.
+    edge_margin : float, optional
+        How far inside the support edge the passes stay, metres; a quarter of the support
+        radius when omitted.
+    min_length : float
+        Stretches shorter than this are dropped, metres.
+
+    Returns
+    -------
+    list of Demonstration
+        The passes in execution order.
+    """
+    if not (np.isfinite(step_over) and step_over > 0):
+        raise ValueError(f"step_over must be positive, got {step_over}")
+    uv_a = locate(model, start, "start", max_offset)
+    uv_b = locate(model, goal, "goal", max_offset)
+    d = (uv_b - uv_a) / model.frame.scale
+    if np.linalg.norm(d) < 2 * step:
+        raise ValueError("start and goal (nearly) coincide: the raster direction is undefined")
+    d /= np.linalg.norm(d)
+    normal = np.array([-d[1], d[0]])
+    margin = 0.25 * model.support.radius if edge_margin is None else edge_margin
+    sup_uv = model.support.uv / model.frame.scale
+    origin = uv_a / model.frame.scale
+    along = (sup_uv - origin) @ d
+    across = (sup_uv - origin) @ normal
+    k_lo = int(np.floor(across.min() / step_over))
+    k_hi = int(np.ceil(across.max() / step_over))
+    passes: list[Demonstration] = []
+    res = min(step, 0.25 * model.support.radius)
+    for k in range(k_lo, k_hi + 1):
+        s = np.arange(along.min() - model.support.radius, along.max() + model.support.radius, res)
+        line = origin + k * step_over * normal + s[:, None] * d
+        inside = model.support.distance(line * model.frame.scale) <= model.support.radius - margin
+        if not inside.any():
+            continue
+        # Longest run of consecutive inside samples.
+        edges = np.diff(np.concatenate([[0], inside.astype(int), [0]]))
+        begins, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        best = int(np.argmax(ends - begins))
+        i0, i1 = begins[best], ends[best] - 1
+        if (i1 - i0) * res < min_length:
+            continue
+        a_uv, b_uv = line[i0] * model.frame.scale, line[i1] * model.frame.scale
+        if len(passes) % 2:
+            a_uv, b_uv = b_uv, a_uv
+        pa, _ = model.lift(a_uv[None])
+        pb, _ = model.lift(b_uv[None])
+        passes.append(plan_pass(model, pa[0], pb[0], step=step, feed=feed, max_offset=max_offset))
+    if not passes:
+        raise ValueError("no raster pass fits inside the demonstrated region; reduce edge_margin or min_length")
+    return passes
