@@ -115,14 +115,14 @@ class RobotModel:
         arr = np.asarray(q, dtype=float)
         if arr.shape != (7,):
             raise ValueError(f"{name}: expected 7 joint values (rad), got shape {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             raise ValueError(f"{name}: contains NaN or inf: {arr}")
         return arr
 
     def within_limits(self, q: ArrayLike, margin: float = 0.0) -> bool:
         """Whether every joint lies inside its position limits shrunk by ``margin`` rad."""
         arr = np.asarray(q, float)
-        return bool(np.all(arr >= self.q_min + margin) and np.all(arr <= self.q_max - margin))
+        return bool((arr >= self.q_min + margin).all() and (arr <= self.q_max - margin).all())
 
     # -- forward kinematics ---------------------------------------------------------------
     def fk_matrix(self, q: ArrayLike, frame: str | None = None) -> tuple[Array, Array]:
@@ -137,6 +137,16 @@ class RobotModel:
         """Pose of ``frame`` (default: TCP): position (3,) m and quaternion (4,) wxyz."""
         p, r = self.fk_matrix(q, frame)
         return p, quat.from_matrix(r)
+
+    def placements(self, q: ArrayLike, frames: tuple[str, ...]) -> list[tuple[Array, Array]]:
+        """Poses (position (3,), rotation (3, 3)) of several frames from one FK pass."""
+        qq = self.check_q(q)
+        pin.forwardKinematics(self.model, self.data, qq)
+        out = []
+        for name in frames:
+            m = pin.updateFramePlacement(self.model, self.data, self.frame_id(name))
+            out.append((m.translation.copy(), m.rotation.copy()))
+        return out
 
     def jacobian(self, q: ArrayLike, frame: str | None = None) -> Array:
         """Frame Jacobian (6, 7), world-aligned, linear rows first."""

@@ -1,0 +1,364 @@
+"""The grinding control law: desired pose and normal force -> joint impedance set-point.
+
+A pure function of the measured state, the Jacobian and the targets (:func:`control_step`),
+so it works with any 7-joint arm model and any rate; the caller computes FK and Jacobians
+(:class:`geo_dmp_ros.robot.kinematics.RobotModel` or another model) and keeps the returned
+:class:`LawState`.
+
+What one step does (period ``dt``, 125 Hz in the node):
+
+1. **Admittance along the tool axis.** A normal offset ``offset`` (m, along +z of the desired
+   tool frame, i.e. into the part) integrates the force error:
+   d offset/dt = clip(k_a (fn_d - fn), -v_approach, v_approach). Out of contact the error is
+   fn_d, so the tool approaches at ``approach_speed``; in contact the offset settles where the
+   measured force equals the desired one. Contact is detected at ``contact_force`` and lost
+   below ``release_force``.
+2. **Compliance compensation.** The arm is a spring (joint stiffness K): pressing with force F
+   needs the set-point ahead of the joints by K^-1 J^T F. The force reference (ramped from the
+   contact threshold to fn_d over ``ff_ramp_time`` after contact; the admittance regulates to
+   the same ramp) is fed forward this way, so the tool is not deflected off the path by its
+   own pressing. (The measured force is not fed forward: during stick that is positive
+   feedback.)
+3. **Tangential tracking.** An integral with a small dead band on the measured tangential
+   position error removes what the model does not know (friction, damping lag).
+4. **Differential IK.** The kinematic reference ``q_ref`` moves towards the commanded pose
+   (desired pose + offset + tangential correction) by one damped least-squares step per cycle,
+   the redundant degree of freedom pulled towards a posture in the null space.
+5. **Limits.** Cartesian speed (linear and angular) of the commanded pose, joint speed, a
+   joint-limit margin, and a maximum force. Breaking the joint margin or the force limit, or
+   an offset beyond ``max_offset`` (no surface where one was expected) puts the law in FAULT:
+   it stops following targets, backs off along the tool axis at ``retract_speed`` while in
+   contact, then holds. Only a new :func:`initial_state` leaves FAULT.
+
+Frames and units: world frame; positions m, rotation matrices (3, 3), forces N; fn is the
+force the tool presses along +z_tool (positive in contact).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from enum import IntEnum
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+
+class Phase(IntEnum):
+    """Where the law is: FREE (no force wanted: pose tracking), APPROACH (force wanted, not in
+    contact yet), CONTACT (force regulated), FAULT (a limit broke: stopped)."""
+
+    FREE = 0
+    APPROACH = 1
+    CONTACT = 2
+    FAULT = 3
+
+
+@dataclass(frozen=True)
+class LawParams:
+    """Gains and limits of :func:`control_step` (units in the names' docs).
+
+    Attributes
+    ----------
+    dt : float
+        Control period, s.
+    stiffness : ndarray, shape (7,)
+        Joint stiffness K of the impedance the set-point drives, N m/rad.
+    admittance_gain : float
+        k_a, m/(N s): offset speed per newton of force error.
+    approach_speed : float
+        Largest offset speed (approach and release), m/s.
+    contact_force, release_force : float
+        Contact detection hysteresis on the measured normal force, N.
+    ff_ramp_time : float
+        Time to ramp the force feedforward in after contact, s.
+    tangential_gain : float
+        Integral gain on the tangential position error, 1/s.
+    tangential_deadband : float
+        Tangential error below which the integral rests, m.
+    max_tangential_correction : float
+        Bound of the tangential correction, m.
+    max_offset : float
+        Largest normal offset, m; beyond it -> FAULT (no surface found).
+    max_force : float
+        Measured normal force that trips FAULT, N.
+    max_speed, max_angular_speed : float
+        Cartesian speed limits of the commanded pose, m/s and rad/s.
+    joint_margin : float
+        Distance to keep from the joint limits, rad; crossing it -> FAULT.
+    retract_speed : float
+        Back-off speed in FAULT while in contact, m/s.
+    ik_damping : float
+        Damping of the least-squares step.
+    posture_gain : float
+        Null-space pull towards the posture per cycle (0..1).
+    """
+
+    dt: float = 0.008
+    stiffness: Array = field(default_factory=lambda: np.full(7, 1500.0))
+    admittance_gain: float = 0.002
+    approach_speed: float = 0.01
+    contact_force: float = 2.0
+    release_force: float = 0.5
+    ff_ramp_time: float = 0.3
+    tangential_gain: float = 4.0
+    tangential_deadband: float = 5e-5
+    max_tangential_correction: float = 0.005
+    max_offset: float = 0.03
+    max_force: float = 60.0
+    max_speed: float = 0.25
+    max_angular_speed: float = 1.0
+    joint_margin: float = np.deg2rad(3.0)
+    retract_speed: float = 0.02
+    ik_damping: float = 0.01
+    posture_gain: float = 0.02
+
+    def __post_init__(self) -> None:
+        k = np.broadcast_to(np.asarray(self.stiffness, float), (7,)).copy()
+        object.__setattr__(self, "stiffness", k)
+        positive = ("dt", "admittance_gain", "approach_speed", "contact_force", "ff_ramp_time",
+                    "max_offset", "max_force", "max_speed", "max_angular_speed", "retract_speed")
+        for name in positive:
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"LawParams.{name} must be > 0, got {getattr(self, name)}")
+        if not np.all(k > 0):
+            raise ValueError(f"LawParams.stiffness must be > 0, got {k}")
+        if not 0 <= self.release_force < self.contact_force < self.max_force:
+            raise ValueError("LawParams: need 0 <= release_force < contact_force < max_force")
+        if not 0 <= self.posture_gain <= 1 or self.tangential_deadband < 0:
+            raise ValueError("LawParams: posture_gain in [0, 1] and tangential_deadband >= 0")
+
+
+@dataclass(frozen=True)
+class LawState:
+    """What the law carries from one step to the next.
+
+    Attributes
+    ----------
+    q_ref : ndarray, shape (7,)
+        Kinematic reference: joints that place the TCP at the commanded pose, rad.
+    offset : float
+        Normal offset along the desired tool z, m.
+    tangential : ndarray, shape (3,)
+        Tangential position correction, world, m.
+    phase : Phase
+    contact_time : float
+        Time since contact was detected, s.
+    fault : str
+        Why the law stopped ('' unless FAULT).
+    """
+
+    q_ref: Array
+    offset: float = 0.0
+    tangential: Array = field(default_factory=lambda: np.zeros(3))
+    phase: Phase = Phase.FREE
+    contact_time: float = 0.0
+    fault: str = ""
+
+
+@dataclass(frozen=True)
+class Measured:
+    """Measured state and the kinematics the caller computed for this step.
+
+    Attributes
+    ----------
+    q : ndarray, shape (7,)
+        Measured joints, rad.
+    p, rot : ndarray, shapes (3,), (3, 3)
+        TCP pose from FK of q, world.
+    fn : float
+        Measured normal force, N (positive: the tool presses).
+    force_world : ndarray, shape (3,)
+        Measured force the environment exerts on the tool, world, N.
+    p_ref, rot_ref, jac_ref : ndarray, shapes (3,), (3, 3), (6, 7)
+        TCP pose and world-aligned Jacobian at the state's q_ref.
+    """
+
+    q: Array
+    p: Array
+    rot: Array
+    fn: float
+    force_world: Array
+    p_ref: Array
+    rot_ref: Array
+    jac_ref: Array
+
+
+@dataclass(frozen=True)
+class Targets:
+    """Desired TCP pose (p (3,) m, rot (3, 3)) and normal force fn (N, >= 0)."""
+
+    p: Array
+    rot: Array
+    fn: float
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    """Diagnostics of one step: phase, force error (N), normal offset (m), whether a speed
+    limit clipped the motion, and the fault message."""
+
+    phase: Phase
+    force_error: float
+    offset: float
+    speed_limited: bool
+    fault: str
+
+
+def initial_state(q: ArrayLike) -> LawState:
+    """A fresh law state holding the measured joints ``q`` (7,) rad."""
+    arr = np.asarray(q, float)
+    if arr.shape != (7,) or not np.isfinite(arr).all():
+        raise ValueError(f"initial_state: expected 7 finite joint values, got {arr!r}")
+    return LawState(q_ref=arr.copy())
+
+
+def check_targets(targets: Targets, params: LawParams) -> None:
+    """Refuse targets that are not finite or ask for an unsafe force (ValueError)."""
+    if np.shape(targets.p) != (3,) or not np.isfinite(targets.p).all():
+        raise ValueError(f"desired position: expected 3 finite values (m), got {targets.p!r}")
+    rot = np.asarray(targets.rot)
+    if rot.shape != (3, 3) or not np.isfinite(rot).all() or np.abs(rot.T @ rot - np.eye(3)).max() > 1e-6:
+        raise ValueError("desired orientation: expected a finite rotation matrix")
+    if not np.isfinite(targets.fn) or targets.fn < 0 or targets.fn >= params.max_force:
+        raise ValueError(f"desired normal force {targets.fn} N outside [0, {params.max_force}) N")
+
+
+def control_step(
+    meas: Measured,
+    targets: Targets,
+    state: LawState,
+    params: LawParams,
+    q_min: Array,
+    q_max: Array,
+    qd_max: Array,
+    posture: Array,
+) -> tuple[Array, LawState, StepInfo]:
+    """One control cycle.
+
+    Parameters
+    ----------
+    meas : Measured
+    targets : Targets
+        Validated with :func:`check_targets` here (ValueError if bad).
+    state : LawState
+    params : LawParams
+    q_min, q_max, qd_max : ndarray, shape (7,)
+        Joint position limits (rad) and speed limits (rad/s).
+    posture : ndarray, shape (7,)
+        Preferred joints for the null space, rad.
+
+    Returns
+    -------
+    q_set : ndarray, shape (7,)
+        Joint impedance set-point, rad: finite and inside the limits shrunk by the margin.
+    state : LawState
+    info : StepInfo
+    """
+    check_targets(targets, params)
+    dt = params.dt
+    fn = float(meas.fn)
+    z_ref = meas.rot_ref[:, 2]
+    s = state
+
+    if s.phase != Phase.FAULT and fn > params.max_force:
+        s = replace(s, phase=Phase.FAULT, fault=f"normal force {fn:.1f} N above the limit {params.max_force:.0f} N")
+    if s.phase == Phase.FAULT:
+        return _fault_step(meas, s, params, q_min, q_max, fn, targets.fn)
+
+    # 1. Phase and admittance.
+    want_force = targets.fn > 0
+    phase, contact_time = s.phase, s.contact_time
+    if not want_force:
+        phase, contact_time = Phase.FREE, 0.0
+    elif fn >= params.contact_force:
+        contact_time = contact_time + dt if phase == Phase.CONTACT else 0.0
+        phase = Phase.CONTACT
+    elif phase == Phase.CONTACT and fn >= params.release_force:
+        contact_time += dt
+    else:
+        phase, contact_time = Phase.APPROACH, 0.0
+    # Force reference: ramped in from the contact threshold after contact, so that the
+    # feedforward and the admittance agree and the first touch does not overshoot.
+    ramp = min(contact_time / params.ff_ramp_time, 1.0) if phase == Phase.CONTACT else 0.0
+    fn_ref = max(params.contact_force + ramp * (targets.fn - params.contact_force), 0.0) if want_force else 0.0
+    if want_force:
+        rate = params.admittance_gain * ((fn_ref if phase == Phase.CONTACT else targets.fn) - fn)
+    else:
+        # No force wanted: release the offset back to the desired pose.
+        rate = -np.sign(s.offset) * min(abs(s.offset) / dt, params.approach_speed)
+    rate = min(max(rate, -params.approach_speed), params.approach_speed)
+    offset = s.offset + rate * dt
+    if offset > params.max_offset:
+        s = replace(s, phase=Phase.FAULT,
+                    fault=f"no contact within {params.max_offset * 1e3:.0f} mm of the desired pose")
+        return _fault_step(meas, s, params, q_min, q_max, fn, targets.fn)
+
+    # 2. Feedforward of the force reference through the joint compliance.
+    z_d = targets.rot[:, 2]
+    f_push = (fn_ref if phase == Phase.CONTACT else 0.0) * z_ref  # what the tool exerts on the part
+
+    # 3. Tangential correction from the measured position error; a dead band keeps static
+    # friction (stick) from winding the integral up into a hunting limit cycle.
+    tangential = s.tangential
+    if phase != Phase.APPROACH:
+        e = targets.p - meas.p
+        e_t = e - (e @ z_d) * z_d
+        norm_e = float(np.sqrt(e_t @ e_t))
+        if norm_e > params.tangential_deadband:
+            e_t = e_t * (1.0 - params.tangential_deadband / norm_e)
+            tangential = tangential + params.tangential_gain * dt * e_t
+        norm = float(np.sqrt(tangential @ tangential))
+        if norm > params.max_tangential_correction:
+            tangential = tangential * (params.max_tangential_correction / norm)
+
+    # 4. Commanded pose, speed limits, one damped least-squares step.
+    p_cmd = targets.p + offset * z_d + tangential
+    dp = p_cmd - meas.p_ref
+    dw = pin.log3(targets.rot @ meas.rot_ref.T)
+    limited = False
+    lin, ang = float(np.sqrt(dp @ dp)), float(np.sqrt(dw @ dw))
+    if lin > params.max_speed * dt:
+        dp, limited = dp * (params.max_speed * dt / lin), True
+    if ang > params.max_angular_speed * dt:
+        dw, limited = dw * (params.max_angular_speed * dt / ang), True
+    jac = meas.jac_ref
+    jt_inv = jac.T @ np.linalg.inv(jac @ jac.T + params.ik_damping**2 * np.eye(6))
+    dq = jt_inv @ np.concatenate([dp, dw])
+    dq += (np.eye(7) - jt_inv @ jac) @ (params.posture_gain * (posture - s.q_ref))
+    scale = float(np.max(np.abs(dq) / (qd_max * dt)))
+    if scale > 1.0:
+        dq, limited = dq / scale, True
+    q_ref = s.q_ref + dq
+    lo, hi = q_min + params.joint_margin, q_max - params.joint_margin
+    if not ((q_ref >= lo).all() and (q_ref <= hi).all()):
+        j = int(np.argmax(np.maximum(lo - q_ref, q_ref - hi)))
+        s = replace(s, phase=Phase.FAULT,
+                    fault=f"joint {j + 1} would come within {np.rad2deg(params.joint_margin):.1f} deg of its limit")
+        return _fault_step(meas, s, params, q_min, q_max, fn, targets.fn)
+
+    q_set = q_ref + (jac.T @ np.concatenate([f_push, np.zeros(3)])) / params.stiffness
+    q_set = _safe_set_point(q_set, q_min, q_max, params.joint_margin)
+    new = LawState(q_ref, offset, tangential, phase, contact_time, "")
+    return q_set, new, StepInfo(phase, targets.fn - fn if want_force else 0.0, offset, limited, "")
+
+
+def _fault_step(meas: Measured, s: LawState, params: LawParams, q_min: Array, q_max: Array,
+                fn: float, fn_d: float) -> tuple[Array, LawState, StepInfo]:
+    # Stopped: ignore the targets. While the tool still presses, back off along its axis.
+    q_ref = s.q_ref
+    if fn > params.release_force:
+        jac = meas.jac_ref
+        step = np.concatenate([-params.retract_speed * params.dt * meas.rot_ref[:, 2], np.zeros(3)])
+        q_ref = q_ref + jac.T @ np.linalg.solve(jac @ jac.T + params.ik_damping**2 * np.eye(6), step)
+    q_set = _safe_set_point(q_ref, q_min, q_max, 0.0)
+    new = replace(s, q_ref=q_set.copy(), phase=Phase.FAULT)
+    return q_set, new, StepInfo(Phase.FAULT, fn_d - fn, s.offset, False, s.fault)
+
+
+def _safe_set_point(q_set: Array, q_min: Array, q_max: Array, margin: float) -> Array:
+    # The last gate before a joint command: finite and inside the limits, always.
+    if not np.isfinite(q_set).all():
+        raise ValueError(f"control law produced a non-finite set-point {q_set}")
+    return np.minimum(np.maximum(q_set, q_min + margin), q_max - margin)
