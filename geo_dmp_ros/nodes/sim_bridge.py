@@ -1,0 +1,167 @@
+"""sim_bridge: the MuJoCo cell as a ROS 2 robot driver.
+
+Physics runs at ``rate`` (1 kHz) in a dedicated thread sleeping to absolute deadlines (paced to
+wall time unless ``pace_to_wall_time`` is false); every step publishes ``joint_states`` and
+``ft_sensor/wrench``, every ``tool_pose_divider`` steps the ground truth ``sim/tool_pose``, and
+every ``rtf_report_period`` seconds the real-time factor on ``sim/real_time_factor`` (and the
+log).
+
+Topics (relative names: namespaces and remaps work)
+- sub ``joint_commands`` (sensor_msgs/JointState; position = joint impedance set-point, rad)
+- pub ``joint_states`` (sensor_msgs/JointState: position, velocity, effort = commanded torque)
+- pub ``ft_sensor/wrench`` (geometry_msgs/WrenchStamped: environment on tool, frame ``ft_sensor``)
+- pub ``sim/tool_pose`` (geometry_msgs/PoseStamped, TCP in ``world``)
+- pub ``sim/real_time_factor`` (std_msgs/Float64)
+- srv ``~/reset`` (std_srvs/Trigger): back to the start configuration, set-point = start.
+
+Parameters: see ``config/sim_bridge.yaml``.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from typing import Sequence
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from ..robot import model as desc
+from ..sim.cell import Cell
+from . import conversions as conv
+from .runner import run_node
+
+
+class SimBridge(Node):
+    """The simulated iiwa 14 cell behind the driver topics."""
+
+    def __init__(self) -> None:
+        super().__init__("sim_bridge")
+        p = self.declare_parameter
+        part = p("part", "gentle").value
+        tool = p("tool", "disc").value
+        self.rate = float(p("rate", 1000.0).value)
+        self.pace = bool(p("pace_to_wall_time", True).value)
+        self.pose_divider = max(1, int(p("tool_pose_divider", 8).value))
+        self.rtf_period = float(p("rtf_report_period", 5.0).value)
+        stiffness = float(p("stiffness", 1500.0).value)
+        damping_ratio = float(p("damping_ratio", 0.7).value)
+        noise = (float(p("ft_noise_force", 0.0).value), float(p("ft_noise_torque", 0.0).value))
+        seed = int(p("seed", 0).value)
+        start_where = [float(v) for v in p("start_where", [0.6, 0.0]).value]
+        start_clearance = float(p("start_clearance", 0.02).value)
+        initial_value = p("initial_joints", Parameter.Type.DOUBLE_ARRAY).value
+        initial = [] if initial_value is None else [float(v) for v in initial_value]
+        self.world_frame = str(p("world_frame", "world").value)
+        if self.rate <= 0 or 1.0 / self.rate > 0.005:
+            raise ValueError(f"rate must be >= 200 Hz, got {self.rate}")
+
+        self.cell = Cell(part, tool, stiffness, damping_ratio, ft_noise=noise, seed=seed,
+                         timestep=1.0 / self.rate)
+        if initial:
+            self.q_start = self.cell.robot.check_q(initial, "initial_joints")
+        else:
+            where = start_where[0] if part == "chamfer" else (start_where[0], start_where[1])
+            self.q_start = self.cell.reset_above(where, start_clearance).q
+        self.cell.reset(self.q_start)
+        self._set_point = self.q_start.copy()
+        self._lock = threading.Lock()
+
+        sensor_qos = qos_profile_sensor_data
+        self.pub_js = self.create_publisher(JointState, "joint_states", sensor_qos)
+        self.pub_w = self.create_publisher(WrenchStamped, "ft_sensor/wrench", sensor_qos)
+        self.pub_pose = self.create_publisher(PoseStamped, "sim/tool_pose", sensor_qos)
+        self.pub_rtf = self.create_publisher(Float64, "sim/real_time_factor", 10)
+        self.create_subscription(JointState, "joint_commands", self._on_command, sensor_qos)
+        self.create_service(Trigger, "~/reset", self._on_reset)
+
+        self._js = JointState()
+        self._js.name = list(desc.JOINT_NAMES)
+        self._w = WrenchStamped()
+        self._pose = PoseStamped()
+        self.real_time_factor = float("nan")
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._physics_loop, name="physics", daemon=True)
+        self._thread.start()
+        self.get_logger().info(
+            f"sim_bridge: part {part}, tool {tool}, {self.rate:.0f} Hz, K {stiffness} N m/rad, "
+            f"paced {self.pace}")
+
+    # -- callbacks (executor thread) --------------------------------------------------------
+    def _on_command(self, msg: JointState) -> None:
+        try:
+            q = conv.joint_positions(msg, desc.JOINT_NAMES)
+        except ValueError as exc:
+            self.get_logger().warn(f"joint_commands ignored: {exc}", throttle_duration_sec=1.0)
+            return
+        if not self.cell.robot.within_limits(q):
+            self.get_logger().warn("joint_commands ignored: outside the joint limits", throttle_duration_sec=1.0)
+            return
+        with self._lock:
+            self._set_point = q
+
+    def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            self.cell.reset(self.q_start)
+            self._set_point = self.q_start.copy()
+        resp.success, resp.message = True, "cell reset to the start configuration"
+        return resp
+
+    # -- physics thread ---------------------------------------------------------------------
+    def _physics_loop(self) -> None:
+        dt = 1.0 / self.rate
+        start = time.monotonic()
+        n = 0
+        window_wall, window_steps = start, 0
+        while not self._stop.is_set():
+            if self.pace:
+                target = start + n * dt
+                delay = target - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                elif delay < -0.05:  # far behind (a stall): resynchronize, do not race
+                    start, n = time.monotonic(), 0
+            with self._lock:
+                self.cell.step(self._set_point)
+                self._publish(n)
+            n += 1
+            window_steps += 1
+            now = time.monotonic()
+            if now - window_wall >= self.rtf_period:
+                self.real_time_factor = window_steps * dt / (now - window_wall)
+                self.pub_rtf.publish(Float64(data=self.real_time_factor))
+                self.get_logger().info(f"real-time factor {self.real_time_factor:.3f} "
+                                       f"({window_steps / (now - window_wall):.1f} steps/s)")
+                window_wall, window_steps = now, 0
+
+    def _publish(self, n: int) -> None:
+        stamp = conv.stamp_from_ns(time.time_ns())
+        cell = self.cell
+        st = cell.state
+        conv.joint_state(desc.JOINT_NAMES, st.q, stamp, st.qd, st.tau, self._js)
+        self.pub_js.publish(self._js)
+        conv.wrench_stamped(cell.wrench(), desc.FT_FRAME, stamp, self._w)
+        self.pub_w.publish(self._w)
+        if n % self.pose_divider == 0:
+            p, q = cell.tool_pose()
+            conv.pose_stamped(p, q, self.world_frame, stamp, self._pose)
+            self.pub_pose.publish(self._pose)
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        super().destroy_node()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(SimBridge, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

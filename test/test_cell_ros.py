@@ -1,0 +1,129 @@
+"""sim_bridge and impedance_controller as separate processes over DDS: send a desired pose and
+normal force, see the arm get there and press."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+rclpy = pytest.importorskip("rclpy")
+from geometry_msgs.msg import PoseStamped, WrenchStamped  # noqa: E402
+from rclpy.qos import qos_profile_sensor_data  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_srvs.srv import SetBool, Trigger  # noqa: E402
+
+from geo_dmp_ros.core.parts import FREEFORM_PARTS  # noqa: E402
+from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+DOMAIN = 21  # this test's own ROS_DOMAIN_ID (robot-cell tests use 20-23)
+
+
+def _spawn(exe: str, *ros_args: str) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return subprocess.Popen([str(BIN / exe), "--ros-args", *ros_args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _stop(proc: subprocess.Popen) -> str:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+    return proc.stdout.read() if proc.stdout else ""
+
+
+@pytest.fixture()
+def cell_processes():
+    xy = (0.6, 0.05)
+    bridge = _spawn("sim_bridge", "--params-file", str(ROOT / "config/sim_bridge.yaml"),
+                    "-p", "part:=gentle", "-p", f"start_where:=[{xy[0]}, {xy[1]}]", "-p", "start_clearance:=0.01")
+    ctl = _spawn("impedance_controller", "--params-file", str(ROOT / "config/impedance_controller.yaml"))
+    procs = [bridge, ctl]
+    try:
+        yield xy, procs
+    finally:
+        logs = [_stop(p) for p in procs]
+        print("\n--- sim_bridge ---\n" + logs[0][-3000:] + "\n--- impedance_controller ---\n" + logs[1][-3000:])
+
+
+def test_arm_reaches_the_desired_pose_and_force(cell_processes) -> None:
+    (x, y), procs = cell_processes
+    part = FREEFORM_PARTS["gentle"]
+    p_des = part.point(x, y)
+    q_des = part.design_orientation(x, y)
+    fn_des = 15.0
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=DOMAIN)
+    node = rclpy.create_node("cell_probe", context=ctx)
+    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    got: dict[str, list] = {"fn": [], "pose": [], "cmd": []}
+    qos = qos_profile_sensor_data
+    node.create_subscription(WrenchStamped, "ft_sensor/wrench",
+                             lambda m: got["fn"].append(conv.measured_normal_force(m.wrench)), qos)
+    node.create_subscription(PoseStamped, "tool_pose", lambda m: got["pose"].append(conv.pose_from_msg(m.pose)), qos)
+    node.create_subscription(JointState, "joint_commands", lambda m: got["cmd"].append(time.monotonic()), qos)
+    pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", 10)
+    pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", 10)
+    try:
+        deadline = time.monotonic() + 40.0
+        while not (got["pose"] and got["fn"]) and time.monotonic() < deadline:
+            assert all(p.poll() is None for p in procs), "a node died at start-up"
+            executor.spin_once(timeout_sec=0.05)
+        assert got["pose"] and got["fn"], "no tool_pose / wrench from the nodes"
+
+        reached = False
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and not reached:
+            stamp = node.get_clock().now().to_msg()
+            pub_pose.publish(conv.pose_stamped(p_des, q_des, "world", stamp))
+            w = WrenchStamped()
+            w.header.stamp, w.header.frame_id = stamp, "tool"
+            conv.desired_wrench(fn_des, w.wrench)
+            pub_wrench.publish(w)
+            t_end = time.monotonic() + 0.02
+            while time.monotonic() < t_end:
+                executor.spin_once(timeout_sec=0.005)
+            if len(got["fn"]) > 600 and len(got["pose"]) > 60:
+                fn_recent = np.mean(got["fn"][-500:])
+                p_now, q_now = got["pose"][-1]
+                n = part.normal(x, y)
+                e = p_now - p_des
+                tangential = np.linalg.norm(e - (e @ n) * n)
+                reached = abs(fn_recent - fn_des) < 1.0 and tangential < 1e-3 and abs(e @ n) < 2e-3
+        assert reached, f"not reached: fn {np.mean(got['fn'][-500:]):.2f} N, pose {got['pose'][-1][0]}"
+        from geo_dmp_ros.core import quaternion as quat
+        assert quat.angle_error_deg(q_des, quat.as_quaternions(got["pose"][-1][1])) < 1.0
+
+        # Disabling stops the command stream; the bridge's reset service answers.
+        cli = node.create_client(SetBool, "impedance_controller/enable")
+        assert cli.wait_for_service(timeout_sec=10.0)
+        fut = cli.call_async(SetBool.Request(data=False))
+        executor.spin_until_future_complete(fut, timeout_sec=10.0)
+        assert fut.result() is not None and fut.result().success
+        t_off = time.monotonic()
+        end = t_off + 0.6
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.02)
+        assert not [t for t in got["cmd"] if t > t_off + 0.2], "commands kept coming after disable"
+        reset = node.create_client(Trigger, "sim_bridge/reset")
+        assert reset.wait_for_service(timeout_sec=10.0)
+        fut = reset.call_async(Trigger.Request())
+        executor.spin_until_future_complete(fut, timeout_sec=10.0)
+        assert fut.result() is not None and fut.result().success
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
