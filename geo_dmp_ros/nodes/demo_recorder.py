@@ -1,0 +1,384 @@
+"""demo_recorder: record demonstrations into rosbag2 bags (MCAP storage), one bag per demonstration.
+
+Subscribes to the configured topics as soon as it starts (so DDS matching is done before a
+demonstration begins) with raw, serialized messages, which go into the bag without being
+deserialized. The subscriptions are not served by the executor: an intake thread takes every
+waiting message of every topic each ``5 ms`` (``take_message`` on the raw handle), which costs
+a fraction of the executor's per-callback overhead and is what keeps the recorder at a few
+percent of a core under three 1 kHz streams; the DDS history (``qos_depth``) buffers between
+takes. Messages received while no demonstration is being recorded are dropped.
+
+Services (std_srvs/Trigger)
+    ``~/start``  open a new bag ``<output_dir>/<prefix>_<YYYYmmdd-HHMMSS>[_k]``; the response
+                 message is the bag's absolute path.
+    ``~/stop``   close it; the message is ``<path> closed: <topic> <count>, ...``.
+
+Parameters
+    ``topics`` (string[], default joint_states, ft_sensor/wrench, tool_pose): each ``name`` or
+        ``name:pkg/msg/Type``; a name without type uses the topic contract's type when it has
+        one, else the type is discovered from the ROS graph.
+    ``output_dir`` (string, default ``recordings``, relative to the working directory),
+    ``prefix`` (string, default ``demo``).
+    ``chunk_period`` (double s, 0.01-0.5, default 0.25): the bag's open chunk is written out
+        at least this often, bounding what a SIGKILL loses.
+    ``compression`` (``zstd`` | ``lz4`` | ``none``, default zstd): MCAP chunk compression.
+    ``qos_depth`` (int 1-100000, default 1000): subscription history depth, the buffer that
+        absorbs scheduling hiccups; ``reliability`` (``best_effort`` | ``reliable``, default
+        best_effort, which matches every publisher).
+    ``autostart`` (bool, default false): start recording a bag at once.
+
+SIGINT and SIGTERM close the open bag completely (metadata.yaml written) before exiting: the
+signal only wakes the executor, which then leaves ``spin`` between two callbacks, so a signal
+never lands in the middle of a write.
+"""
+from __future__ import annotations
+
+import importlib
+import signal
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, FloatingPointRange, IntegerRange
+from rclpy.callback_groups import CallbackGroup
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from std_srvs.srv import Trigger
+
+from ..io.bag_writer import BagWriter
+from .runner import run_node
+
+#: Types of the topic contract (DESIGN.md), used when a configured topic names no type.
+KNOWN_TYPES = {
+    "joint_states": "sensor_msgs/msg/JointState",
+    "ft_sensor/wrench": "geometry_msgs/msg/WrenchStamped",
+    "tool_pose": "geometry_msgs/msg/PoseStamped",
+    "sim/tool_pose": "geometry_msgs/msg/PoseStamped",
+    "joint_commands": "sensor_msgs/msg/JointState",
+    "grind/desired_pose": "geometry_msgs/msg/PoseStamped",
+    "grind/desired_wrench": "geometry_msgs/msg/WrenchStamped",
+}
+DEFAULT_TOPICS = ["joint_states", "ft_sensor/wrench", "tool_pose"]
+#: Period of the intake thread, seconds (the DDS history must hold this much of each stream).
+POLL_PERIOD = 0.005
+
+
+class _IntakeGroup(CallbackGroup):
+    """A callback group the executor never runs: its subscriptions are drained by the intake thread."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        pass
+
+
+def message_class(type_name: str) -> Any:
+    """The Python message class of ``pkg/msg/Type``.
+
+    Raises
+    ------
+    ValueError
+        If the name is malformed or the package is not installed.
+    """
+    parts = type_name.split("/")
+    if len(parts) != 3 or parts[1] != "msg" or not all(parts):
+        raise ValueError(f"message type must look like pkg/msg/Type, got {type_name!r}")
+    try:
+        return getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+    except (ImportError, AttributeError):
+        raise ValueError(f"message type {type_name} is not installed") from None
+
+
+def _qos_time(d: Duration) -> QosTime:
+    ns = int(d.nanoseconds)
+    return QosTime(ns // 10**9, ns % 10**9)
+
+
+def to_bag_qos(profile: QoSProfile) -> Qos:
+    """An rclpy QoS profile as rosbags' Qos (what rosbag2 stores as ``offered_qos_profiles``)."""
+
+    def pick(enum: Any, value: Any) -> Any:
+        try:
+            return enum[value.name]
+        except (KeyError, AttributeError):
+            return enum.UNKNOWN
+
+    return Qos(
+        pick(QosHistory, profile.history),
+        int(profile.depth),
+        pick(QosReliability, profile.reliability),
+        pick(QosDurability, profile.durability),
+        _qos_time(profile.deadline),
+        _qos_time(profile.lifespan),
+        pick(QosLiveliness, profile.liveliness),
+        _qos_time(profile.liveliness_lease_duration),
+        bool(profile.avoid_ros_namespace_conventions),
+    )
+
+
+@dataclass
+class _Stream:
+    """One configured topic: its subscription and, while recording, its bag channel."""
+
+    name: str  # as configured (relative names stay relative)
+    msgtype: str | None
+    resolved: str = ""
+    channel: int | None = None
+    subscription: Any = None
+
+
+class DemoRecorder(Node):
+    """Records the configured topics into one bag per demonstration (see module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("demo_recorder")
+        self.declare_parameter(
+            "topics", DEFAULT_TOPICS,
+            ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY, description="name or name:pkg/msg/Type"),
+        )
+        self.declare_parameter("output_dir", "recordings")
+        self.declare_parameter("prefix", "demo")
+        self.declare_parameter(
+            "chunk_period", 0.25,
+            ParameterDescriptor(floating_point_range=[FloatingPointRange(from_value=0.01, to_value=0.5)]),
+        )
+        self.declare_parameter("compression", "zstd", ParameterDescriptor(additional_constraints="zstd|lz4|none"))
+        self.declare_parameter(
+            "qos_depth", 1000, ParameterDescriptor(integer_range=[IntegerRange(from_value=1, to_value=100000)])
+        )
+        self.declare_parameter(
+            "reliability", "best_effort", ParameterDescriptor(additional_constraints="best_effort|reliable")
+        )
+        self.declare_parameter("autostart", False)
+
+        self._compression = self._choice("compression", ("zstd", "lz4", "none"))
+        reliability = self._choice("reliability", ("best_effort", "reliable"))
+        self._qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=int(self.get_parameter("qos_depth").value),
+            reliability=ReliabilityPolicy.RELIABLE if reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.VOLATILE,
+        )
+        self._chunk_period = float(self.get_parameter("chunk_period").value)
+        # Guards the writer and the streams between the intake thread and the executor.
+        self._lock = threading.Lock()
+        self._writer: BagWriter | None = None
+        self._start_ns = 0
+        self._intake_group = _IntakeGroup()
+        self._streams = [self._parse_topic(t) for t in self.get_parameter("topics").value]
+        if not self._streams:
+            raise ValueError("parameter topics: no topic to record")
+        for s in self._streams:
+            if s.msgtype is not None:
+                self._subscribe(s)
+
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.create_service(Trigger, "~/stop", self._on_stop)
+        # Resolves topics whose type is unknown; also bounds how long a signal waits (below).
+        self.create_timer(0.1, self._discover)
+
+        # A signal only wakes the executor; the guard condition's callback then leaves spin().
+        self._wake = self.create_guard_condition(self._on_signal)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: self._wake.trigger())
+
+        self._stop_intake = threading.Event()
+        self._intake = threading.Thread(target=self._intake_loop, name="recorder_intake", daemon=True)
+        self._intake.start()
+        self.get_logger().info(
+            "recording " + ", ".join(f"{s.name} [{s.msgtype or 'type from graph'}]" for s in self._streams)
+            + f" into {Path(str(self.get_parameter('output_dir').value)).resolve()}"
+        )
+        if self.get_parameter("autostart").value:
+            ok, message = self.start_bag()
+            self._log(ok, f"start: {message}")
+
+    # -- setup --------------------------------------------------------------------------------
+
+    def _choice(self, name: str, allowed: Sequence[str]) -> str:
+        value = str(self.get_parameter(name).value)
+        if value not in allowed:
+            raise ValueError(f"parameter {name}: {value!r} is not one of {', '.join(allowed)}")
+        return value
+
+    def _parse_topic(self, entry: str) -> _Stream:
+        name, _, msgtype = entry.strip().partition(":")
+        name, msgtype = name.strip(), msgtype.strip()
+        if not name:
+            raise ValueError(f"parameter topics: empty topic name in {entry!r}")
+        if msgtype:
+            message_class(msgtype)  # fail now, not at the first message
+            return _Stream(name, msgtype)
+        return _Stream(name, KNOWN_TYPES.get(name.lstrip("/")))
+
+    def _subscribe(self, s: _Stream) -> None:
+        assert s.msgtype is not None
+        sub = self.create_subscription(
+            message_class(s.msgtype), s.name, lambda _msg: None, self._qos,
+            callback_group=self._intake_group, raw=True,
+        )
+        with self._lock:
+            s.subscription = sub
+            s.resolved = sub.topic_name
+
+    def _discover(self) -> None:
+        pending = [s for s in self._streams if s.subscription is None]
+        if not pending:
+            return
+        graph = dict(self.get_topic_names_and_types())
+        for s in pending:
+            name = self.resolve_topic_name(s.name)
+            types = graph.get(name, [])
+            if len(types) > 1:
+                self.get_logger().warning(f"{name}: several types on the graph ({types}); give one as name:type")
+            if len(types) != 1:
+                continue
+            s.msgtype = types[0]
+            try:
+                self._subscribe(s)
+            except ValueError as exc:
+                self.get_logger().error(f"{name}: cannot record: {exc}")
+                with self._lock:
+                    self._streams.remove(s)
+                continue
+            self.get_logger().info(f"{name}: type {s.msgtype} discovered, subscribed")
+            with self._lock:
+                if self._writer is not None:
+                    self._add_channel(self._writer, s)
+
+    # -- recording ----------------------------------------------------------------------------
+
+    def _intake_loop(self) -> None:
+        while not self._stop_intake.wait(POLL_PERIOD):
+            try:
+                self._drain()
+            except Exception as exc:  # never let the intake die silently: log and keep going
+                self.get_logger().error(f"intake: {type(exc).__name__}: {exc}")
+
+    def _drain(self) -> None:
+        """Take every waiting message of every topic; write those received since the bag started."""
+        with self._lock:
+            writer = self._writer
+            for s in self._streams:
+                sub = s.subscription
+                if sub is None:
+                    continue
+                while True:
+                    with sub.handle:
+                        taken = sub.handle.take_message(sub.msg_type, True)
+                    if taken is None:
+                        break
+                    if writer is None or s.channel is None:
+                        continue  # not recording: drop
+                    data, info = taken
+                    recv = info.get("received_timestamp") or time.time_ns()
+                    if recv < self._start_ns:
+                        continue  # waited in the queue from before the demonstration started
+                    try:
+                        writer.write(s.channel, data, recv, info.get("source_timestamp") or recv,
+                                     info.get("publication_sequence_number") or 0)
+                    except (OSError, ValueError) as exc:
+                        # Disk full or similar: keep what was written, stop instead of failing per message.
+                        self.get_logger().error(f"writing {writer.path} failed ({exc}); closing the bag")
+                        self._close_locked()
+                        return
+            if writer is not None:
+                writer.flush_if_due()
+
+    def _add_channel(self, writer: BagWriter, s: _Stream) -> None:
+        assert s.msgtype is not None
+        offered = [to_bag_qos(p.qos_profile) for p in self.get_publishers_info_by_topic(s.resolved)]
+        s.channel = writer.add_topic(s.resolved, s.msgtype, offered_qos=offered)
+
+    def _new_bag_path(self) -> Path:
+        out = Path(str(self.get_parameter("output_dir").value)).expanduser().resolve()
+        stem = f"{self.get_parameter('prefix').value}_{time.strftime('%Y%m%d-%H%M%S')}"
+        path, k = out / stem, 1
+        while path.exists():
+            path, k = out / f"{stem}_{k}", k + 1
+        return path
+
+    def start_bag(self) -> tuple[bool, str]:
+        """Open a new bag and record into it; returns (success, absolute path or reason)."""
+        with self._lock:
+            if self._writer is not None:
+                return False, f"already recording to {self._writer.path}"
+            try:
+                path = self._new_bag_path()
+                writer = BagWriter(path, chunk_period=self._chunk_period, compression=self._compression,
+                                   custom_data={"recorded_by": self.get_fully_qualified_name()})
+                for s in self._streams:
+                    if s.subscription is not None:
+                        self._add_channel(writer, s)
+            except (OSError, ValueError) as exc:
+                return False, f"cannot open a bag: {exc}"
+            self._start_ns = time.time_ns()
+            self._writer = writer
+            return True, str(path)
+
+    def stop_bag(self) -> tuple[bool, str]:
+        """Close the open bag; returns (success, ``<path> closed: <topic> <count>, ...`` or reason)."""
+        self._drain()  # what was received before the stop request belongs to the demonstration
+        with self._lock:
+            return self._close_locked()
+
+    def _close_locked(self) -> tuple[bool, str]:
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return False, "not recording"
+        for s in self._streams:
+            s.channel = None
+        summary = writer.close()
+        counts = ", ".join(f"{k} {v}" for k, v in summary.counts.items())
+        return True, f"{summary.path} closed: {counts}"
+
+    def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        resp.success, resp.message = self.start_bag()
+        self._log(resp.success, f"start: {resp.message}")
+        return resp
+
+    def _on_stop(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        resp.success, resp.message = self.stop_bag()
+        self._log(resp.success, f"stop: {resp.message}")
+        return resp
+
+    def _log(self, ok: bool, message: str) -> None:
+        # rclpy fixes a log call site's severity at its first call: one call site per severity.
+        if ok:
+            self.get_logger().info(message)
+        else:
+            self.get_logger().warning(message)
+
+    def _on_signal(self) -> None:
+        raise ExternalShutdownException()
+
+    def destroy_node(self) -> None:
+        """Stop the intake, close an open bag completely (metadata written), destroy the node."""
+        self._stop_intake.set()
+        self._intake.join(timeout=5.0)
+        if self._writer is not None:
+            ok, message = self.stop_bag()
+            print(f"[demo_recorder] {message}", flush=True)  # the ROS logger may be shut down already
+        super().destroy_node()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``demo_recorder``."""
+    try:
+        return run_node(DemoRecorder, args)
+    except ValueError as exc:  # a bad parameter: one line, not a traceback
+        print(f"demo_recorder: error: {exc}", flush=True)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,196 @@
+"""Shared pieces of the recorder and player tests: nodes as separate processes, an rclpy probe.
+
+Each test passes its own ROS_DOMAIN_ID (30-49 belong to the bag/recorder tests); discovery is
+kept on this machine; every process a test starts is ended by PID.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+VENV_BIN = Path(sys.executable).parent
+
+
+def ros_env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def start_node(exe: str, domain: int, params: dict[str, Any], log: Path) -> subprocess.Popen:
+    """Start a console script of .venv/bin as its own process, output into ``log``."""
+    args = [str(VENV_BIN / exe), "--ros-args"]
+    for k, v in params.items():
+        if isinstance(v, bool):
+            v = "true" if v else "false"
+        elif isinstance(v, (list, tuple)):
+            v = "[" + ",".join(f"'{x}'" for x in v) + "]"
+        args += ["-p", f"{k}:={v}"]
+    fh = log.open("w")
+    return subprocess.Popen(args, env=ros_env(domain), stdout=fh, stderr=subprocess.STDOUT)
+
+
+def stop_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int:
+    """Signal our own process by PID and wait; SIGKILL if it does not go. Returns the exit code."""
+    if proc.poll() is None:
+        proc.send_signal(sig)
+        try:
+            proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+    return proc.returncode
+
+
+BEST_EFFORT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+RELIABLE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+
+
+class Probe:
+    """An rclpy node in the test process, in its own context and domain."""
+
+    def __init__(self, domain: int, name: str = "probe") -> None:
+        self.context = Context()
+        # No signal handlers: the test process is pytest's, not a node's.
+        rclpy.init(context=self.context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def call(self, service: str, timeout: float = 15.0) -> Trigger.Response:
+        client = self.node.create_client(Trigger, service)
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                raise TimeoutError(f"service {service} did not appear in {timeout} s")
+            future = client.call_async(Trigger.Request())
+            self.executor.spin_until_future_complete(future, timeout_sec=timeout)
+            if not future.done():
+                raise TimeoutError(f"service {service} did not answer in {timeout} s")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if cond():
+                return True
+            self.executor.spin_once(timeout_sec=0.02)
+        return cond()
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+class StreamPublisher:
+    """Publishes joint_states, ft_sensor/wrench and tool_pose at ~1 kHz each from one thread.
+
+    Deadlines are absolute (a late tick publishes at once, none is skipped), so ``count``
+    messages per topic are sent in about ``count`` ms. ``published`` counts per topic.
+    """
+
+    TOPICS = ("joint_states", "ft_sensor/wrench", "tool_pose")
+
+    def __init__(self, probe: Probe, qos: QoSProfile = BEST_EFFORT) -> None:
+        from geometry_msgs.msg import PoseStamped, WrenchStamped
+        from sensor_msgs.msg import JointState
+
+        self.node = probe.node
+        self.pubs = {
+            "joint_states": self.node.create_publisher(JointState, "joint_states", qos),
+            "ft_sensor/wrench": self.node.create_publisher(WrenchStamped, "ft_sensor/wrench", qos),
+            "tool_pose": self.node.create_publisher(PoseStamped, "tool_pose", qos),
+        }
+        self.msgs = {"joint_states": JointState(), "ft_sensor/wrench": WrenchStamped(), "tool_pose": PoseStamped()}
+        self.msgs["joint_states"].name = [f"j{k}" for k in range(7)]
+        self.published = {t: 0 for t in self.TOPICS}
+        self.last_ns = 0
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def wait_matched(self, subscribers: int = 1, timeout: float = 20.0) -> None:
+        end = time.monotonic() + timeout
+        while any(p.get_subscription_count() < subscribers for p in self.pubs.values()):
+            if time.monotonic() > end:
+                raise TimeoutError("recorder subscriptions not matched")
+            time.sleep(0.02)
+
+    def publish(self, count: int, rate: float = 1000.0) -> None:
+        """Publish ``count`` messages per topic in the calling thread."""
+        start = time.monotonic()
+        for i in range(count):
+            if self._stop.is_set():
+                return
+            delay = start + i / rate - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            ns = time.time_ns()
+            for topic in self.TOPICS:
+                msg = self.msgs[topic]
+                msg.header.stamp.sec, msg.header.stamp.nanosec = ns // 10**9, ns % 10**9
+                if topic == "joint_states":
+                    msg.position = [float(self.published[topic])] * 7
+                elif topic == "ft_sensor/wrench":
+                    msg.wrench.force.z = -float(self.published[topic])
+                else:
+                    msg.pose.position.x = float(self.published[topic])
+                    msg.pose.orientation.w = 1.0
+                self.pubs[topic].publish(msg)
+                self.published[topic] += 1
+            self.last_ns = ns
+
+    def start(self, count: int = 10**9) -> None:
+        self._thread = threading.Thread(target=self.publish, args=(count,), daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+
+
+def bag_path_of(response: Trigger.Response) -> Path:
+    """The bag path a recorder's start/stop response names (its first word)."""
+    assert response.success, response.message
+    return Path(response.message.split()[0])
+
+
+def wait_exit(proc: subprocess.Popen, timeout: float) -> int | None:
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        return None
+
+
+def read_log(log: Path) -> str:
+    return log.read_text(errors="replace") if log.exists() else ""
+
+
+__all__: Sequence[str] = [
+    "BEST_EFFORT", "RELIABLE", "Probe", "StreamPublisher", "bag_path_of", "read_log", "ros_env",
+    "start_node", "stop_process", "wait_exit",
+]

@@ -1,0 +1,156 @@
+"""demo_recorder as its own process: three ~1 kHz streams from a probe, start/stop, signals, SIGKILL.
+
+Counts are compared exactly with what the probe published; bags are read back with rosbags and,
+separately, with mcap + mcap_ros2. Domain ids 30-35.
+"""
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.rosbag2 import Reader as RosbagsReader
+
+from bag_ros_helpers import Probe, StreamPublisher, bag_path_of, read_log, start_node, stop_process, wait_exit
+from geo_dmp_ros.io.bag_reader import IncompleteBagError, open_bag
+from geo_dmp_ros.io.bag_recover import recover_bag
+from geo_dmp_ros.io.bag_writer import default_typestore
+
+TOPICS = ["/joint_states", "/ft_sensor/wrench", "/tool_pose"]
+
+
+@pytest.fixture()
+def cell(request, tmp_path: Path):
+    """A recorder process and a probe on the test's own domain; both ended afterwards."""
+    domain = request.param
+    log = tmp_path / "recorder.log"
+    proc = start_node("demo_recorder", domain, {"output_dir": str(tmp_path / "bags"), "prefix": "demo"}, log)
+    probe = Probe(domain)
+    streams = StreamPublisher(probe)
+    try:
+        streams.wait_matched()
+        yield proc, probe, streams, log
+    finally:
+        streams.stop()
+        stop_process(proc, signal.SIGKILL)
+        probe.close()
+
+
+def _counts_rosbags(bag: Path) -> dict[str, int]:
+    with RosbagsReader(bag) as reader:
+        return {t: i.msgcount for t, i in reader.topics.items()}
+
+
+def _counts_mcap(bag: Path) -> tuple[dict[str, int], list[float]]:
+    counts: dict[str, int] = {}
+    forces: list[float] = []
+    with (bag / f"{bag.name}_0.mcap").open("rb") as fh:
+        for _, channel, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/ft_sensor/wrench":
+                forces.append(msg.wrench.force.z)
+    return counts, forces
+
+
+@pytest.mark.parametrize("cell", [30], indirect=True)
+def test_start_stop_records_one_bag_each_with_every_message(cell) -> None:
+    proc, probe, streams, log = cell
+    not_rec = probe.call("/demo_recorder/stop")
+    assert not not_rec.success and "not recording" in not_rec.message
+
+    first = bag_path_of(probe.call("/demo_recorder/start"))
+    again = probe.call("/demo_recorder/start")
+    assert not again.success and str(first) in again.message
+    streams.publish(2500)  # 2.5 s of three 1 kHz streams
+    time.sleep(0.3)
+    stopped = probe.call("/demo_recorder/stop")
+    assert bag_path_of(stopped) == first
+    want = {t: 2500 for t in TOPICS}
+
+    streams.publish(200)  # between demonstrations: dropped
+    second = bag_path_of(probe.call("/demo_recorder/start"))
+    assert second != first
+    streams.publish(700)
+    time.sleep(0.3)
+    assert bag_path_of(probe.call("/demo_recorder/stop")) == second
+
+    assert _counts_rosbags(first) == want, read_log(log)
+    counts, forces = _counts_mcap(first)
+    assert counts == want
+    assert forces == [-float(i) for i in range(2500)]  # every message, in order
+    info = open_bag(second)
+    assert {t: v.count for t, v in info.topics.items()} == {t: 700 for t in TOPICS}
+    assert {t: v.msgtype for t, v in info.topics.items()} == {
+        "/joint_states": "sensor_msgs/msg/JointState",
+        "/ft_sensor/wrench": "geometry_msgs/msg/WrenchStamped",
+        "/tool_pose": "geometry_msgs/msg/PoseStamped",
+    }
+    _, forces2 = _counts_mcap(second)
+    assert forces2 == [-float(i) for i in range(2700, 3400)]
+    qos = info.topics["/tool_pose"].offered_qos
+    assert "best_effort" in qos  # the probe's offered QoS was recorded
+    assert proc.poll() is None  # still running
+
+
+@pytest.mark.parametrize("cell,sig", [(31, signal.SIGINT), (32, signal.SIGTERM)], indirect=["cell"])
+def test_signal_closes_bag_completely(cell, sig: int) -> None:
+    proc, probe, streams, log = cell
+    bag = bag_path_of(probe.call("/demo_recorder/start"))
+    streams.publish(1200)
+    time.sleep(0.3)
+    proc.send_signal(sig)
+    code = wait_exit(proc, 15.0)
+    assert code == 0, read_log(log)
+    assert (bag / "metadata.yaml").is_file()
+    assert _counts_rosbags(bag) == {t: 1200 for t in TOPICS}
+    counts, forces = _counts_mcap(bag)
+    assert counts == {t: 1200 for t in TOPICS}
+    assert "closed" in read_log(log)
+
+
+@pytest.mark.parametrize("cell", [33], indirect=True)
+def test_sigkill_loses_at_most_half_a_second(cell) -> None:
+    proc, probe, streams, log = cell
+    bag = bag_path_of(probe.call("/demo_recorder/start"))
+    streams.start()
+    time.sleep(2.5)
+    proc.send_signal(signal.SIGKILL)
+    kill_ns = time.time_ns()
+    published = {"/" + t: n for t, n in streams.published.items()}
+    proc.wait(5)
+    streams.stop()
+
+    with pytest.raises(IncompleteBagError, match="recover"):
+        open_bag(bag)
+    report = recover_bag(bag)
+    assert not (bag / "metadata.yaml").exists()  # the original is left as it was
+    with RosbagsReader(report.output) as reader:
+        counts = {t: i.msgcount for t, i in reader.topics.items()}
+        store = default_typestore()
+        forces = [
+            store.deserialize_cdr(raw, c.msgtype).wrench.force.z
+            for c, _, raw in reader.messages()
+            if c.topic == "/ft_sensor/wrench"
+        ]
+        last_ns = reader.end_time
+    assert set(counts) == set(TOPICS)
+    print(f"SIGKILL: lost {(kill_ns - last_ns) / 1e6:.0f} ms; published {published}, recovered {counts}")
+    for topic in TOPICS:
+        # At ~1 kHz, 0.5 s is 500 messages; what is missing must be at most that.
+        assert published[topic] - counts[topic] <= 500, (topic, published[topic], counts[topic])
+    assert kill_ns - last_ns <= 0.5e9
+    assert forces == [-float(i) for i in range(len(forces))]  # a gap-free prefix
+
+
+def test_bad_parameter_is_one_clear_error(tmp_path: Path) -> None:
+    log = tmp_path / "rec.log"
+    proc = start_node("demo_recorder", 34, {"compression": "brotli", "output_dir": str(tmp_path)}, log)
+    try:
+        code = wait_exit(proc, 20.0)
+    finally:
+        stop_process(proc, signal.SIGKILL)
+    assert code == 2
+    assert "compression: 'brotli' is not one of zstd, lz4, none" in read_log(log)
