@@ -198,10 +198,12 @@ class Cell:
             If q_set is not 7 finite values inside the joint limits: nothing unsafe reaches
             the joints.
         """
-        qs = self.robot.check_q(q_set, "q_set")
-        if not self.robot.within_limits(qs):
+        qs = np.array(q_set, dtype=float)  # a copy: the caller may reuse its array
+        # One comparison pass covers NaN too (NaN fails both); details only on failure.
+        if qs.shape != (7,) or not ((qs >= self.robot.q_min).all() and (qs <= self.robot.q_max).all()):
+            self.robot.check_q(qs, "q_set")
             raise ValueError(f"q_set outside the joint limits: {np.rad2deg(qs).round(2).tolist()} deg")
-        self._q_set = qs.copy()
+        self._q_set = qs
         m, d = self.model, self.data
         pm, pd = self.robot.model, self.robot.data
         k, tau_max, mdiag = self.stiffness, self.robot.tau_max, self._mdiag
@@ -254,17 +256,16 @@ class Cell:
         environment's share is minus the reading minus the weight.
         """
         d = self.data
-        raw_f = d.sensordata[self._f_adr:self._f_adr + 3]
-        raw_t = d.sensordata[self._t_adr:self._t_adr + 3]
-        r_s = d.xmat[self._sensor_body].reshape(3, 3)
-        weight = r_s.T @ (self._load_mass * self.model.opt.gravity)
-        f = -raw_f - weight
+        raw = d.sensordata
+        # Load weight in the sensor frame: R^T (m g) with g along -z world is m g_z R[2, :].
+        weight = (self._load_mass * self.model.opt.gravity[2]) * d.xmat[self._sensor_body, 6:9]
         c = self._load_com
-        # The weight's moment about the sensor origin (c x w, written out: np.cross is slow).
+        # The weight's moment about the sensor origin, c x w written out (np.cross is slow).
         moment = np.array([c[1] * weight[2] - c[2] * weight[1], c[2] * weight[0] - c[0] * weight[2],
                            c[0] * weight[1] - c[1] * weight[0]])
-        tq = -raw_t - moment
-        out = np.concatenate([f, tq])
+        out = np.empty(6)
+        out[:3] = -raw[self._f_adr:self._f_adr + 3] - weight
+        out[3:] = -raw[self._t_adr:self._t_adr + 3] - moment
         if self.ft_noise != (0.0, 0.0):
             out = out + np.concatenate([self._rng.normal(0.0, self.ft_noise[0], 3),
                                         self._rng.normal(0.0, self.ft_noise[1], 3)])
