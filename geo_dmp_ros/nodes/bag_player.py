@@ -1,0 +1,240 @@
+"""bag_player: publish a bag's topics with the recorded types and timing, as live data.
+
+Messages go out serialized exactly as recorded (no deserialization), from a playback thread
+that sleeps to absolute deadlines: message k is published at ``t_start + (log_time_k -
+log_time_0) / rate``, so the recorded receive-time spacing is kept (scaled by ``rate``) and a
+late message is published at once rather than shifting everything after it.
+
+Services (std_srvs/Trigger)
+    ``~/play``  start playback (refused while playing); the message names the bag, the message
+                count and the rate.
+
+Parameters
+    ``bag`` (string, required): bag folder or lone ``.mcap``. May be changed at run time; a bag
+        that does not open is refused with the reason and the previous one kept.
+    ``rate`` (double 0.01-100, default 1.0): time scale (2.0 plays twice as fast).
+    ``topics`` (string[], default all): only these topics.
+    ``loop`` (bool, default false): start over at the end.
+    ``start_paused`` (bool, default false): wait for ``~/play`` instead of playing at once.
+    ``qos_depth`` (int 1-100000, default 1000): publisher history depth.
+    ``reliability`` (``recorded`` | ``reliable`` | ``best_effort``, default recorded: as the
+        recorded publishers offered, reliable when the bag does not say).
+    ``exit_when_done`` (bool, default false): leave (exit code 0) one second after the end.
+
+Topics are published under the bag's (absolute) names; remap them with ``--ros-args -r
+/tool_pose:=/replay/tool_pose``.
+"""
+from __future__ import annotations
+
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.exceptions import ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import Trigger
+
+from ..io.bag_reader import BagInfo, TopicInfo, iter_raw, open_bag
+from .demo_recorder import message_class
+from .runner import run_node
+
+
+def recorded_qos(topic: TopicInfo, depth: int, reliability: str) -> QoSProfile:
+    """Publisher QoS for a recorded topic: reliability and durability as recorded, if known."""
+    rel, dur = ReliabilityPolicy.RELIABLE, DurabilityPolicy.VOLATILE
+    if reliability == "best_effort":
+        rel = ReliabilityPolicy.BEST_EFFORT
+    elif reliability == "recorded" and topic.offered_qos:
+        try:
+            profiles = yaml.safe_load(topic.offered_qos) or []
+            first = profiles[0] if isinstance(profiles, list) and profiles else {}
+        except yaml.YAMLError:
+            first = {}
+        if str(first.get("reliability", "")).lower() in ("best_effort", "2"):
+            rel = ReliabilityPolicy.BEST_EFFORT
+        if str(first.get("durability", "")).lower() in ("transient_local", "1"):
+            dur = DurabilityPolicy.TRANSIENT_LOCAL
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=rel, durability=dur)
+
+
+class BagPlayer(Node):
+    """Replays a bag (see module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("bag_player")
+        self.declare_parameter("bag", "")
+        self.declare_parameter(
+            "rate", 1.0, ParameterDescriptor(floating_point_range=[FloatingPointRange(from_value=0.01, to_value=100.0)])
+        )
+        self.declare_parameter("topics", Parameter.Type.STRING_ARRAY,
+                               ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY))
+        self.declare_parameter("loop", False)
+        self.declare_parameter("start_paused", False)
+        self.declare_parameter(
+            "qos_depth", 1000, ParameterDescriptor(integer_range=[IntegerRange(from_value=1, to_value=100000)])
+        )
+        self.declare_parameter(
+            "reliability", "recorded", ParameterDescriptor(additional_constraints="recorded|reliable|best_effort")
+        )
+        self.declare_parameter("exit_when_done", False)
+
+        self._reliability = str(self.get_parameter("reliability").value)
+        if self._reliability not in ("recorded", "reliable", "best_effort"):
+            raise ValueError(f"parameter reliability: {self._reliability!r} is not one of recorded, reliable, best_effort")
+        path = str(self.get_parameter("bag").value)
+        if not path:
+            raise ValueError("parameter bag: no bag given (--ros-args -p bag:=PATH)")
+        self._lock = threading.Lock()
+        self._topic_pubs: dict[str, Any] = {}
+        self._info, self._selected = self._load(path, self._topic_filter())
+        self._make_publishers()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.create_service(Trigger, "~/play", self._on_play)
+        self._wake = self.create_guard_condition(self._on_wake)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: self._wake.trigger())
+        self.create_timer(0.1, lambda: None)  # bounds how long a signal waits for the executor
+        self.get_logger().info(
+            f"{self._info.path}: {sum(self._info.topics[t].count for t in self._selected)} messages on "
+            + ", ".join(self._selected) + f", {self._info.duration:.2f} s"
+        )
+        if not self.get_parameter("start_paused").value:
+            self.play()
+
+    # -- bag ----------------------------------------------------------------------------------
+
+    def _topic_filter(self) -> list[str]:
+        try:
+            value = self.get_parameter("topics").value
+        except ParameterUninitializedException:  # declared without default: all topics
+            return []
+        return list(value) if value else []
+
+    def _load(self, path: str, topics: list[str]) -> tuple[BagInfo, list[str]]:
+        info = open_bag(Path(path).expanduser())
+        selected = [info.resolve_topic(t) for t in topics] if topics else sorted(info.topics)
+        for name in selected:
+            message_class(info.topics[name].msgtype)  # a type this machine cannot publish fails here
+        return info, selected
+
+    def _make_publishers(self) -> None:
+        depth = int(self.get_parameter("qos_depth").value)
+        for name in self._selected:
+            if name not in self._topic_pubs:
+                ti = self._info.topics[name]
+                self._topic_pubs[name] = self.create_publisher(
+                    message_class(ti.msgtype), name, recorded_qos(ti, depth, self._reliability)
+                )
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params}
+        if "bag" not in changes and "topics" not in changes:
+            return SetParametersResult(successful=True)
+        if self.playing:
+            return SetParametersResult(successful=False, reason="playing: wait for the end before changing the bag")
+        path = str(changes.get("bag", self.get_parameter("bag").value))
+        topics = list(changes.get("topics", self._topic_filter()) or [])
+        try:
+            info, selected = self._load(path, topics)
+        except (OSError, ValueError) as exc:
+            self.get_logger().error(f"bag refused, keeping {self._info.path}: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        with self._lock:
+            self._info, self._selected = info, selected
+            self._make_publishers()
+        self.get_logger().info(f"next ~/play plays {info.path}")
+        return SetParametersResult(successful=True)
+
+    # -- playback -----------------------------------------------------------------------------
+
+    @property
+    def playing(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def play(self) -> tuple[bool, str]:
+        """Start the playback thread; returns (success, description or reason)."""
+        if self.playing:
+            return False, f"already playing {self._info.path}"
+        rate = float(self.get_parameter("rate").value)
+        loop = bool(self.get_parameter("loop").value)
+        with self._lock:
+            info, selected = self._info, list(self._selected)
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, args=(info, selected, rate, loop), name="bag_playback",
+                                        daemon=True)
+        self._thread.start()
+        count = sum(info.topics[t].count for t in selected)
+        return True, f"playing {info.path}: {count} messages at rate {rate:g}" + (", looping" if loop else "")
+
+    def _run(self, info: BagInfo, topics: list[str], rate: float, loop: bool) -> None:
+        try:
+            while True:
+                sent = self._play_once(info, topics, rate)
+                if self._stop.is_set():
+                    return
+                self.get_logger().info(f"{info.path}: played {sent} messages")
+                if not loop:
+                    break
+        except (OSError, ValueError) as exc:
+            self.get_logger().error(f"playback stopped: {exc}")
+            return
+        if self.get_parameter("exit_when_done").value and not self._stop.wait(1.0):
+            self._wake.trigger()
+
+    def _play_once(self, info: BagInfo, topics: list[str], rate: float) -> int:
+        t_bag0: int | None = None
+        t_wall0 = 0.0
+        sent = 0
+        pubs = {t: self._topic_pubs[t] for t in topics}
+        for msg in iter_raw(info, topics):
+            if t_bag0 is None:
+                t_bag0, t_wall0 = msg.log_time_ns, time.monotonic()
+            delay = t_wall0 + (msg.log_time_ns - t_bag0) * 1e-9 / rate - time.monotonic()
+            if delay > 0 and self._stop.wait(delay):
+                return sent
+            if self._stop.is_set():
+                return sent
+            pubs[msg.topic].publish(msg.data)
+            sent += 1
+        return sent
+
+    def _on_play(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        resp.success, resp.message = self.play()
+        if resp.success:
+            self.get_logger().info(resp.message)
+        else:
+            self.get_logger().warning(resp.message)
+        return resp
+
+    def _on_wake(self) -> None:
+        raise ExternalShutdownException()
+
+    def destroy_node(self) -> None:
+        """Stop the playback thread, then destroy the node."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+        super().destroy_node()
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``bag_player``."""
+    try:
+        return run_node(BagPlayer, args)
+    except (ValueError, FileNotFoundError) as exc:  # a bad bag or parameter: one line
+        print(f"bag_player: error: {exc}", flush=True)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
