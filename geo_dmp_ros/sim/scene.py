@@ -5,12 +5,14 @@ fixed links kept), so the F/T sensor and TCP bodies exist in both. This module a
 URDF cannot say: motor armature, the F/T sensor's force/torque sensors, collision filtering,
 the workpiece on a table, the floor, lights and a camera, and the contact parameters.
 
-Contact model (stated in the README): tool tip and part share ``solref = (timeconst,
-dampratio)`` and ``solimp``; with the defaults a press of 10-40 N settles at a penetration of
-roughly 0.3-1.2 mm (a compliant pad or pen on a hard part: stiffness of the order of 30 kN/m,
-well above the arm's Cartesian stiffness, so the force is set by the controller, not by the
-contact), critically damped, friction coefficient 0.3. Only the tool tip collides, and only
-with the workpiece: arm links are visual.
+Contact model (docs/robot_cell.md): tool tip and part share ``solref = (timeconst,
+dampratio) = (0.01, 1)`` and ``solimp = (0.95, 0.99, 0.5 mm)``. Measured, pressing 10-40 N
+(``geo-dmp``-independent script in the docs): the contact is a hard, linear spring,
+1.3-5.3 um of penetration on the hfield parts (7.6 MN/m) and 10-41 um on the faceted chamfer
+(1 MN/m), critically damped. The compliance the force controller works against is the arm's
+joint impedance (about 3-4 kN/m at the TCP with K = 1500 N m/rad), as with the real arm in
+joint impedance mode. Friction defaults to 0 (see ContactParams). Only the tool tip collides,
+and only with the workpiece: arm links are visual.
 """
 from __future__ import annotations
 
@@ -50,7 +52,10 @@ class ContactParams:
     solimp : tuple of float
         MuJoCo solimp (dmin, dmax, width, midpoint, power).
     friction : float
-        Sliding friction coefficient.
+        Sliding (Coulomb) friction coefficient. Default 0: with any Coulomb friction
+        (measured from 0.02 up) the rigid sphere tip sliding under the compliant arm chatters
+        at ~150 Hz (friction-induced vibration, contact lost for single steps), on an hfield
+        and on a plane alike; a spinning abrasive's cutting forces are not modelled either.
     """
 
     timeconst: float = 0.01
@@ -151,7 +156,10 @@ def _add_environment(spec: mujoco.MjSpec) -> None:
     world = spec.worldbody
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[2, 2, 0.05],
                    material="floor", contype=0, conaffinity=0)
-    world.add_light(name="key", pos=[1.0, -1.0, 2.5], dir=[-0.4, 0.4, -1.0], diffuse=[0.8, 0.8, 0.8])
+    # A low key light from the side shades the free-form surfaces so their shape shows.
+    world.add_light(name="key", pos=[1.2, -1.2, 1.2], dir=[-0.6, 1.2, -1.0], diffuse=[0.75, 0.75, 0.75])
+    world.add_light(name="top", pos=[0.6, 0.0, 2.5], dir=[0.0, 0.0, -1.0], diffuse=[0.3, 0.3, 0.3],
+                    castshadow=False)
     world.add_light(name="fill", pos=[-1.0, 1.0, 2.0], dir=[0.5, -0.5, -1.0], diffuse=[0.4, 0.4, 0.4])
     world.add_camera(name="cell", pos=[1.55, -1.05, 0.95], xyaxes=[0.56, 0.83, 0, -0.30, 0.20, 0.93])
     world.add_camera(name="closeup", pos=[0.95, -0.35, 0.42], xyaxes=[0.56, 0.83, 0, -0.35, 0.24, 0.91])
@@ -171,7 +179,7 @@ def _add_freeform(spec: mujoco.MjSpec, part: FreeFormPart, contact: ContactParam
     base_bottom = hf.pos[2] - hf.size[3]
     _add_table(spec, base_bottom)
     geom = spec.worldbody.add_geom(name="part", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="part_surface",
-                                   pos=hf.pos.tolist(), rgba=[0.70, 0.72, 0.76, 1.0])
+                                   pos=hf.pos.tolist(), rgba=[0.55, 0.60, 0.68, 1.0])
     _part_geom_common(geom, contact)
 
 
