@@ -100,9 +100,13 @@ def log(q: ArrayLike) -> Array:
     u = arr[..., 1:]
     nu = np.linalg.norm(u, axis=-1)
     angle = np.arctan2(nu, w)
-    # atan2(|u|, w)/|u| -> 1/w as |u| -> 0 (w ~ +-1): exact Taylor form, no 0/0.
+    # Near w = +1, atan2(|u|, w)/|u| -> 1/w (Taylor form, no 0/0). Near w = -1 the angle is
+    # about pi and u/|u| is still exact in floating point for any |u| > 0; only u = 0 exactly
+    # (a full turn, -identity) has no axis, and gets 0 here (see callers that unwrap).
     with np.errstate(divide="ignore", invalid="ignore"):
-        scale = np.where(nu > _SMALL, angle / np.where(nu > _SMALL, nu, 1.0), 1.0 / np.where(w == 0, 1.0, w))
+        safe_nu = np.where(nu > 0, nu, 1.0)
+        scale = np.where((nu > _SMALL) | (w < 0), angle / safe_nu, 1.0 / np.where(w == 0, 1.0, w))
+        scale = np.where((nu == 0) & (w < 0), 0.0, scale)
     return u * scale[..., None]
 
 

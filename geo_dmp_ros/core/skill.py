@@ -130,6 +130,11 @@ class SynchronizedSkill:
     _speed: float = 1.0
     _feed: float | None = None
     _last: tuple[float, ...] | None = None
+    _h: float = 1.0
+    _rho: float = DEFAULT_RHO
+    _length: float = 0.0
+    _n_last: int = 0
+    rate: float = 0.0
 
     @classmethod
     def fit(
@@ -169,13 +174,13 @@ class SynchronizedSkill:
             s_grid = np.linspace(0.0, ref.s[-1], max(int(ref.s[-1] / spacing) + 1, 16))
             p_s = np.column_stack([np.interp(s_grid, ref.s[keep], ref.p[keep, i]) for i in range(3)])
             position = EuclideanDMP.fit(s_grid, p_s, n_basis=n_basis, start_at_rest=False, a_z=a_z,
-                                        smooth=int(window_m / (s_grid[1] - s_grid[0])) | 1)
+                                        smooth=int(min(window_m, ref.s[-1] / 8) / (s_grid[1] - s_grid[0])) | 1)
         orientation = None
         if ref.l[-1] > _MIN_GEODESIC:
             keep = np.concatenate([[True], np.diff(ref.l) > 1e-12])
-            l_grid = np.linspace(0.0, ref.l[-1], max(int(ref.l[-1] * rho / spacing) + 1, 64))
+            l_grid = np.linspace(0.0, ref.l[-1], max(int(ref.l[-1] * rho / spacing) + 1, 200))
             q_l = interp_quaternions(l_grid, ref.l[keep], ref.q[keep])
-            win = int(window_rad / (l_grid[1] - l_grid[0])) | 1
+            win = int(min(window_rad, ref.l[-1] / 8) / (l_grid[1] - l_grid[0])) | 1
             if geo_form == "s3":
                 orientation = OrientationDMP.fit(l_grid, q_l, n_basis=n_basis, start_at_rest=False, a_z=a_z, smooth=win)
             elif geo_form == "error":
@@ -256,6 +261,12 @@ class SynchronizedSkill:
         self._speed = float(speed)
         self._feed = feed
         self._last = self._table[0]
+        # Constants of the 1 kHz path, cached as plain floats.
+        self._h = ref.spacing
+        self._rho = ref.rho
+        self._length = ref.length
+        self._n_last = len(self._table) - 1
+        self.rate = 0.0
         return self._setpoint(self._table[0], 0.0, 0.0)
 
     @property
@@ -273,11 +284,10 @@ class SynchronizedSkill:
         return self._lam_meas_idx * self.reference.spacing
 
     def _interp(self, lam: float) -> tuple[float, ...]:
-        h = self.reference.spacing
         tab = self._table
-        x = lam / h
+        x = lam / self._h
         k = int(x)
-        if k >= len(tab) - 1:
+        if k >= self._n_last:
             return tab[-1]
         a = x - k
         r0, r1 = tab[k], tab[k + 1]
@@ -294,14 +304,17 @@ class SynchronizedSkill:
     def _project(self, p: tuple[float, float, float], q: tuple[float, float, float, float]) -> int:
         """Hill-climb the nearest progress sample to the measured pose, from the last one."""
         tab = self._table
-        rho = self.reference.rho
-        last = len(tab) - 1
+        rho2 = self._rho * self._rho
+        last = self._n_last
+        px, py, pz = p
+        qw, qx, qy, qz = q
 
         def cost(i: int) -> float:
             r = tab[i]
-            dx, dy, dz = p[0] - r[0], p[1] - r[1], p[2] - r[2]
-            ang = _quat_angle(q, r[3:7])
-            return dx * dx + dy * dy + dz * dz + rho * rho * ang * ang
+            dx, dy, dz = px - r[0], py - r[1], pz - r[2]
+            d = abs(qw * r[3] + qx * r[4] + qy * r[5] + qz * r[6])
+            ang = 2.0 * math.acos(d if d < 1.0 else 1.0)
+            return dx * dx + dy * dy + dz * dz + rho2 * ang * ang
 
         i = self._lam_meas_idx
         c = cost(i)
@@ -334,19 +347,8 @@ class SynchronizedSkill:
             raise RuntimeError("start() the skill before stepping it")
         p = (float(p_meas[0]), float(p_meas[1]), float(p_meas[2]))
         q = (float(q_meas[0]), float(q_meas[1]), float(q_meas[2]), float(q_meas[3]))
-        self._lam_meas_idx = self._project(p, q)
-        last = self._last
-        assert last is not None
-        dx, dy, dz = p[0] - last[0], p[1] - last[1], p[2] - last[2]
-        err = math.sqrt(dx * dx + dy * dy + dz * dz) + self.reference.rho * _quat_angle(q, last[3:7])
-        lead = self._lam - self._lam_meas_idx * self.reference.spacing
-        factor = 0.0 if lead > self.max_lead else 1.0 / (1.0 + (err / self.stop_error) ** 2)
-        rate = self._speed * last[14] * factor
-        lam = min(self._lam + rate * dt, self.reference.length)
-        self._lam = lam
-        row = self._interp(lam)
-        self._last = row
-        return self._setpoint(row, lam, rate)
+        row = self.fast_step(p, q, dt)
+        return self._setpoint(row, self._lam, self.rate)
 
     def _setpoint(self, row: tuple[float, ...], lam: float, rate: float) -> SetPoint:
         length = self.reference.length
@@ -361,19 +363,32 @@ class SynchronizedSkill:
         )
 
     def fast_step(self, p_meas: tuple[float, float, float], q_meas: tuple[float, float, float, float], dt: float) -> tuple[float, ...]:
-        """:meth:`step` without building arrays: returns the raw row
-        (px, py, pz, qw, qx, qy, qz, fn, dp/dlam (3), domega/dlam (3), rate_demo) for the 1 kHz loop."""
+        """:meth:`step` without building arrays, for the 1 kHz loop: returns the raw row
+        (px, py, pz, qw, qx, qy, qz, fn, dp/dlam (3), domega/dlam (3), demonstrated rate).
+        Velocities are the row's dp/dlam and domega/dlam times :attr:`rate` (m/s of progress)."""
         self._lam_meas_idx = self._project(p_meas, q_meas)
         last = self._last
         assert last is not None
-        dx, dy, dz = p_meas[0] - last[0], p_meas[1] - last[1], p_meas[2] - last[2]
-        err = math.sqrt(dx * dx + dy * dy + dz * dz) + self.reference.rho * _quat_angle(q_meas, last[3:7])
-        lead = self._lam - self._lam_meas_idx * self.reference.spacing
-        factor = 0.0 if lead > self.max_lead else 1.0 / (1.0 + (err / self.stop_error) ** 2)
-        self._lam = min(self._lam + self._speed * last[14] * factor * dt, self.reference.length)
-        row = self._interp(self._lam)
+        lam = self._lam
+        self.rate = self._advance_rate(p_meas, q_meas, last)
+        lam = lam + self.rate * dt
+        if lam > self._length:
+            lam = self._length
+        self._lam = lam
+        row = self._interp(lam)
         self._last = row
         return row
+
+    def _advance_rate(self, p: tuple[float, ...], q: tuple[float, ...], last: tuple[float, ...]) -> float:
+        """Progress rate (m/s): the demonstrated feed times the speed factor, slowed while the
+        tracking error is large (phase stopping) and stopped when the set-point leads the
+        measured progress by more than :attr:`max_lead`."""
+        dx, dy, dz = p[0] - last[0], p[1] - last[1], p[2] - last[2]
+        err = math.sqrt(dx * dx + dy * dy + dz * dz) + self._rho * _quat_angle(q, last[3:7])
+        if self._lam - self._lam_meas_idx * self._h > self.max_lead:
+            return 0.0
+        e = err / self.stop_error
+        return self._speed * last[14] / (1.0 + e * e)
 
 
 class _FedBackEuclidean:

@@ -31,7 +31,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import uniform_filter1d
-from scipy.spatial import Delaunay, cKDTree
+from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial import QhullError
 
 from . import quaternion as quat
@@ -145,6 +145,13 @@ def find_repeats(demos: Sequence[Demonstration], tol: float) -> list[list[int]]:
     return list(groups.values())
 
 
+def _same_direction(demo: Demonstration, like: Demonstration) -> Demonstration:
+    """``demo`` reversed in order (and time) if it runs against ``like`` (back-and-forth repeats)."""
+    if np.dot(demo.p[-1] - demo.p[0], like.p[-1] - like.p[0]) >= 0:
+        return demo
+    return Demonstration(demo.t[-1] - demo.t[::-1], demo.p[::-1], demo.q[::-1], demo.fn[::-1])
+
+
 def pool_demonstrations(
     demos: Sequence[Demonstration],
     spacing: float = 0.001,
@@ -162,7 +169,8 @@ def pool_demonstrations(
         Thin each demonstration to one sample per ``spacing`` metres of path (0 keeps all).
     merge_repeats : bool
         Replace demonstrations that retrace the same pass (:func:`find_repeats`) by their DTW
-        mean (:func:`geo_dmp_ros.core.dtw.dtw_mean`).
+        mean (:func:`geo_dmp_ros.core.dtw.dtw_mean`); a repeat run the other way is reversed
+        first.
     repeat_tol : float
         Metres; see :func:`find_repeats`.
     dtw_band : float, optional
@@ -188,7 +196,7 @@ def pool_demonstrations(
     if merge_repeats and len(thinned) > 1:
         passes = []
         for group in find_repeats(thinned, repeat_tol):
-            members = [thinned[i] for i in group]
+            members = [_same_direction(thinned[i], thinned[group[0]]) for i in group]
             passes.append(members[0] if len(members) == 1 else dtw_mean(members, band=dtw_band))
     else:
         passes = list(thinned)
@@ -235,7 +243,7 @@ def estimate_density(uv: ArrayLike, max_probes: int = 40_000) -> Density:
     d_nn = tree.query(x, k=2)[0][:, 1]
     track = float(np.median(d_nn))
     try:
-        hull = Delaunay(x[np.unique(np.round(x / max(track, 1e-9)), axis=0, return_index=True)[1]])
+        hull = ConvexHull(x)
     except QhullError:
         raise ValueError("the demonstration points lie on a line: several passes side by side are needed to encode a surface") from None
     lo, hi = x.min(axis=0), x.max(axis=0)
@@ -244,7 +252,8 @@ def estimate_density(uv: ArrayLike, max_probes: int = 40_000) -> Density:
     gu = np.arange(lo[0], hi[0] + step, step)
     gv = np.arange(lo[1], hi[1] + step, step)
     probes = np.stack(np.meshgrid(gu, gv, indexing="ij"), axis=-1).reshape(-1, 2)
-    probes = probes[hull.find_simplex(probes) >= 0]
+    # Inside the hull: on the inner side of every facet (normals point outwards).
+    probes = probes[np.all(probes @ hull.equations[:, :2].T + hull.equations[:, 2] <= 0.0, axis=1)]
     if len(probes) < 10:
         raise ValueError("the demonstration points cover no area: several passes side by side are needed to encode a surface")
     dist = tree.query(probes)[0]
@@ -467,7 +476,7 @@ def encode(
     force_smoothing: float | None = None,
     support_radius: float | None = None,
     orientation_radius: float | None = None,
-    max_neighbours: int = 64,
+    max_neighbours: int = 96,
     orientation_thin: float | None = None,
     pool_spacing: float = 0.001,
     merge_repeats: bool = True,
@@ -487,26 +496,36 @@ def encode(
     frame : {"auto", "pca", "xoy", "mean_normal"}
         Projection plane (see :func:`choose_frame`).
     spacing : float, optional
-        Kernel spacing, metres. Automatic when omitted: the gap between passes for LWR (every
-        kernel must see data), gap/5 but at least 3 along-path spacings for ridge.
+        Kernel spacing of both fields, metres. Automatic when omitted: the gap between passes
+        / 3.5 (a kernel midway between passes still sees data), at least 3 along-path spacings.
     width_factor : float
         Kernel width / spacing.
     smoothing, force_smoothing : float, optional
-        Ridge smoothing lengths (metres) of the surface and the force field; automatic
-        (spacing-based) when omitted.
+        Ridge smoothing lengths (metres) of the surface and the force field; 0.6 x the
+        kernel spacing when omitted.
     support_radius : float, optional
         Metres; 0.75 x the gap between passes when omitted.
     orientation_radius : float, optional
-        The radius d of eqs. 5-7, metres: the support radius for "mean", twice it for
-        "relative" (the residual varies slowly) when omitted.
+        The radius d of eqs. 5-7, metres: the support radius for "mean", twice the gap
+        between passes for "relative" (the residual varies slowly) when omitted.
     max_neighbours : int
         K of eqs. 5-7.
+    orientation_thin : float, optional
+        Cell size (metres) for thinning the orientation samples before the field is built
+        (:meth:`OrientationField.build`); 0 for "mean" (the paper uses every sample) and a
+        sixth of the radius for "relative" when omitted.
     pool_spacing, merge_repeats, repeat_tol
         See :func:`pool_demonstrations`.
 
     Returns
     -------
     SurfaceModel
+
+    Notes
+    -----
+    The orientation fields average neighbouring passes, so they assume the tool's turn about
+    its own axis is consistent across the raster (a one-way raster, or back-and-forth passes
+    without turning the tool by 180 degrees).
 
     Raises
     ------
@@ -528,25 +547,20 @@ def encode(
     uv, h = fr.to_uvh(pts.p)
     dens = estimate_density(uv)
 
-    def auto_spacing(method: str) -> float:
-        if spacing is not None:
-            return spacing
-        if method == "lwr":
-            return dens.gap
-        return max(dens.gap / 5.0, 3.0 * dens.track)
-
-    s_step = auto_spacing(surface_method)
-    f_step = auto_spacing(force_method)
-    s_len = smoothing if smoothing is not None else 0.5 * s_step
-    f_len = force_smoothing if force_smoothing is not None else 0.5 * f_step
-    surf = fit_field(surface_method, make_grid(uv, s_step, width_factor), uv, h, s_len)
-    frc = fit_field(force_method, make_grid(uv, f_step, width_factor), uv, pts.f, f_len)
+    # Kernel spacing: fine enough to follow the surface along the passes, coarse enough that
+    # a kernel midway between two passes still has data within 1.75 widths (gap / 3.5).
+    k_step = spacing if spacing is not None else max(dens.gap / 3.5, 3.0 * dens.track)
+    s_len = smoothing if smoothing is not None else 0.6 * k_step
+    f_len = force_smoothing if force_smoothing is not None else 0.6 * k_step
+    grid = make_grid(uv, k_step, width_factor)
+    surf = fit_field(surface_method, grid, uv, h, s_len)
+    frc = fit_field(force_method, grid, uv, pts.f, f_len)
 
     r_support = support_radius if support_radius is not None else 0.75 * dens.gap
     if orientation_radius is not None:
         r_orient = orientation_radius
     else:
-        r_orient = r_support if orientation_method == "mean" else 2.0 * r_support
+        r_orient = r_support if orientation_method == "mean" else 2.0 * dens.gap
     # Neighbours are searched in 3-D: a point in the (plane) support must find one.
     r_orient = max(r_orient, 1.05 * r_support)
 
@@ -570,8 +584,7 @@ def encode(
         "methods": {"surface": surface_method, "force": force_method, "orientation": orientation_method},
         "frame_kind": fr.kind,
         "density": {"track_m": dens.track, "gap_m": dens.gap},
-        "kernels": {"surface": list(surf.grid.shape), "force": list(frc.grid.shape),
-                    "surface_spacing_m": s_step, "force_spacing_m": f_step,
+        "kernels": {"shape": list(grid.shape), "spacing_m": k_step, "width_m": float(grid.width[0]),
                     "surface_smoothing_m": s_len if surface_method == "ridge" else 0.0,
                     "force_smoothing_m": f_len if force_method == "ridge" else 0.0},
         "support_radius_m": r_support,

@@ -40,8 +40,16 @@ def unwrapped_goal_errors(goal: Array, q: Array) -> Array:
         Rotation vectors (rad); norms may exceed pi where the path turns the long way.
     """
     r = quat.multiply(goal, quat.conjugate(q))
-    r_rev = quat.make_continuous(np.concatenate([quat.canonical(r[-1:]), r[::-1][1:]]))
-    return 2.0 * quat.log(r_rev[::-1])
+    r = quat.make_continuous(np.concatenate([quat.canonical(r[-1:]), r[::-1][1:]]))[::-1]
+    e = 2.0 * quat.log(r)
+    # A full turn (r = -1) has no axis of its own: take its neighbour's, keep the 2 pi norm.
+    singular = (np.linalg.norm(r[:, 1:], axis=1) == 0) & (r[:, 0] < 0)
+    regular = np.flatnonzero(~singular)
+    for k in np.flatnonzero(singular):
+        if len(regular):
+            j = regular[np.argmin(np.abs(regular - k))]
+            e[k] = 2.0 * np.pi * e[j] / max(float(np.linalg.norm(e[j])), 1e-300)
+    return e
 
 
 def start_branch(goal: Array, q0: Array, e0_demo: Array) -> Array:

@@ -1,0 +1,152 @@
+"""``geo-dmp reproduce``, ``geo-dmp experiment chamfer`` and ``geo-dmp bench skill``."""
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .main import CliError, Command
+
+
+def _add_reproduce(p: argparse.ArgumentParser) -> None:
+    p.add_argument("demo", help="demonstration CSV (t,x,y,z,qw,qx,qy,qz,fn)")
+    p.add_argument("--method", choices=("geo", "quat", "riemannian", "classical"), default="geo")
+    p.add_argument("--out", required=True, help="output CSV of the 1 kHz closed-loop set-points")
+    p.add_argument("--n-basis", type=int, default=None, help="kernels per DMP (default: chosen by GCV)")
+    p.add_argument("--speed", type=float, default=1.0, help="run K times faster (feed rate for geo, tau for the others)")
+    p.add_argument("--hold", type=float, nargs=2, metavar=("T0", "DURATION"),
+                   help="the robot is held in place from T0 for DURATION seconds")
+    p.add_argument("--goal", type=float, nargs=7, metavar=("X", "Y", "Z", "QW", "QX", "QY", "QZ"),
+                   help="a new goal pose")
+
+
+def _run_reproduce(args: argparse.Namespace) -> int:
+    from ..core import quaternion as quat
+    from ..core.rollout import closed_loop
+    from ..core.skill import fit_skill
+    from ..io.csv_io import read_demo_csv, write_demo_csv
+
+    if args.n_basis is not None and args.n_basis < 2:
+        raise CliError(f"--n-basis must be >= 2, got {args.n_basis}")
+    if not args.speed > 0:
+        raise CliError(f"--speed must be > 0, got {args.speed}")
+    demo = read_demo_csv(args.demo)
+    goal_p = goal_q = None
+    if args.goal is not None:
+        g = np.asarray(args.goal, float)
+        if not np.all(np.isfinite(g)):
+            raise CliError("--goal must be finite numbers")
+        goal_p, goal_q = g[:3], quat.as_quaternions(g[3:], "--goal orientation", tol=1e-2)
+    skill = fit_skill(demo, args.method, n_basis=args.n_basis)
+    ro = closed_loop(skill, speed=args.speed, hold=tuple(args.hold) if args.hold else None, goal_p=goal_p, goal_q=goal_q)
+    write_demo_csv(args.out, ro.setpoints)
+    print(f"{args.method}: {len(ro.setpoints)} set-points over {ro.setpoints.duration:.3f} s -> {args.out}")
+    return 0
+
+
+def _add_chamfer(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="output folder (results.json, results.md, PNGs)")
+    p.add_argument("--quick", action="store_true", help="nominal and hold only")
+    p.add_argument("--no-peer", action="store_true", help="skip movement_primitives")
+
+
+def _run_chamfer(args: argparse.Namespace) -> int:
+    from ..experiments.chamfer import results_markdown, run_chamfer
+
+    payload = run_chamfer(args.out, quick=args.quick, with_peer=not args.no_peer)
+    print(results_markdown(payload))
+    print(f"written: {Path(args.out) / 'results.json'}")
+    return 0
+
+
+def _add_bench_skill(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--steps", type=int, default=5000, help="steps per timing run")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--out", default="bench_skill.json", help="JSON output file")
+
+
+def _time_steps(setup, fn, n: int, repeats: int) -> list[float]:
+    """Per-step cost (us) of each of ``repeats`` runs of ``fn(n)`` (``setup()`` untimed)."""
+    out = []
+    for _ in range(repeats):
+        setup()
+        t0 = time.perf_counter()
+        fn(n)
+        out.append((time.perf_counter() - t0) / n * 1e6)
+    return out
+
+
+def _run_bench_skill(args: argparse.Namespace) -> int:
+    from movement_primitives.dmp import CartesianDMP
+
+    from ..core.resample import resample_uniform_time
+    from ..core.skill import SynchronizedSkill
+    from ..experiments.chamfer import make_chamfer_demo
+
+    noisy, _ = make_chamfer_demo()
+    t0 = time.perf_counter()
+    skill = SynchronizedSkill.fit(noisy)
+    fit_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    skill.start()
+    start_s = time.perf_counter() - t0
+
+    def run_geo(n: int) -> None:
+        sp = skill.step(skill.reference.p[0], skill.reference.q[0], 0.001)
+        for _ in range(n):
+            sp = skill.step(sp.p, sp.q, 0.001)
+
+    def run_geo_fast(n: int) -> None:
+        row = skill.fast_step(tuple(skill.reference.p[0]), tuple(skill.reference.q[0]), 0.001)
+        for _ in range(n):
+            row = skill.fast_step((row[0], row[1], row[2]), (row[3], row[4], row[5], row[6]), 0.001)
+
+    d = resample_uniform_time(noisy, 200.0)
+    tt = d.t - d.t[0]
+    t0 = time.perf_counter()
+    peer = CartesianDMP(execution_time=float(tt[-1]), dt=0.001, n_weights_per_dim=50)
+    peer.imitate(tt, np.column_stack([d.p, d.q]))
+    peer_fit_s = time.perf_counter() - t0
+
+    def run_peer(n: int) -> None:
+        y, yd = peer.start_y.copy(), np.zeros(6)
+        for _ in range(n):
+            y, yd = peer.step(y, yd)
+
+    rows = {
+        "geo SynchronizedSkill.step (arrays in/out)": _time_steps(skill.start, run_geo, args.steps, args.repeats),
+        "geo SynchronizedSkill.fast_step (tuples, 1 kHz loop)": _time_steps(skill.start, run_geo_fast, args.steps, args.repeats),
+        "peer movement_primitives CartesianDMP.step": _time_steps(peer.reset, run_peer, args.steps, args.repeats),
+    }
+    peer_med = statistics.median(rows["peer movement_primitives CartesianDMP.step"])
+    result = {
+        "machine": {"python": platform.python_version(), "cpu": platform.processor() or platform.machine()},
+        "demo_samples": len(noisy),
+        "fit_s": {"geo": fit_s, "geo_start": start_s, "peer": peer_fit_s},
+        "step_us": {k: {"median": statistics.median(v), "min": min(v), "runs": v} for k, v in rows.items()},
+        "target_us": 10.0,
+    }
+    print(f"{'step (us per call)':58s} {'median':>8s} {'min':>8s} {'vs peer':>8s}")
+    for k, v in rows.items():
+        med = statistics.median(v)
+        print(f"{k:58s} {med:8.2f} {min(v):8.2f} {peer_med / med:7.1f}x")
+    print(f"fit: geo {fit_s * 1e3:.0f} ms (+ start/integration {start_s * 1e3:.0f} ms), peer {peer_fit_s * 1e3:.0f} ms")
+    Path(args.out).write_text(json.dumps(result, indent=2))
+    print(f"written: {args.out}")
+    return 0
+
+
+COMMANDS = {
+    "reproduce": Command("reproduce a demonstration CSV with a DMP method (closed loop, 1 kHz)", _add_reproduce, _run_reproduce),
+}
+EXPERIMENTS = {
+    "chamfer": Command("the C-shaped chamfer experiment (paper Figs. 8-9): all methods, all scenarios", _add_chamfer, _run_chamfer),
+}
+BENCHES = {
+    "skill": Command("online step cost of the synchronized skill vs movement_primitives CartesianDMP", _add_bench_skill, _run_bench_skill),
+}
