@@ -85,10 +85,13 @@ def test_missing_topics_are_named(tmp_path: Path) -> None:
         read_demo_bag(tmp_path / "posesonly", wrench_topic="tool_pose")
 
 
-def test_namespaced_topics_resolve(tmp_path: Path) -> None:
+def test_namespaced_topics_need_their_full_name(tmp_path: Path) -> None:
     demo = _demo(n=20)
     write_demo_bag(tmp_path / "ns", demo, pose_topic="/cell1/tool_pose", wrench_topic="/cell1/ft_sensor/wrench")
-    back = read_demo_bag(tmp_path / "ns")
+    # No guessing: a namespaced topic is named in the error, not silently taken.
+    with pytest.raises(MissingTopicError, match="no topic /tool_pose.*did you mean /cell1/tool_pose"):
+        read_demo_bag(tmp_path / "ns")
+    back = read_demo_bag(tmp_path / "ns", "/cell1/tool_pose", "cell1/ft_sensor/wrench")
     np.testing.assert_allclose(back.p, demo.p)
 
 

@@ -104,26 +104,23 @@ class BagInfo:
         return max(0, self.end_ns - self.start_ns) * 1e-9
 
     def resolve_topic(self, name: str) -> str:
-        """The bag's name for topic ``name``.
+        """The bag's name for topic ``name`` (``tool_pose`` and ``/tool_pose`` are the same).
 
-        Matches the absolute name first (``tool_pose`` == ``/tool_pose``), then a unique
-        namespaced match (``/robot1/tool_pose``).
+        Only exact (absolute) names match: taking ``/sim/tool_pose`` for ``tool_pose`` would
+        silently swap the measured pose for the simulator's ground truth.
 
         Raises
         ------
         MissingTopicError
-            Naming the topic and listing the topics the bag has.
+            Naming the topic, listing the topics the bag has and any namespaced look-alikes.
         """
         want = absolute_topic(name)
         if want in self.topics:
             return want
-        hits = [t for t in self.topics if t.endswith(want)]
-        if len(hits) == 1:
-            return hits[0]
         have = ", ".join(sorted(self.topics)) or "none"
-        if hits:
-            raise MissingTopicError(f"{self.path}: topic {want} is ambiguous ({', '.join(hits)}); name it in full")
-        raise MissingTopicError(f"{self.path}: no topic {want} in the bag (topics: {have})")
+        alike = [t for t in sorted(self.topics) if t.endswith(want)]
+        hint = f"; did you mean {' or '.join(alike)}?" if alike else ""
+        raise MissingTopicError(f"{self.path}: no topic {want} in the bag (topics: {have}){hint}")
 
 
 @dataclass(frozen=True)
