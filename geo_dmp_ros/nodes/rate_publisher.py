@@ -3,7 +3,7 @@
 ``python -m geo_dmp_ros.nodes.rate_publisher --topic joint_states --kind joint --rate 1000
 --count 5000`` publishes ``count`` messages at ``rate`` Hz from a thread sleeping to absolute
 deadlines (a ``create_timer`` loop drops ticks at 1 kHz), after waiting for ``--wait-subscribers``
-matched subscriptions, then prints one JSON line ``{"topic", "published", "first_ns",
+matched subscriptions (plus ``--settle`` seconds), then prints one JSON line ``{"topic", "published", "first_ns",
 "last_ns"}``. SIGINT/SIGTERM stop it early; it still prints what it published.
 """
 from __future__ import annotations
@@ -48,11 +48,15 @@ def publish_at_rate(
     qos: QoSProfile,
     wait_subscribers: int = 0,
     wait_timeout: float = 20.0,
+    settle: float = 1.0,
 ) -> dict[str, Any]:
     """Publish ``count`` synthetic messages at ``rate`` Hz (absolute deadlines); returns a report.
 
     ``kind`` is ``joint`` (sensor_msgs/JointState, 7 joints), ``wrench`` or ``pose``. The
-    header stamp of each message is the wall time at which it is published.
+    header stamp of each message is the wall time at which it is published. After the
+    subscribers are matched it waits ``settle`` seconds more: the publisher seeing a
+    subscription does not mean the subscription has matched the publisher yet, and best-effort
+    samples sent in between are lost without the recorder being at fault.
     """
     cls, fill = _makers()[kind]
     pub = node.create_publisher(cls, topic, qos)
@@ -61,6 +65,8 @@ def publish_at_rate(
         if time.monotonic() > deadline:
             raise TimeoutError(f"{topic}: no {wait_subscribers} subscriber(s) after {wait_timeout} s")
         time.sleep(0.01)
+    if wait_subscribers > 0:
+        stop.wait(settle)
     msg = cls()
     if kind == "joint":
         msg.name = [f"iiwa_joint_{k + 1}" for k in range(7)]
@@ -93,6 +99,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--wait-subscribers", type=int, default=1)
     ap.add_argument("--reliability", choices=("best_effort", "reliable"), default="best_effort")
     ap.add_argument("--depth", type=int, default=10)
+    ap.add_argument("--settle", type=float, default=1.0, help="seconds to wait after the subscribers matched")
     ns = ap.parse_args(argv)
     rclpy.init(args=[])
     node = Node(f"rate_publisher_{ns.kind}")
@@ -106,7 +113,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         durability=DurabilityPolicy.VOLATILE,
     )
     try:
-        report = publish_at_rate(node, ns.topic, ns.kind, ns.rate, ns.count, stop, qos, ns.wait_subscribers)
+        report = publish_at_rate(node, ns.topic, ns.kind, ns.rate, ns.count, stop, qos, ns.wait_subscribers,
+                                 settle=ns.settle)
         time.sleep(0.5)  # let the last samples leave before the publisher goes away
     except TimeoutError as exc:
         print(json.dumps({"topic": ns.topic, "error": str(exc)}), flush=True)
