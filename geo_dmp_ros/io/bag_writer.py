@@ -459,6 +459,7 @@ def build_metadata(
             }
             for f in files
         ],
-        "custom_data": dict(custom_data) if custom_data else None,
+        # An empty map rather than null: rosbag2 decodes custom_data as a string map.
+        "custom_data": dict(custom_data or {}),
         "ros_distro": "jazzy",
     }
