@@ -31,8 +31,7 @@ from typing import Any, Sequence
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import uniform_filter1d
-from scipy.spatial import ConvexHull, cKDTree
-from scipy.spatial import QhullError
+from scipy.spatial import cKDTree
 
 from . import quaternion as quat
 from .demonstration import Demonstration
@@ -220,44 +219,78 @@ class Density:
     track : float
         Median distance between neighbouring points (along a pass), metres.
     gap : float
-        Twice the 90th percentile of the distance from a point inside the data's convex hull
-        to the nearest data point: about the spacing between passes, metres.
+        Median distance from a point to the nearest point of a *neighbouring* pass (another
+        pass, or a stretch of the same pass far away along its path, as in a zig-zag): about
+        the spacing between passes, metres. Holes in the demonstrated region do not inflate it.
     """
 
     track: float
     gap: float
 
 
-def estimate_density(uv: ArrayLike, max_probes: int = 40_000) -> Density:
-    """Estimate :class:`Density` from plane coordinates uv (N, 2) in metres.
+def path_positions(p: ArrayLike, pass_id: ArrayLike) -> Array:
+    """Arc length (N,) of every point along its own pass (points in recorded order), metres."""
+    pts = np.asarray(p, float)
+    pid = np.asarray(pass_id)
+    step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    step = np.where(pid[1:] == pid[:-1], step, 0.0)
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    # Restart at 0 on every pass.
+    first = np.flatnonzero(np.concatenate([[True], pid[1:] != pid[:-1]]))
+    return s - np.repeat(s[first], np.diff(np.append(first, len(pid))))
+
+
+def estimate_density(uv: ArrayLike, pass_id: ArrayLike, path_s: ArrayLike, max_queries: int = 4000,
+                     neighbours: int = 128, seed: int = 0) -> Density:
+    """Estimate :class:`Density` from plane coordinates.
+
+    Parameters
+    ----------
+    uv : array_like, shape (N, 2)
+        Points in the plane, metres.
+    pass_id : array_like of int, shape (N,)
+        Pass of every point.
+    path_s : array_like, shape (N,)
+        Arc length of every point along its pass (:func:`path_positions`), metres.
+    max_queries : int
+        Points sampled for the gap statistic.
+    neighbours : int
+        Nearest neighbours examined per sampled point (on a copy thinned to 1 mm).
 
     Raises
     ------
     ValueError
-        If the points do not span an area (fewer than 3 or all on a line).
+        If fewer than 3 points are given or no pass has a neighbouring pass (a surface needs
+        several passes side by side).
     """
     x = np.asarray(uv, float)
+    pid = np.asarray(pass_id)
+    s = np.asarray(path_s, float)
     if len(x) < 3:
         raise ValueError(f"need at least 3 demonstration points, got {len(x)}")
-    tree = cKDTree(x)
-    d_nn = tree.query(x, k=2)[0][:, 1]
+    d_nn = cKDTree(x).query(x, k=2)[0][:, 1]
     track = float(np.median(d_nn))
-    try:
-        hull = ConvexHull(x)
-    except QhullError:
-        raise ValueError("the demonstration points lie on a line: several passes side by side are needed to encode a surface") from None
-    lo, hi = x.min(axis=0), x.max(axis=0)
-    area = float(np.prod(hi - lo))
-    step = max(np.sqrt(area / max_probes), 0.25 * track, 1e-6)
-    gu = np.arange(lo[0], hi[0] + step, step)
-    gv = np.arange(lo[1], hi[1] + step, step)
-    probes = np.stack(np.meshgrid(gu, gv, indexing="ij"), axis=-1).reshape(-1, 2)
-    # Inside the hull: on the inner side of every facet (normals point outwards).
-    probes = probes[np.all(probes @ hull.equations[:, :2].T + hull.equations[:, 2] <= 0.0, axis=1)]
-    if len(probes) < 10:
-        raise ValueError("the demonstration points cover no area: several passes side by side are needed to encode a surface")
-    dist = tree.query(probes)[0]
-    gap = float(2.0 * np.percentile(dist, 90))
+    # Thin to one point per 1 mm cell so that a fixed neighbour count reaches the next pass.
+    cell = np.floor((x - x.min(axis=0)) / 1e-3).astype(np.int64)
+    _, keep = np.unique(cell, axis=0, return_index=True)
+    xt, pt, st = x[keep], pid[keep], s[keep]
+    rng = np.random.default_rng(seed)
+    sample = rng.choice(len(xt), size=min(max_queries, len(xt)), replace=False)
+    k = min(neighbours, len(xt))
+    dist, idx = cKDTree(xt).query(xt[sample], k=k)
+    dist, idx = dist.reshape(len(sample), k), idx.reshape(len(sample), k)
+    other_pass = pt[idx] != pt[sample][:, None]
+    # The same pass counts as a neighbour where it comes back: far along the path, near in space.
+    far_along = np.abs(st[idx] - st[sample][:, None]) > 3.0 * dist + 1e-3
+    eligible = other_pass | far_along
+    found = eligible.any(axis=1)
+    if found.mean() < 0.05:
+        raise ValueError(
+            "the demonstrations do not cover an area: every point's nearest neighbours lie on its own pass "
+            "(a surface needs several passes side by side)"
+        )
+    first = np.argmax(eligible, axis=1)
+    gap = float(np.median(dist[found, first[found]]))
     return Density(track, max(gap, track))
 
 
@@ -504,7 +537,8 @@ def encode(
         Ridge smoothing lengths (metres) of the surface and the force field; 0.6 x the
         kernel spacing when omitted.
     support_radius : float, optional
-        Metres; 0.75 x the gap between passes when omitted.
+        Metres; 0.8 x the gap between passes when omitted (points midway between two passes
+        are in, with room for a few millimetres of wobble).
     orientation_radius : float, optional
         The radius d of eqs. 5-7, metres: the support radius for "mean", twice the gap
         between passes for "relative" (the residual varies slowly) when omitted.
@@ -545,7 +579,7 @@ def encode(
     outward = -quat.rotate(pts.q, np.array([0.0, 0.0, 1.0]))
     fr = choose_frame(frame, pts.p, outward)
     uv, h = fr.to_uvh(pts.p)
-    dens = estimate_density(uv)
+    dens = estimate_density(uv, pts.pass_id, path_positions(pts.p, pts.pass_id))
 
     # Kernel spacing: fine enough to follow the surface along the passes, coarse enough that
     # a kernel midway between two passes still has data within 1.75 widths (gap / 3.5).
@@ -556,7 +590,7 @@ def encode(
     surf = fit_field(surface_method, grid, uv, h, s_len)
     frc = fit_field(force_method, grid, uv, pts.f, f_len)
 
-    r_support = support_radius if support_radius is not None else 0.75 * dens.gap
+    r_support = support_radius if support_radius is not None else 0.8 * dens.gap
     if orientation_radius is not None:
         r_orient = orientation_radius
     else:

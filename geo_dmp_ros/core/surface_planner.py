@@ -135,10 +135,11 @@ def plan_raster(
 ) -> list[Demonstration]:
     """A raster of parallel passes covering the demonstrated region (the paper's a1-a7, b1-b6).
 
-    The first pass runs from ``start`` to ``goal``; further passes are parallel to it, offset
-    by multiples of ``step_over`` on both sides in the projection plane, each clipped to the
-    longest stretch of its line that stays ``edge_margin`` inside the support. Passes
-    alternate direction (boustrophedon), ordered across the part.
+    The first pass runs along the line through ``start`` and ``goal``; further passes are
+    parallel to it, offset by multiples of ``step_over`` on both sides in the projection plane.
+    Each covers the longest stretch of its line inside the support, shortened by
+    ``edge_margin`` at both ends. Passes alternate direction (boustrophedon), ordered across
+    the part.
 
     Parameters
     ----------
@@ -150,7 +151,7 @@ def plan_raster(
     step, feed, max_offset
         As in :func:`plan_pass`.
     edge_margin : float, optional
-        How far inside the support edge the passes stay, metres; a quarter of the support
+        How much each pass stops short of the support's edge, metres; a quarter of the support
         radius when omitted.
     min_length : float
         Stretches shorter than this are dropped, metres.
@@ -177,18 +178,20 @@ def plan_raster(
     k_lo = int(np.floor(across.min() / step_over))
     k_hi = int(np.ceil(across.max() / step_over))
     passes: list[Demonstration] = []
-    res = min(step, 0.25 * model.support.radius)
+    # The same resolution as the support check of plan_pass, so a clipped pass always passes it.
+    res = 0.5 * step
     for k in range(k_lo, k_hi + 1):
         s = np.arange(along.min() - model.support.radius, along.max() + model.support.radius, res)
         line = origin + k * step_over * normal + s[:, None] * d
-        inside = model.support.distance(line * model.frame.scale) <= model.support.radius - margin
+        inside = model.support.contains(line * model.frame.scale)
         if not inside.any():
             continue
-        # Longest run of consecutive inside samples.
+        # Longest run of consecutive inside samples, shortened by the margin at both ends.
         edges = np.diff(np.concatenate([[0], inside.astype(int), [0]]))
         begins, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
         best = int(np.argmax(ends - begins))
-        i0, i1 = begins[best], ends[best] - 1
+        trim = int(np.ceil(margin / res))
+        i0, i1 = begins[best] + trim, ends[best] - 1 - trim
         if (i1 - i0) * res < min_length:
             continue
         a_uv, b_uv = line[i0] * model.frame.scale, line[i1] * model.frame.scale

@@ -1,0 +1,345 @@
+"""The free-form surface experiment (the paper's Section IV.B, Fig. 15-17), against a design model.
+
+For each built-in part of :mod:`geo_dmp_ros.core.parts` a simulated craftsman grinds a raster
+of passes (one-way, along +x, stepping over in y like a real raster; each line demonstrated
+``repeats`` times) with human-like imperfections: uneven speed with a ramp in and out, lateral
+wobble, tilt and yaw wobble of the tool, position noise, force noise and drift. The tool is
+held along the design normal with the feed direction as x (z_tool into the part).
+
+The demonstrations are encoded by each method, then passes between start and goal points that
+cross the demonstrated passes (the paper's a1-a7) are planned and compared with the design
+model: position error = normal distance to the design surface, orientation error = angle to
+the design tool frame (z_tool = -normal, x_tool = the demonstrated feed direction), tilt error
+= angle of the tool axis alone, force error = planned minus design force.
+
+Methods: ``paper`` (LWR surface and force, intrinsic mean of the raw orientations),
+``ridge+mean`` (least-squares fields, the paper's orientation mean: isolates the orientation
+change) and ``default`` (least-squares fields, orientation relative to the encoded surface).
+"""
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..core import quaternion as quat
+from ..core.demonstration import Demonstration
+from ..core.parts import FREEFORM_PARTS, FreeFormPart, get_freeform_part
+from ..core.surface_model import SurfaceModel, encode
+from ..core.surface_planner import plan_pass
+
+Array = NDArray[np.float64]
+
+#: Targets of the issue (the paper reached 3 mm and 8 degrees).
+TARGET_POSITION_MM = 1.5
+TARGET_ORIENTATION_DEG = 3.0
+
+METHODS: dict[str, dict[str, str]] = {
+    "paper": {"surface_method": "lwr", "force_method": "lwr", "orientation_method": "mean"},
+    "ridge+mean": {"surface_method": "ridge", "force_method": "ridge", "orientation_method": "mean"},
+    "default": {"surface_method": "ridge", "force_method": "ridge", "orientation_method": "relative"},
+}
+
+
+@dataclass(frozen=True)
+class CraftsmanStyle:
+    """How the simulated craftsman demonstrates (SI units; degrees where named).
+
+    Attributes
+    ----------
+    pass_spacing : float
+        Step-over between raster lines, m.
+    repeats : int
+        Demonstrations of every line.
+    rate : float
+        Recording rate, Hz.
+    speed : tuple of float
+        Range of the mean feed speed of a pass, m/s.
+    speed_wobble : float
+        Relative amplitude of the slow speed variation.
+    lateral_wobble : tuple of float
+        Range of the peak sideways deviation from the line, m.
+    tilt_wobble_deg : tuple of float
+        Range of the peak tilt of the tool axis away from the normal, degrees.
+    yaw_wobble_deg : float
+        Peak turn about the tool axis, degrees.
+    position_noise : float
+        Standard deviation of the recorded position on each axis, m.
+    force_noise : float
+        Standard deviation of the force sensor, N.
+    force_drift : float
+        Peak slow variation of the applied force, N.
+    edge : float
+        Distance of the outermost lines from the part's edge in y, m.
+    margin : float
+        Distance of the pass ends from the part's edge in x, m.
+    """
+
+    pass_spacing: float = 0.02
+    repeats: int = 2
+    rate: float = 125.0
+    speed: tuple[float, float] = (0.025, 0.04)
+    speed_wobble: float = 0.3
+    lateral_wobble: tuple[float, float] = (0.002, 0.003)
+    tilt_wobble_deg: tuple[float, float] = (2.0, 3.0)
+    yaw_wobble_deg: float = 2.0
+    position_noise: float = 3e-4
+    force_noise: float = 0.5
+    force_drift: float = 0.5
+    edge: float = 0.02
+    margin: float = 0.005
+
+
+def _smooth_signal(rng: np.random.Generator, x: Array, periods: tuple[float, float], n: int = 3) -> Array:
+    """Sum of n sinusoids with random periods in ``periods`` (units of x) and phases."""
+    out = np.zeros_like(x)
+    for _ in range(n):
+        out += rng.uniform(0.5, 1.0) * np.sin(2 * np.pi * x / rng.uniform(*periods) + rng.uniform(0, 2 * np.pi))
+    return out
+
+
+def _peak_normalized(sig: Array, peak: float) -> Array:
+    m = float(np.max(np.abs(sig)))
+    return sig * (peak / m) if m > 0 else sig
+
+
+def craftsman_pass(part: FreeFormPart, rng: np.random.Generator, y_line: float, x0: float, x1: float,
+                   style: CraftsmanStyle = CraftsmanStyle()) -> Demonstration:
+    """One demonstrated pass along +x from x0 to x1 at world y = y_line (see the module docstring)."""
+    dt = 1.0 / style.rate
+    v0 = rng.uniform(*style.speed)
+    length = x1 - x0
+    periods = [rng.uniform(1.5, 4.0) for _ in range(2)]
+    phases = [rng.uniform(0.0, 2 * np.pi) for _ in range(2)]
+    s, t = [0.0], [0.0]
+    while s[-1] < length:
+        tt = t[-1]
+        # Ramp in over the first second and out over the last 30 mm.
+        ramp = min(1.0, 0.15 + tt, 0.15 + (length - s[-1]) / 0.03)
+        mod = np.mean([np.sin(2 * np.pi * tt / pp + ph) for pp, ph in zip(periods, phases)])
+        v = v0 * (1.0 + style.speed_wobble * mod) * ramp
+        s.append(min(s[-1] + v * dt, length))
+        t.append(tt + dt)
+    s_arr, t_arr = np.asarray(s), np.asarray(t)
+    x = x0 + s_arr
+    y = y_line + _peak_normalized(_smooth_signal(rng, s_arr, (0.05, 0.2)), rng.uniform(*style.lateral_wobble))
+    p = part.point(x, y) + rng.normal(0.0, style.position_noise, (len(s_arr), 3))
+    wob = np.stack([_smooth_signal(rng, t_arr, (0.8, 3.0)) for _ in range(3)], axis=1)
+    tilt_peak = float(np.max(np.linalg.norm(wob[:, :2], axis=1)))
+    wob[:, :2] *= np.radians(rng.uniform(*style.tilt_wobble_deg)) / tilt_peak
+    wob[:, 2] = _peak_normalized(wob[:, 2], np.radians(style.yaw_wobble_deg))
+    q = quat.multiply(part.design_orientation(x, y), quat.exp(0.5 * wob))
+    f = (part.force(x, y) + rng.normal(0.0, style.force_noise, len(s_arr))
+         + _peak_normalized(_smooth_signal(rng, t_arr, (2.0, 5.0), 2), style.force_drift))
+    return Demonstration.from_arrays(t_arr, p, q, f)
+
+
+def craftsman_demonstrations(part: FreeFormPart, rng: np.random.Generator,
+                             style: CraftsmanStyle = CraftsmanStyle()) -> list[Demonstration]:
+    """The craftsman's raster over ``part``: lines every ``pass_spacing``, each ``repeats`` times."""
+    xc, yc, _ = part.center
+    hx, hy = part.half_size
+    lines = np.arange(-hy + style.edge, hy - style.edge + 1e-9, style.pass_spacing)
+    lines -= lines.mean()
+    return [craftsman_pass(part, rng, yc + yl, xc - hx + style.margin, xc + hx - style.margin, style)
+            for yl in lines for _ in range(style.repeats)]
+
+
+#: Start and goal of the planned passes in part-local (x, y), metres: across the demonstrated
+#: lines, diagonal, and along x midway between two lines (a6, a7; the default raster has lines
+#: at y = +-10, +-30, ... mm), like the paper's a1-a7.
+CROSSING_PASSES: tuple[tuple[str, tuple[float, float], tuple[float, float]], ...] = (
+    ("a1", (-0.08, -0.11), (-0.08, 0.11)),
+    ("a2", (0.0, -0.11), (0.0, 0.11)),
+    ("a3", (0.08, -0.11), (0.08, 0.11)),
+    ("a4", (-0.11, -0.11), (0.11, 0.11)),
+    ("a5", (-0.11, 0.11), (0.11, -0.11)),
+    ("a6", (-0.12, 0.0), (0.12, 0.0)),
+    ("a7", (0.12, -0.04), (-0.12, -0.04)),
+)
+
+
+def crossing_passes(part: FreeFormPart) -> list[tuple[str, Array, Array]]:
+    """(name, start, goal) world points on the design surface for :data:`CROSSING_PASSES`."""
+    xc, yc, _ = part.center
+    return [(name, part.point(xc + a[0], yc + a[1]), part.point(xc + b[0], yc + b[1])) for name, a, b in CROSSING_PASSES]
+
+
+@dataclass(frozen=True)
+class PassErrors:
+    """Errors of a planned pass against the design model, per sample.
+
+    Attributes
+    ----------
+    position : ndarray (N,)
+        Signed normal distance to the design surface, m.
+    orientation : ndarray (N,)
+        Angle to the design tool frame, degrees.
+    tilt : ndarray (N,)
+        Angle between the tool axis and the design inward normal, degrees.
+    force : ndarray (N,)
+        Planned minus design force, N.
+    """
+
+    position: Array
+    orientation: Array
+    tilt: Array
+    force: Array
+
+
+def pass_errors(part: FreeFormPart, ref: Demonstration) -> PassErrors:
+    """Compare a planned reference with the design model of ``part``."""
+    x, y, z = ref.p.T
+    gx, gy = part.gradient(x, y)
+    # First-order normal distance; exact for a plane, off by curvature * error^2 (nanometres here).
+    dn = (z - part.height(x, y)) / np.sqrt(1.0 + gx**2 + gy**2)
+    ang = quat.angle_error_deg(part.design_orientation(x, y), ref.q)
+    z_tool = quat.rotate(ref.q, np.array([0.0, 0.0, 1.0]))
+    tilt = np.degrees(np.arccos(np.clip(np.sum(z_tool * -part.normal(x, y), axis=1), -1.0, 1.0)))
+    return PassErrors(dn, ang, tilt, ref.fn - part.force(x, y))
+
+
+def _rms(x: Array) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def summarize(errors: Sequence[PassErrors]) -> dict[str, float]:
+    """Max and RMS of every error over all samples of all passes (mm, degrees, N)."""
+    pos = np.concatenate([e.position for e in errors])
+    ori = np.concatenate([e.orientation for e in errors])
+    tilt = np.concatenate([e.tilt for e in errors])
+    frc = np.concatenate([e.force for e in errors])
+    return {
+        "pos_max_mm": 1e3 * float(np.max(np.abs(pos))), "pos_rms_mm": 1e3 * _rms(pos),
+        "ori_max_deg": float(np.max(ori)), "ori_rms_deg": _rms(ori),
+        "tilt_max_deg": float(np.max(tilt)), "tilt_rms_deg": _rms(tilt),
+        "force_max_n": float(np.max(np.abs(frc))), "force_rms_n": _rms(frc),
+    }
+
+
+def run_part(part: FreeFormPart, demos: Sequence[Demonstration], methods: dict[str, dict[str, str]]) -> tuple[dict[str, Any], dict[str, SurfaceModel], dict[str, list[Demonstration]]]:
+    """Encode ``demos`` with every method, plan the crossing passes, measure the errors."""
+    result: dict[str, Any] = {}
+    models: dict[str, SurfaceModel] = {}
+    refs: dict[str, list[Demonstration]] = {}
+    for label, kwargs in methods.items():
+        t0 = time.perf_counter()
+        model = encode(demos, **kwargs)
+        t_enc = time.perf_counter() - t0
+        errs, plan_ms, planned = [], [], []
+        per_pass = {}
+        for name, a, b in crossing_passes(part):
+            t1 = time.perf_counter()
+            ref = plan_pass(model, a, b)
+            plan_ms.append(1e3 * (time.perf_counter() - t1))
+            e = pass_errors(part, ref)
+            errs.append(e)
+            planned.append(ref)
+            per_pass[name] = {k: round(v, 4) for k, v in summarize([e]).items()}
+            per_pass[name]["length_m"] = round(ref.path_length(), 4)
+        result[label] = {**summarize(errs), "encode_s": t_enc, "plan_ms_median": float(np.median(plan_ms)),
+                         "per_pass": per_pass, "settings": kwargs, "encoding": model.info}
+        models[label] = model
+        refs[label] = planned
+    return result, models, refs
+
+
+def run_surface_experiment(out_dir: str | Path, seed: int = 1, parts: Sequence[str] | None = None,
+                           quick: bool = False, plots: bool = True,
+                           methods: dict[str, dict[str, str]] | None = None) -> dict[str, Any]:
+    """Run the experiment and write results.json, results.md and the PNGs into ``out_dir``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+    seed : int
+        Seed of the craftsman's random imperfections.
+    parts : sequence of str, optional
+        Built-in part names (all of :data:`~geo_dmp_ros.core.parts.FREEFORM_PARTS` by default).
+    quick : bool
+        One demonstration per line recorded at 50 Hz and only the ``paper`` and ``default``
+        methods: a smoke run of a few seconds.
+    plots : bool
+        Write the PNGs.
+    methods : dict, optional
+        Label -> keyword arguments of :func:`encode`; :data:`METHODS` by default.
+
+    Returns
+    -------
+    dict
+        The payload written to results.json.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(parts) if parts else list(FREEFORM_PARTS)
+    style = CraftsmanStyle(repeats=1, rate=50.0) if quick else CraftsmanStyle()
+    if methods is None:
+        methods = {k: METHODS[k] for k in ("paper", "default")} if quick else METHODS
+    payload: dict[str, Any] = {
+        "experiment": "surface", "seed": seed, "quick": quick, "craftsman": asdict(style),
+        "targets": {"pos_max_mm": TARGET_POSITION_MM, "ori_max_deg": TARGET_ORIENTATION_DEG},
+        "passes": [{"name": n, "start_local": a, "goal_local": b} for n, a, b in CROSSING_PASSES],
+        "parts": {},
+    }
+    for name in names:
+        part = get_freeform_part(name)
+        rng = np.random.default_rng([seed, list(FREEFORM_PARTS).index(name)])
+        demos = craftsman_demonstrations(part, rng, style)
+        result, models, refs = run_part(part, demos, methods)
+        payload["parts"][name] = {"description": part.description, "demonstrations": len(demos),
+                                  "samples": int(sum(len(d) for d in demos)), "methods": result}
+        if plots:
+            from .surface_plots import plot_fields, plot_passes
+
+            best = "default" if "default" in models else next(iter(models))
+            plot_fields(out / f"surface_{name}_fields.png", part, models[best], demos)
+            plot_passes(out / f"surface_{name}_passes.png", part, demos, refs[best], [n for n, _, _ in CROSSING_PASSES])
+    d = payload["parts"]
+    payload["meets_targets"] = {
+        label: all(d[n]["methods"][label]["pos_max_mm"] <= TARGET_POSITION_MM
+                   and d[n]["methods"][label]["ori_max_deg"] <= TARGET_ORIENTATION_DEG for n in d)
+        for label in methods
+    }
+    (out / "results.json").write_text(json.dumps(payload, indent=2))
+    (out / "results.md").write_text(results_markdown(payload) + "\n")
+    return payload
+
+
+def results_markdown(payload: dict[str, Any]) -> str:
+    """The results table (one row per part and method)."""
+    lines = [
+        f"Surface experiment (seed {payload['seed']}{', quick' if payload['quick'] else ''}): planned passes "
+        f"{', '.join(p['name'] for p in payload['passes'])} vs the design model; targets max "
+        f"{payload['targets']['pos_max_mm']} mm and {payload['targets']['ori_max_deg']} deg.",
+        "",
+        "| part | method | pos max mm | pos rms mm | ori max deg | ori rms deg | tilt max deg | tilt rms deg "
+        "| force max N | force rms N | encode s | plan ms |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, pr in payload["parts"].items():
+        for label, r in pr["methods"].items():
+            lines.append(
+                f"| {name} | {label} | {r['pos_max_mm']:.2f} | {r['pos_rms_mm']:.2f} | {r['ori_max_deg']:.2f} | "
+                f"{r['ori_rms_deg']:.2f} | {r['tilt_max_deg']:.2f} | {r['tilt_rms_deg']:.2f} | {r['force_max_n']:.2f} | "
+                f"{r['force_rms_n']:.2f} | {r['encode_s']:.2f} | {r['plan_ms_median']:.1f} |"
+            )
+    lines.append("")
+    lines.append("Meets targets on every part: " + ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in payload["meets_targets"].items()))
+    return "\n".join(lines)
+
+
+def bench_demonstrations(part: FreeFormPart, n_points: int, seed: int = 0) -> list[Demonstration]:
+    """Craftsman passes over ``part`` totalling about ``n_points`` samples (for the benchmark):
+    the raster of :class:`CraftsmanStyle` with one demonstration per line, the recording rate
+    scaled to reach the count."""
+    base = CraftsmanStyle(repeats=1)
+    rng = np.random.default_rng(seed)
+    probe = craftsman_demonstrations(part, np.random.default_rng(seed), CraftsmanStyle(repeats=1, rate=20.0))
+    per_hz = sum(len(d) for d in probe) / 20.0
+    rate = max(n_points / per_hz, 2.0)
+    return craftsman_demonstrations(part, rng, CraftsmanStyle(repeats=1, rate=rate, speed=base.speed))
