@@ -58,18 +58,40 @@ def _make_bag(path: Path, n_wrench: int = N_WRENCH, n_joint: int = N_JOINT, n_po
     return path
 
 
+def test_restamp_patches_only_the_header_stamp() -> None:
+    from geo_dmp_ros.nodes.bag_player import restamped, starts_with_header
+
+    ns = T0 + 123_456_789
+    m = T["geometry_msgs/msg/PoseStamped"](
+        T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](ns // 10**9, ns % 10**9), "world"),
+        T["geometry_msgs/msg/Pose"](T["geometry_msgs/msg/Point"](1.0, 2.0, 3.0),
+                                    T["geometry_msgs/msg/Quaternion"](0.0, 0.0, 0.0, 1.0)),
+    )
+    data = STORE.serialize_cdr(m, "geometry_msgs/msg/PoseStamped")
+    out = STORE.deserialize_cdr(restamped(data, T0, 1_800_000_000 * 10**9, rate=2.0), "geometry_msgs/msg/PoseStamped")
+    assert out.header.stamp.sec * 10**9 + out.header.stamp.nanosec == 1_800_000_000 * 10**9 + 123_456_789 // 2
+    assert out.header.frame_id == "world" and out.pose.position.z == 3.0
+    assert starts_with_header(STORE.generate_msgdef("geometry_msgs/msg/WrenchStamped", ros_version=2)[0])
+    assert not starts_with_header(STORE.generate_msgdef("std_msgs/msg/String", ros_version=2)[0])
+
+
 class Sink:
     """Probe subscriptions that keep what arrives, in order."""
 
     def __init__(self, probe: Probe) -> None:
         self.got: dict[str, list[float]] = {"/ft_sensor/wrench": [], "/joint_states": [], "/tool_pose": []}
         self.order: list[str] = []
+        self.wrench_stamps: list[int] = []
         n = probe.node
         self.subs = [
-            n.create_subscription(WrenchStamped, "/ft_sensor/wrench", lambda m: self._keep("/ft_sensor/wrench", -m.wrench.force.z), RELIABLE),
+            n.create_subscription(WrenchStamped, "/ft_sensor/wrench", self._on_wrench, RELIABLE),
             n.create_subscription(JointState, "/joint_states", lambda m: self._keep("/joint_states", m.position[0]), RELIABLE),
             n.create_subscription(PoseStamped, "/tool_pose", lambda m: self._keep("/tool_pose", m.pose.position.x), RELIABLE),
         ]
+
+    def _on_wrench(self, m: WrenchStamped) -> None:
+        self.wrench_stamps.append(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+        self._keep("/ft_sensor/wrench", -m.wrench.force.z)
 
     def _keep(self, topic: str, value: float) -> None:
         self.got[topic].append(value)
@@ -119,7 +141,8 @@ def test_topic_filter_loop_and_refused_bag_change(tmp_path: Path) -> None:
     (broken / "killed_0.mcap").write_bytes((bag / "small_0.mcap").read_bytes()[:600])
     log = tmp_path / "player.log"
     proc = start_node("bag_player", 37, {"bag": str(bag), "topics": ["ft_sensor/wrench"], "loop": True,
-                                         "start_paused": True, "reliability": "reliable", "rate": 2.0}, log)
+                                         "start_paused": True, "reliability": "reliable", "rate": 2.0,
+                                         "restamp": True}, log)
     probe = Probe(37)
     try:
         sink = Sink(probe)
@@ -134,8 +157,12 @@ def test_topic_filter_loop_and_refused_bag_change(tmp_path: Path) -> None:
         probe.executor.spin_until_future_complete(fut, timeout_sec=10)
         result = fut.result().results[0]
         assert not result.successful and "recover" in result.reason
+        before_play = time.time_ns()
         assert probe.call("/bag_player/play").success
         assert probe.spin_until(lambda: len(sink.got["/ft_sensor/wrench"]) >= 150, 15.0), sink.counts()
+        # restamp: header stamps are playback times (the bag's are from 2023), 1 ms / rate 2 apart.
+        assert min(sink.wrench_stamps) >= before_play
+        assert sink.wrench_stamps[1] - sink.wrench_stamps[0] == 500_000
         assert sink.got["/joint_states"] == [] and sink.got["/tool_pose"] == []
         w = sink.got["/ft_sensor/wrench"]
         assert w[:150] == [float(i % 50) for i in range(150)]  # three passes, each in order

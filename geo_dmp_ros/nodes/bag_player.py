@@ -20,6 +20,10 @@ Parameters
     ``reliability`` (``recorded`` | ``reliable`` | ``best_effort``, default recorded: as the
         recorded publishers offered, reliable when the bag does not say).
     ``exit_when_done`` (bool, default false): leave (exit code 0) one second after the end.
+    ``restamp`` (bool, default false): shift the header stamps of messages that start with a
+        ``std_msgs/Header`` to the playback time (``now + (stamp - first log time) / rate``), so
+        nodes that refuse stale stamps take the replay as live data. The stamp is patched in the
+        serialized bytes; nothing else changes.
 
 Topics are published under the bag's (absolute) names; remap them with ``--ros-args -r
 /tool_pose:=/replay/tool_pose``.
@@ -27,6 +31,7 @@ Topics are published under the bag's (absolute) names; remap them with ``--ros-a
 from __future__ import annotations
 
 import signal
+import struct
 import threading
 import time
 from pathlib import Path
@@ -64,6 +69,34 @@ def recorded_qos(topic: TopicInfo, depth: int, reliability: str) -> QoSProfile:
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=rel, durability=dur)
 
 
+def starts_with_header(msgdef: str) -> bool:
+    """True if a ros2msg definition's first field is a ``std_msgs/Header``."""
+    for line in msgdef.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            return line.split()[0] in ("std_msgs/Header", "std_msgs/msg/Header", "Header")
+    return False
+
+
+def restamped(data: bytes, t_bag0: int, t_new0: int, rate: float = 1.0) -> bytes:
+    """CDR message with its leading header stamp moved to ``t_new0 + (stamp - t_bag0) / rate``.
+
+    The stamp (int32 sec, uint32 nanosec) follows the 4-byte encapsulation header; its byte
+    order is the encapsulation's (``00 01`` little endian, ``00 00`` big endian).
+    """
+    if len(data) < 12 or data[0] != 0 or data[1] not in (0, 1):
+        return data
+    fmt = "<iI" if data[1] == 1 else ">iI"
+    sec, nsec = struct.unpack_from(fmt, data, 4)
+    stamp = sec * 10**9 + nsec
+    new = t_new0 + int((stamp - t_bag0) / rate)
+    if new < 0:
+        return data
+    out = bytearray(data)
+    struct.pack_into(fmt, out, 4, new // 10**9, new % 10**9)
+    return bytes(out)
+
+
 class BagPlayer(Node):
     """Replays a bag (see module docstring)."""
 
@@ -84,6 +117,7 @@ class BagPlayer(Node):
             "reliability", "recorded", ParameterDescriptor(additional_constraints="recorded|reliable|best_effort")
         )
         self.declare_parameter("exit_when_done", False)
+        self.declare_parameter("restamp", False)
 
         self._reliability = str(self.get_parameter("reliability").value)
         if self._reliability not in ("recorded", "reliable", "best_effort"):
@@ -194,17 +228,21 @@ class BagPlayer(Node):
     def _play_once(self, info: BagInfo, topics: list[str], rate: float) -> int:
         t_bag0: int | None = None
         t_wall0 = 0.0
+        t_epoch0 = 0
         sent = 0
         pubs = {t: self._topic_pubs[t] for t in topics}
+        restamp = bool(self.get_parameter("restamp").value)
+        stamped = {t for t in topics if starts_with_header(info.topics[t].msgdef)} if restamp else set()
         for msg in iter_raw(info, topics):
             if t_bag0 is None:
-                t_bag0, t_wall0 = msg.log_time_ns, time.monotonic()
+                t_bag0, t_wall0, t_epoch0 = msg.log_time_ns, time.monotonic(), time.time_ns()
             delay = t_wall0 + (msg.log_time_ns - t_bag0) * 1e-9 / rate - time.monotonic()
             if delay > 0 and self._stop.wait(delay):
                 return sent
             if self._stop.is_set():
                 return sent
-            pubs[msg.topic].publish(msg.data)
+            data = restamped(msg.data, t_bag0, t_epoch0, rate) if msg.topic in stamped else msg.data
+            pubs[msg.topic].publish(data)
             sent += 1
         return sent
 
