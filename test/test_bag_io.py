@@ -278,3 +278,17 @@ def test_not_a_bag(tmp_path: Path) -> None:
 def test_recover_refuses_complete_bag(bag: Path) -> None:
     with pytest.raises(ValueError, match="complete.*nothing to recover"):
         recover_bag(bag)
+
+
+def test_io_and_bag_cli_stay_ros_free() -> None:
+    """The bag modules and `geo-dmp bag` must work without rclpy (DESIGN.md layers)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; import geo_dmp_ros.io.bag_writer, geo_dmp_ros.io.bag_reader, geo_dmp_ros.io.bag_recover, "
+        "geo_dmp_ros.io.bag_demo, geo_dmp_ros.cli.bag_cmds; print('rclpy' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
