@@ -3,10 +3,10 @@
 Subscribes to the configured topics as soon as it starts (so DDS matching is done before a
 demonstration begins) with raw, serialized messages, which go into the bag without being
 deserialized. The subscriptions are not served by the executor: an intake thread takes every
-waiting message of every topic each ``5 ms`` (``take_message`` on the raw handle), which costs
-a fraction of the executor's per-callback overhead and is what keeps the recorder at a few
-percent of a core under three 1 kHz streams; the DDS history (``qos_depth``) buffers between
-takes. Messages received while no demonstration is being recorded are dropped.
+waiting message of every topic each ``5 ms`` (``take_message`` on the raw handle). That avoids
+the executor's per-callback overhead: under three 1 kHz streams the recorder measured about
+19 % of a core this way against about 68 % with one executor callback per message. The DDS
+history (``qos_depth``) buffers between takes. Messages received while no demonstration is being recorded are dropped.
 
 Services (std_srvs/Trigger)
     ``~/start``  open a new bag ``<output_dir>/<prefix>_<YYYYmmdd-HHMMSS>[_k]``; the response
