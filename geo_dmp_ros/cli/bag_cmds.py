@@ -129,6 +129,8 @@ def _add_bench_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=1000.0, help="rate of each of the three publishers, Hz")
     p.add_argument("--domain", type=int, default=47, help="ROS_DOMAIN_ID of the run (default 47)")
     p.add_argument("--sample", type=float, default=1.0, help="recorder RSS/CPU sampling period, s")
+    p.add_argument("--reliability", choices=("best_effort", "reliable"), default="best_effort",
+                   help="QoS of publishers and recorder (best_effort = sensor data, the default)")
     p.add_argument("--out", help="folder for the bag and the JSON report (default: a temporary folder, removed)")
     p.add_argument("--json", dest="json_path", help="write the JSON report here")
 
@@ -152,6 +154,25 @@ def _slope(xs: list[float], ys: list[float]) -> float:
     return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / den if den else 0.0
 
 
+def _sequence_gaps(info: Any) -> list[dict[str, Any]]:
+    """Where messages are missing, from the publishers' sequence numbers (one publisher per topic).
+
+    A gap on every topic at the same time points at a stall of the whole machine or of the
+    recorder's DDS transport; scattered gaps at the recorder keeping up.
+    """
+    from ..io.bag_reader import iter_raw
+
+    last: dict[str, int] = {}
+    gaps: list[dict[str, Any]] = []
+    for m in iter_raw(info):
+        prev = last.get(m.topic)
+        if prev is not None and m.sequence != prev + 1:
+            gaps.append({"topic": m.topic, "t_s": (m.log_time_ns - info.start_ns) / 1e9,
+                         "missing": m.sequence - prev - 1})
+        last[m.topic] = m.sequence
+    return gaps
+
+
 def _bench_recorder(args: argparse.Namespace) -> int:
     if not args.duration > 0 or not args.rate > 0:
         raise CliError("--duration and --rate must be > 0")
@@ -172,12 +193,15 @@ def _bench_recorder(args: argparse.Namespace) -> int:
     samples: list[dict[str, float]] = []
     try:
         rec = subprocess.Popen(recorder_cmd + ["--ros-args", "-p", f"output_dir:={out_dir}", "-p", "prefix:=bench",
-                                               "-p", "autostart:=true"], env=env, stdout=rec_log,
-                               stderr=subprocess.STDOUT)
+                                               "-p", "autostart:=true", "-p", f"reliability:={args.reliability}"],
+                               env=env, stdout=rec_log, stderr=subprocess.STDOUT)
         procs.append(rec)
         pubs = [
             subprocess.Popen([sys.executable, "-m", "geo_dmp_ros.nodes.rate_publisher", "--topic", topic, "--kind", kind,
-                              "--rate", str(args.rate), "--count", str(count), "--wait-subscribers", "1"],
+                              "--rate", str(args.rate), "--count", str(count), "--wait-subscribers", "1",
+                              "--reliability", args.reliability,
+                              # reliable: a history that covers a stall of the recorder of ~1 s
+                              "--depth", str(int(args.rate)) if args.reliability == "reliable" else "10"],
                              env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
             for topic, kind in BENCH_STREAMS
         ]
@@ -190,7 +214,7 @@ def _bench_recorder(args: argparse.Namespace) -> int:
                 raise CliError(f"the recorder exited early (code {rec.returncode}); see {work / 'recorder.log'}")
             rss, cpu = _proc_stats(rec.pid)
             now = time.monotonic() - t0
-            samples.append({"t": now, "rss_mb": rss, "cpu_s": cpu - cpu0})
+            samples.append({"t": now, "rss_mb": rss, "cpu_s": cpu - cpu0, "load1": os.getloadavg()[0]})
             if time.monotonic() >= next_print:
                 print(f"  t={now:6.1f} s  recorder RSS {rss:6.1f} MB  CPU {100 * (cpu - cpu0) / max(now, 1e-9):5.1f} %",
                       flush=True)
@@ -222,6 +246,7 @@ def _bench_recorder(args: argparse.Namespace) -> int:
         raise CliError(f"expected one bag in {out_dir}, found {len(bags)}; see {work / 'recorder.log'}")
     info = open_bag(bags[0])
     recorded = {t: v.count for t, v in info.topics.items()}
+    gaps = _sequence_gaps(info)
     rows = []
     for rep in reports:
         pub_n = int(rep["published"])
@@ -240,6 +265,9 @@ def _bench_recorder(args: argparse.Namespace) -> int:
                             "max": max(rss) if rss else 0.0,
                             "slope_mb_per_min": 60.0 * _slope([s["t"] for s in steady], rss)},
         "recorder_cpu_percent": 100.0 * samples[-1]["cpu_s"] / elapsed if elapsed > 0 else 0.0,
+        "reliability": args.reliability,
+        "gaps": gaps,
+        "load1_max": max((s["load1"] for s in samples), default=0.0),
         "rss_samples": [(round(s["t"], 2), round(s["rss_mb"], 2)) for s in samples],
     }
     print()
@@ -250,7 +278,10 @@ def _bench_recorder(args: argparse.Namespace) -> int:
     print(f"recorder RSS: first {m['first']:.1f} MB, last {m['last']:.1f} MB, max {m['max']:.1f} MB, "
           f"slope {m['slope_mb_per_min']:+.2f} MB/min (after warm-up)")
     print(f"recorder CPU: {result['recorder_cpu_percent']:.1f} % of one core; SIGINT exit code {code}; "
-          f"bag {result['bag_bytes'] / 1e6:.1f} MB")
+          f"bag {result['bag_bytes'] / 1e6:.1f} MB; QoS {args.reliability}; "
+          f"machine load (1 min) up to {result['load1_max']:.1f} on {os.cpu_count()} cores")
+    for g in gaps[:20]:
+        print(f"  gap on {g['topic']} at t={g['t_s']:.2f} s: {g['missing']} message(s) missing")
     if args.json_path:
         Path(args.json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json_path).write_text(json.dumps(result, indent=1) + "\n")
