@@ -154,3 +154,40 @@ def test_bad_parameter_is_one_clear_error(tmp_path: Path) -> None:
         stop_process(proc, signal.SIGKILL)
     assert code == 2
     assert "compression: 'brotli' is not one of zstd, lz4, none" in read_log(log)
+
+
+def test_auto_qos_follows_the_publishers(tmp_path: Path) -> None:
+    """auto: reliable while every publisher is reliable; best effort once a best-effort one joins."""
+    from geometry_msgs.msg import PoseStamped
+
+    from bag_ros_helpers import BEST_EFFORT, RELIABLE
+
+    log = tmp_path / "rec.log"
+    proc = start_node("demo_recorder", 35, {"output_dir": str(tmp_path / "bags"), "topics": ["tool_pose"]}, log)
+    probe = Probe(35)
+    try:
+        rel = probe.node.create_publisher(PoseStamped, "tool_pose", RELIABLE)
+        assert probe.spin_until(lambda: rel.get_subscription_count() >= 1, 20.0), read_log(log)
+        assert "/tool_pose: subscribed [geometry_msgs/msg/PoseStamped, reliable]" in read_log(log)
+        bag = bag_path_of(probe.call("/demo_recorder/start"))
+        msg = PoseStamped()
+        for i in range(300):
+            msg.pose.position.x = float(i)
+            rel.publish(msg)
+            time.sleep(0.001)
+        be = probe.node.create_publisher(PoseStamped, "tool_pose", BEST_EFFORT)
+        assert probe.spin_until(lambda: "best-effort publisher appeared" in read_log(log), 20.0), read_log(log)
+        assert probe.spin_until(lambda: be.get_subscription_count() >= 1 and rel.get_subscription_count() >= 1, 20.0)
+        time.sleep(0.5)
+        for i in range(300, 600):
+            msg.pose.position.x = float(i)
+            (rel if i % 2 else be).publish(msg)
+            time.sleep(0.001)
+        time.sleep(0.3)
+        assert bag_path_of(probe.call("/demo_recorder/stop")) == bag
+    finally:
+        stop_process(proc)
+        probe.close()
+    with (bag / f"{bag.name}_0.mcap").open("rb") as fh:
+        xs = [m.pose.position.x for _, _, _, m in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
+    assert xs == [float(i) for i in range(600)]

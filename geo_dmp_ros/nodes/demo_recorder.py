@@ -23,8 +23,12 @@ Parameters
         at least this often, bounding what a SIGKILL loses.
     ``compression`` (``zstd`` | ``lz4`` | ``none``, default zstd): MCAP chunk compression.
     ``qos_depth`` (int 1-100000, default 1000): subscription history depth, the buffer that
-        absorbs scheduling hiccups; ``reliability`` (``best_effort`` | ``reliable``, default
-        best_effort, which matches every publisher).
+        absorbs scheduling hiccups.
+    ``reliability`` (``auto`` | ``best_effort`` | ``reliable``, default auto): ``auto``
+        subscribes once a publisher is seen, reliable when every publisher offers reliable
+        (lost samples are then resent) and best effort otherwise, and falls back to best
+        effort if a best-effort publisher joins later (a reliable subscription would silently
+        not match it). ``best_effort`` matches every publisher from the start.
     ``autostart`` (bool, default false): start recording a bag at once.
 
 SIGINT and SIGTERM close the open bag completely (metadata.yaml written) before exiting: the
@@ -134,6 +138,7 @@ class _Stream:
     resolved: str = ""
     channel: int | None = None
     subscription: Any = None
+    reliable: bool = False  # QoS of the current subscription
 
 
 class DemoRecorder(Node):
@@ -156,18 +161,13 @@ class DemoRecorder(Node):
             "qos_depth", 1000, ParameterDescriptor(integer_range=[IntegerRange(from_value=1, to_value=100000)])
         )
         self.declare_parameter(
-            "reliability", "best_effort", ParameterDescriptor(additional_constraints="best_effort|reliable")
+            "reliability", "auto", ParameterDescriptor(additional_constraints="auto|best_effort|reliable")
         )
         self.declare_parameter("autostart", False)
 
         self._compression = self._choice("compression", ("zstd", "lz4", "none"))
-        reliability = self._choice("reliability", ("best_effort", "reliable"))
-        self._qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=int(self.get_parameter("qos_depth").value),
-            reliability=ReliabilityPolicy.RELIABLE if reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.VOLATILE,
-        )
+        self._reliability = self._choice("reliability", ("auto", "best_effort", "reliable"))
+        self._depth = int(self.get_parameter("qos_depth").value)
         self._chunk_period = float(self.get_parameter("chunk_period").value)
         # Guards the writer and the streams between the intake thread and the executor.
         self._lock = threading.Lock()
@@ -178,12 +178,13 @@ class DemoRecorder(Node):
         if not self._streams:
             raise ValueError("parameter topics: no topic to record")
         for s in self._streams:
-            if s.msgtype is not None:
-                self._subscribe(s)
+            if s.msgtype is not None and self._reliability != "auto":
+                self._subscribe(s, self._reliability == "reliable")
 
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
-        # Resolves topics whose type is unknown; also bounds how long a signal waits (below).
+        # Subscribes topics whose type or publishers are not known yet, adapts auto QoS; also
+        # bounds how long a signal waits for the executor (below).
         self.create_timer(0.1, self._discover)
 
         # A signal only wakes the executor; the guard condition's callback then leaves spin().
@@ -195,7 +196,8 @@ class DemoRecorder(Node):
         self._intake = threading.Thread(target=self._intake_loop, name="recorder_intake", daemon=True)
         self._intake.start()
         self.get_logger().info(
-            "recording " + ", ".join(f"{s.name} [{s.msgtype or 'type from graph'}]" for s in self._streams)
+            f"recording ({self._reliability} QoS) "
+            + ", ".join(f"{s.name} [{s.msgtype or 'type from graph'}]" for s in self._streams)
             + f" into {Path(str(self.get_parameter('output_dir').value)).resolve()}"
         )
         if self.get_parameter("autostart").value:
@@ -220,37 +222,64 @@ class DemoRecorder(Node):
             return _Stream(name, msgtype)
         return _Stream(name, KNOWN_TYPES.get(name.lstrip("/")))
 
-    def _subscribe(self, s: _Stream) -> None:
+    def _subscribe(self, s: _Stream, reliable: bool) -> None:
+        """(Re)subscribe ``s``; an old subscription is replaced only once the new one exists."""
         assert s.msgtype is not None
+        qos = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST, depth=self._depth,
+            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.VOLATILE,
+        )
         sub = self.create_subscription(
-            message_class(s.msgtype), s.name, lambda _msg: None, self._qos,
-            callback_group=self._intake_group, raw=True,
+            message_class(s.msgtype), s.name, lambda _msg: None, qos, callback_group=self._intake_group, raw=True
         )
         with self._lock:
-            s.subscription = sub
+            old, s.subscription = s.subscription, sub
             s.resolved = sub.topic_name
+            s.reliable = reliable
+        if old is not None:
+            self.destroy_subscription(old)
+
+    def _publishers_reliable(self, name: str) -> bool | None:
+        """All publishers of ``name`` reliable (True), some best effort (False), none seen (None)."""
+        pubs = self.get_publishers_info_by_topic(name)
+        if not pubs:
+            return None
+        return all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
 
     def _discover(self) -> None:
+        auto = self._reliability == "auto"
+        for s in [s for s in self._streams if s.subscription is not None and s.reliable and auto]:
+            if self._publishers_reliable(s.resolved) is False:
+                self.get_logger().warning(f"{s.resolved}: a best-effort publisher appeared; subscribing best effort")
+                self._subscribe(s, False)
         pending = [s for s in self._streams if s.subscription is None]
         if not pending:
             return
-        graph = dict(self.get_topic_names_and_types())
+        graph = dict(self.get_topic_names_and_types()) if any(s.msgtype is None for s in pending) else {}
         for s in pending:
             name = self.resolve_topic_name(s.name)
-            types = graph.get(name, [])
-            if len(types) > 1:
-                self.get_logger().warning(f"{name}: several types on the graph ({types}); give one as name:type")
-            if len(types) != 1:
-                continue
-            s.msgtype = types[0]
+            if s.msgtype is None:
+                types = graph.get(name, [])
+                if len(types) > 1:
+                    self.get_logger().warning(f"{name}: several types on the graph ({types}); give one as name:type")
+                if len(types) != 1:
+                    continue
+                s.msgtype = types[0]
+            if auto:
+                reliable = self._publishers_reliable(name)
+                if reliable is None:
+                    continue  # no publisher yet: its QoS decides ours
+            else:
+                reliable = self._reliability == "reliable"
             try:
-                self._subscribe(s)
+                self._subscribe(s, reliable)
             except ValueError as exc:
                 self.get_logger().error(f"{name}: cannot record: {exc}")
                 with self._lock:
                     self._streams.remove(s)
                 continue
-            self.get_logger().info(f"{name}: type {s.msgtype} discovered, subscribed")
+            self.get_logger().info(f"{name}: subscribed [{s.msgtype}, {'reliable' if reliable else 'best effort'}]")
             with self._lock:
                 if self._writer is not None:
                     self._add_channel(self._writer, s)
