@@ -70,3 +70,17 @@ def test_recover_and_errors(tmp_path: Path) -> None:
     assert not (tmp_path / "x.csv").exists()
     r = _run("bag", "info", str(tmp_path / "absent"))
     assert r.returncode == 2 and "no such bag" in r.stderr
+
+
+def test_bench_recorder_smoke(tmp_path: Path) -> None:
+    """A 2 s run of `geo-dmp bench recorder` (the 60 s / 600 s runs are measurements, not tests)."""
+    report = tmp_path / "r.json"
+    r = subprocess.run([GEO_DMP, "bench", "recorder", "--duration", "2", "--domain", "40", "--reliability", "reliable",
+                        "--out", str(tmp_path / "work"), "--json", str(report)],
+                       capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stdout + r.stderr
+    result = json.loads(report.read_text())
+    assert [row["published"] for row in result["topics"]] == [2000, 2000, 2000]
+    assert [row["recorded"] for row in result["topics"]] == [2000, 2000, 2000]
+    assert result["exit_code"] == 0 and result["gaps"] == []
+    assert open_bag(result["bag"]).message_count == 6000
