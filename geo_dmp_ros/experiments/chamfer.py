@@ -137,6 +137,15 @@ def path_errors(clean: Demonstration, p: Array, q: Array, fn: Array) -> PathErro
     return PathErrors(dist * 1e3, quat.angle_error_deg(cq[src], q), fn - cf[src], s[src] / s[-1])
 
 
+def smooth_in_time(demo: Demonstration, window_s: float = 0.1) -> Demonstration:
+    """The time-domain Savitzky-Golay smoothing every in-house method applies first; the peer
+    gets the same, so that it is compared on its DMP, not on its (absent) pre-filter."""
+    from ..core.resample import savgol, smooth_quaternions
+
+    win = max(5, int(round(window_s / float(np.median(np.diff(demo.t))))) | 1)
+    return Demonstration(demo.t, savgol(demo.p, win), smooth_quaternions(demo.q, win), savgol(demo.fn, win))
+
+
 class _PeerSkill:
     """movement_primitives' CartesianDMP (time-based, Quat-DMP orientation) driven open loop,
     fed the measured pose as its current state like the in-house baselines."""
@@ -190,15 +199,17 @@ class _PeerSkill:
 
 def scenarios(clean: Demonstration) -> dict[str, dict[str, object]]:
     """The scenarios: nominal, speed x0.5 and x2, a hold mid-pass, a changed goal."""
-    part = CHAMFER_PART
     t_mid = 0.5 * clean.duration
-    goal_phi = part.phi_end() - np.deg2rad(20.0)
+    # The part's end sits 3 mm further out and the tool must finish 3 degrees steeper: the
+    # reproduction should move by about that much, not more.
+    outward = np.array([np.cos(CHAMFER_PART.phi_end()), np.sin(CHAMFER_PART.phi_end()), 0.0])
+    goal_q = quat.multiply(quat.from_axis_angle(CHAMFER_PART.tangent(CHAMFER_PART.phi_end()), np.deg2rad(3.0)), clean.q[-1])
     return {
         "nominal": {},
         "speed_x0.5": {"speed": 0.5},
         "speed_x2": {"speed": 2.0},
         "hold": {"hold": (t_mid, 1.5)},
-        "new_goal": {"goal_p": part.edge_point(goal_phi), "goal_q": part.design_orientation(goal_phi)},
+        "new_goal": {"goal_p": clean.p[-1] + 0.003 * outward, "goal_q": goal_q},
     }
 
 
@@ -221,7 +232,7 @@ def run_chamfer(out_dir: str | Path, quick: bool = False, with_peer: bool = True
     methods = list(METHODS_IN_HOUSE) + ([PEER] if with_peer else [])
     for method in methods:
         t0 = time.perf_counter()
-        skill = _PeerSkill(noisy) if method == PEER else fit_skill(noisy, method)
+        skill = _PeerSkill(smooth_in_time(noisy)) if method == PEER else fit_skill(noisy, method)
         fit_s = time.perf_counter() - t0
         for name, kw in sc.items():
             if method == PEER:
@@ -233,15 +244,12 @@ def run_chamfer(out_dir: str | Path, quick: bool = False, with_peer: bool = True
                 ro = closed_loop(skill, speed=float(kw.get("speed", 1.0)), hold=kw.get("hold"),  # type: ignore[arg-type]
                                  goal_p=kw.get("goal_p"), goal_q=kw.get("goal_q"))
                 t, p, q, fn = ro.setpoints.t, ro.setpoints.p, ro.setpoints.q, ro.setpoints.fn
-            ref = clean
-            if name == "new_goal":
-                # The path for a shortened C: the clean demonstration up to the new goal angle.
-                phi_goal = CHAMFER_PART.phi_end() - np.deg2rad(20.0)
-                ang = np.unwrap(np.arctan2(clean.p[:, 1] - CHAMFER_PART.center[1], clean.p[:, 0] - CHAMFER_PART.center[0]))
-                ang = ang - ang[0] + CHAMFER_PART.phi_start
-                ref = clean.slice(0, int(np.searchsorted(ang, phi_goal)) + 1)
-            err = path_errors(ref, p, q, fn)
+            err = path_errors(clean, p, q, fn)
             summ = err.summary()
+            goal_p = np.asarray(kw.get("goal_p", clean.p[-1]))
+            goal_q = np.asarray(kw.get("goal_q", clean.q[-1]))
+            summ["goal_err_mm"] = float(np.linalg.norm(p[-1] - goal_p) * 1e3)
+            summ["goal_err_deg"] = float(quat.angle_error_deg(goal_q, q[-1]))
             summ["fit_s"] = fit_s
             summ["duration_s"] = float(t[-1])
             results.setdefault(method, {})[name] = summ
@@ -265,14 +273,15 @@ def results_markdown(payload: dict[str, object]) -> str:
     """The results as a markdown table, one row per method and scenario."""
     res = payload["results"]  # type: ignore[index]
     lines = [
-        "| method | scenario | ori max (deg) | ori RMS (deg) | pos max (mm) | pos RMS (mm) | force RMS (N) | duration (s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| method | scenario | ori max (deg) | ori RMS (deg) | pos max (mm) | pos RMS (mm) | force RMS (N) | goal (mm / deg) | duration (s) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for method, by in res.items():  # type: ignore[union-attr]
         for name, s in by.items():
             lines.append(
                 f"| {method} | {name} | {s['ori_max_deg']:.2f} | {s['ori_rms_deg']:.2f} | {s['pos_max_mm']:.2f} | "
-                f"{s['pos_rms_mm']:.2f} | {s['force_rms_n']:.2f} | {s['duration_s']:.1f} |"
+                f"{s['pos_rms_mm']:.2f} | {s['force_rms_n']:.2f} | {s['goal_err_mm']:.2f} / {s['goal_err_deg']:.2f} | "
+                f"{s['duration_s']:.1f} |"
             )
     r = payload["ratios"]  # type: ignore[index]
     lines.append("")
