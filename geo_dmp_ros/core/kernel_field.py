@@ -264,6 +264,50 @@ class KernelField:
             raise ValueError(f"kernel field: missing or malformed entry ({exc})") from None
 
 
+@dataclass(frozen=True)
+class FitDesign:
+    """The parts of a fit that depend only on the grid and the data positions, so that several
+    fields over the same points (surface and force) share them.
+
+    Attributes
+    ----------
+    grid : KernelGrid
+    n : int
+        Number of data points N.
+    phi : scipy.sparse.csr_matrix, shape (N, G)
+        Normalized basis at the data.
+    raw : scipy.sparse.csr_matrix, shape (N, G)
+        Unnormalized kernel values at the data.
+    gram : scipy.sparse matrix, shape (G, G)
+        phi^T phi / N.
+    """
+
+    grid: KernelGrid
+    n: int
+    phi: sp.csr_matrix
+    raw: sp.csr_matrix
+    gram: sp.spmatrix
+
+
+def prepare_design(grid: KernelGrid, uv: ArrayLike) -> FitDesign:
+    """Evaluate the basis at the data once (O(N) time and memory)."""
+    x = np.asarray(uv, float)
+    if x.ndim != 2 or x.shape[1] != 2 or len(x) == 0 or not np.all(np.isfinite(x)):
+        raise ValueError(f"kernel fit: need finite uv of shape (N, 2), N >= 1, got {x.shape}")
+    phi, raw = grid.design(x)
+    return FitDesign(grid, len(x), phi, raw, (phi.T @ phi) / len(x))
+
+
+def _design_for(grid: KernelGrid, uv: ArrayLike, design: FitDesign | None) -> FitDesign:
+    if design is None:
+        return prepare_design(grid, uv)
+    if design.grid is not grid and design.grid != grid:
+        raise ValueError("kernel fit: the prepared design belongs to another grid")
+    if design.n != len(np.asarray(uv)):
+        raise ValueError(f"kernel fit: the prepared design has {design.n} points, the data {len(np.asarray(uv))}")
+    return design
+
+
 def _check_data(uv: ArrayLike, z: ArrayLike) -> tuple[Array, Array]:
     x = np.asarray(uv, float)
     y = np.asarray(z, float).reshape(-1)
@@ -289,11 +333,12 @@ def _lwr_weights(grid: KernelGrid, raw: sp.csr_matrix, z: Array) -> Array:
     return w
 
 
-def fit_lwr(grid: KernelGrid, uv: ArrayLike, z: ArrayLike) -> KernelField:
-    """The paper's locally weighted regression weights on ``grid`` for data (uv (N, 2), z (N,))."""
+def fit_lwr(grid: KernelGrid, uv: ArrayLike, z: ArrayLike, design: FitDesign | None = None) -> KernelField:
+    """The paper's locally weighted regression weights on ``grid`` for data (uv (N, 2), z (N,));
+    ``design`` (:func:`prepare_design`) skips re-evaluating the basis."""
     x, y = _check_data(uv, z)
-    _, raw = grid.design(x)
-    return KernelField(grid, _lwr_weights(grid, raw, y), "lwr", 0.0)
+    d = _design_for(grid, x, design)
+    return KernelField(grid, _lwr_weights(grid, d.raw, y), "lwr", 0.0)
 
 
 def _second_differences(grid: KernelGrid) -> sp.csr_matrix:
@@ -316,7 +361,8 @@ def _second_differences(grid: KernelGrid) -> sp.csr_matrix:
     return sp.vstack([b for b in blocks if b.shape[0] > 0]).tocsr()
 
 
-def fit_ridge(grid: KernelGrid, uv: ArrayLike, z: ArrayLike, smoothing: float) -> KernelField:
+def fit_ridge(grid: KernelGrid, uv: ArrayLike, z: ArrayLike, smoothing: float,
+              design: FitDesign | None = None) -> KernelField:
     """Regularized least-squares weights on ``grid`` (see the module docstring).
 
     Parameters
@@ -327,6 +373,8 @@ def fit_ridge(grid: KernelGrid, uv: ArrayLike, z: ArrayLike, smoothing: float) -
     smoothing : float
         Smoothing length l > 0 (uv units, metres by default): the curvature penalty weighs
         l^4 against the mean squared residual.
+    design : FitDesign, optional
+        The basis at the data (:func:`prepare_design`), shared between fields.
 
     Raises
     ------
@@ -336,26 +384,31 @@ def fit_ridge(grid: KernelGrid, uv: ArrayLike, z: ArrayLike, smoothing: float) -
     x, y = _check_data(uv, z)
     if not (np.isfinite(smoothing) and smoothing > 0):
         raise ValueError(f"fit_ridge: smoothing length must be positive, got {smoothing}")
-    phi, raw = grid.design(x)
-    n = len(y)
-    anchor = _lwr_weights(grid, raw, y)
-    gram = (phi.T @ phi) / n
+    d = _design_for(grid, x, design)
+    phi, n, gram = d.phi, d.n, d.gram
+    anchor = _lwr_weights(grid, d.raw, y)
     d2 = _second_differences(grid)
     penalty = (d2.T @ d2) * (smoothing**4 / grid.size)
     # A vanishing pull towards the LWR weights keeps the system definite in empty corners.
     lam0 = 1e-7 * float(gram.diagonal().mean())
     lhs = (gram + penalty + lam0 * sp.identity(grid.size)).tocsc()
     rhs = phi.T @ y / n + lam0 * anchor
-    w = spla.spsolve(lhs, rhs)
+    # Symmetric positive definite: a symmetric fill-reducing order and no pivoting.
+    try:
+        w = spla.splu(lhs, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                      options={"SymmetricMode": True}).solve(rhs)
+    except RuntimeError:
+        raise ValueError("fit_ridge: the least-squares system is singular; use a larger smoothing length or coarser spacing") from None
     if not np.all(np.isfinite(w)):
         raise ValueError("fit_ridge: the least-squares system is singular; use a larger smoothing length or coarser spacing")
     return KernelField(grid, np.asarray(w, float), "ridge", float(smoothing))
 
 
-def fit_field(method: str, grid: KernelGrid, uv: ArrayLike, z: ArrayLike, smoothing: float) -> KernelField:
+def fit_field(method: str, grid: KernelGrid, uv: ArrayLike, z: ArrayLike, smoothing: float,
+              design: FitDesign | None = None) -> KernelField:
     """Dispatch to :func:`fit_lwr` or :func:`fit_ridge` by name."""
     if method == "lwr":
-        return fit_lwr(grid, uv, z)
+        return fit_lwr(grid, uv, z, design)
     if method == "ridge":
-        return fit_ridge(grid, uv, z, smoothing)
+        return fit_ridge(grid, uv, z, smoothing, design)
     raise ValueError(f"unknown fit method {method!r}; choose one of {', '.join(FIT_METHODS)}")

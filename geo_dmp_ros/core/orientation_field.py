@@ -138,6 +138,9 @@ class OrientationField:
                 f"orientation query at ({y[j, 0]:.4f}, {y[j, 1]:.4f}, {y[j, 2]:.4f}) m is outside the support: "
                 f"the nearest demonstration point is {1000 * d0:.1f} mm away (radius {1000 * self.radius:.1f} mm)"
             )
+        # Neighbours come sorted by distance: drop the columns no query filled.
+        kmax = int(found.sum(axis=1).max())
+        dist, idx, found = dist[:, :kmax], idx[:, :kmax], found[:, :kmax]
         w = np.where(found, (self.radius - np.where(found, dist, 0.0)) / self.radius, 0.0)
         # A query exactly at the radius has weight 0 for every neighbour: keep the nearest.
         w[:, 0] = np.maximum(w[:, 0], 1e-12)

@@ -30,13 +30,12 @@ from typing import Any, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.ndimage import uniform_filter1d
 from scipy.spatial import cKDTree
 
 from . import quaternion as quat
 from .demonstration import Demonstration
 from .dtw import dtw_mean
-from .kernel_field import FIT_METHODS, KernelField, fit_field, make_grid
+from .kernel_field import FIT_METHODS, KernelField, fit_field, make_grid, prepare_design
 from .orientation_field import ORIENTATION_METHODS, OrientationField, surface_frames
 from .projection_frame import (
     ProjectionFrame,
@@ -84,16 +83,37 @@ class PointSet:
         return len(self.p)
 
 
+def robust_arc_length(p: ArrayLike, delta: float = 0.002) -> Array:
+    """Arc length along an ordered path (N, 3) that sensor noise does not inflate, metres.
+
+    Summing |p_{k+1} - p_k| over densely sampled, noisy positions measures mostly the noise
+    (0.3 mm of noise per 0.02 mm step inflates a pass forty-fold). The length is therefore
+    summed over every m-th sample, m chosen so those samples lie about ``delta`` apart, and
+    interpolated by index in between.
+    """
+    pts = np.asarray(p, float)
+    n = len(pts)
+    if n < 3:
+        return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    lag = max(1, n // 20)
+    per_sample = float(np.median(np.linalg.norm(pts[lag:] - pts[:-lag], axis=1))) / lag
+    m = int(np.clip(np.ceil(delta / max(per_sample, 1e-12)), 1, n - 1))
+    idx = np.arange(0, n, m)
+    if idx[-1] != n - 1:
+        idx = np.append(idx, n - 1)
+    s_sub = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts[idx], axis=0), axis=1))])
+    return np.interp(np.arange(n), idx, s_sub)
+
+
 def thin_by_arc_length(demo: Demonstration, spacing: float) -> Demonstration:
     """Keep the first sample of every ``spacing`` metres of path (all samples if spacing <= 0).
 
-    The arc length is measured on a lightly smoothed copy of the positions so that sensor
-    noise does not inflate it; the kept samples are the original ones.
+    The path length is :func:`robust_arc_length` (not inflated by sensor noise); the kept
+    samples are the original ones.
     """
     if spacing <= 0 or len(demo) < 3:
         return demo
-    smooth = uniform_filter1d(demo.p, size=min(9, len(demo)), axis=0, mode="nearest")
-    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(smooth, axis=0), axis=1))])
+    s = robust_arc_length(demo.p, delta=max(2.0 * spacing, 0.002))
     bins = np.floor(s / spacing).astype(np.int64)
     keep = np.flatnonzero(np.concatenate([[True], bins[1:] != bins[:-1]]))
     if keep[-1] != len(demo) - 1:
@@ -229,15 +249,15 @@ class Density:
 
 
 def path_positions(p: ArrayLike, pass_id: ArrayLike) -> Array:
-    """Arc length (N,) of every point along its own pass (points in recorded order), metres."""
+    """Arc length (N,) of every point along its own pass (points in recorded order, each pass
+    contiguous), metres, by :func:`robust_arc_length`."""
     pts = np.asarray(p, float)
     pid = np.asarray(pass_id)
-    step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    step = np.where(pid[1:] == pid[:-1], step, 0.0)
-    s = np.concatenate([[0.0], np.cumsum(step)])
-    # Restart at 0 on every pass.
+    out = np.empty(len(pts))
     first = np.flatnonzero(np.concatenate([[True], pid[1:] != pid[:-1]]))
-    return s - np.repeat(s[first], np.diff(np.append(first, len(pid))))
+    for i0, i1 in zip(first, np.append(first[1:], len(pts))):
+        out[i0:i1] = robust_arc_length(pts[i0:i1])
+    return out
 
 
 def estimate_density(uv: ArrayLike, pass_id: ArrayLike, path_s: ArrayLike, max_queries: int = 4000,
@@ -381,8 +401,13 @@ class SurfaceModel:
         h, grad = self.surface.value_and_gradient(x)
         return self.frame.to_world(x, h), self.frame.normal_to_world(grad[:, 0], grad[:, 1])
 
-    def check_support(self, uv: ArrayLike, what: str = "query") -> None:
-        """Raise ValueError naming ``what`` if any uv (Q, 2) lies outside the support."""
+    def check_support(self, uv: ArrayLike, what: str = "query", shown: ArrayLike | None = None) -> None:
+        """Raise ValueError naming ``what`` if any uv (Q, 2) lies outside the support.
+
+        ``shown`` (Q, 3), if given, are the world points named in the message (e.g. the
+        user's own start point); otherwise the encoded surface point (or the plane point where
+        the surface is undefined) is named.
+        """
         x = np.atleast_2d(np.asarray(uv, float))
         if not np.all(np.isfinite(x)):
             raise ValueError(f"{what}: NaN or inf in the coordinates")
@@ -390,9 +415,13 @@ class SurfaceModel:
         out = d > self.support.radius
         if np.any(out):
             k = int(np.argmax(d))
-            p = self.frame.to_world(x[k], 0.0)
+            if shown is not None:
+                p = np.atleast_2d(np.asarray(shown, float))[k]
+            else:
+                h = self.surface(x[k:k + 1])[0]
+                p = self.frame.to_world(x[k], h if np.isfinite(h) else 0.0)
             raise ValueError(
-                f"{what} at plane point ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m is outside the demonstrated "
+                f"{what} at ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m is outside the demonstrated "
                 f"region: {1000 * d[k]:.1f} mm from the nearest demonstration point (support radius "
                 f"{1000 * self.support.radius:.1f} mm)"
             )
@@ -530,7 +559,7 @@ def encode(
         Projection plane (see :func:`choose_frame`).
     spacing : float, optional
         Kernel spacing of both fields, metres. Automatic when omitted: the gap between passes
-        / 3.5 (a kernel midway between passes still sees data), at least 3 along-path spacings.
+        / 4.25 (a kernel midway between passes still sees data), at least 3 along-path spacings.
     width_factor : float
         Kernel width / spacing.
     smoothing, force_smoothing : float, optional
@@ -581,14 +610,16 @@ def encode(
     uv, h = fr.to_uvh(pts.p)
     dens = estimate_density(uv, pts.pass_id, path_positions(pts.p, pts.pass_id))
 
-    # Kernel spacing: fine enough to follow the surface along the passes, coarse enough that
-    # a kernel midway between two passes still has data within 1.75 widths (gap / 3.5).
-    k_step = spacing if spacing is not None else max(dens.gap / 3.5, 3.0 * dens.track)
+    # Kernel spacing: fine enough to follow a crease along the passes, coarse enough that the
+    # sensor noise does not reach the normals, and a kernel midway between two passes still has
+    # data within its cutoff (2.1 widths away at gap / 4.25). Chosen by the surface experiment.
+    k_step = spacing if spacing is not None else max(dens.gap / 4.25, 3.0 * dens.track)
     s_len = smoothing if smoothing is not None else 0.6 * k_step
     f_len = force_smoothing if force_smoothing is not None else 0.6 * k_step
     grid = make_grid(uv, k_step, width_factor)
-    surf = fit_field(surface_method, grid, uv, h, s_len)
-    frc = fit_field(force_method, grid, uv, pts.f, f_len)
+    design = prepare_design(grid, uv)
+    surf = fit_field(surface_method, grid, uv, h, s_len, design)
+    frc = fit_field(force_method, grid, uv, pts.f, f_len, design)
 
     r_support = support_radius if support_radius is not None else 0.8 * dens.gap
     if orientation_radius is not None:

@@ -55,7 +55,7 @@ def locate(model: SurfaceModel, point: ArrayLike, what: str, max_offset: float =
     """
     p = _point(what, point)
     uv, off = model.project(p[None])
-    model.check_support(uv, what)
+    model.check_support(uv, what, shown=p[None])
     if abs(off[0]) > max_offset:
         side = "above" if off[0] > 0 else "below"
         raise ValueError(

@@ -111,21 +111,19 @@ def _peak_normalized(sig: Array, peak: float) -> Array:
 def craftsman_pass(part: FreeFormPart, rng: np.random.Generator, y_line: float, x0: float, x1: float,
                    style: CraftsmanStyle = CraftsmanStyle()) -> Demonstration:
     """One demonstrated pass along +x from x0 to x1 at world y = y_line (see the module docstring)."""
-    dt = 1.0 / style.rate
     v0 = rng.uniform(*style.speed)
     length = x1 - x0
-    periods = [rng.uniform(1.5, 4.0) for _ in range(2)]
-    phases = [rng.uniform(0.0, 2 * np.pi) for _ in range(2)]
-    s, t = [0.0], [0.0]
-    while s[-1] < length:
-        tt = t[-1]
-        # Ramp in over the first second and out over the last 30 mm.
-        ramp = min(1.0, 0.15 + tt, 0.15 + (length - s[-1]) / 0.03)
-        mod = np.mean([np.sin(2 * np.pi * tt / pp + ph) for pp, ph in zip(periods, phases)])
-        v = v0 * (1.0 + style.speed_wobble * mod) * ramp
-        s.append(min(s[-1] + v * dt, length))
-        t.append(tt + dt)
-    s_arr, t_arr = np.asarray(s), np.asarray(t)
+    # Speed as a function of the distance travelled: slow variation, a ramp in over the first
+    # 20 mm and out over the last 30 mm. Time follows as t(s) = int ds / v(s).
+    s_fine = np.linspace(0.0, length, max(int(length / 2e-4), 10) + 1)
+    mod = np.mean([np.sin(2 * np.pi * s_fine / rng.uniform(0.045, 0.12) + rng.uniform(0.0, 2 * np.pi))
+                   for _ in range(2)], axis=0)
+    ramp = np.minimum(1.0, np.minimum(0.15 + s_fine / 0.02, 0.15 + (length - s_fine) / 0.03))
+    v = v0 * (1.0 + style.speed_wobble * mod) * ramp
+    t_fine = np.concatenate([[0.0], np.cumsum(np.diff(s_fine) * 0.5 * (1.0 / v[1:] + 1.0 / v[:-1]))])
+    t_arr = np.arange(0.0, t_fine[-1], 1.0 / style.rate)
+    t_arr = np.append(t_arr, t_fine[-1]) if t_fine[-1] - t_arr[-1] > 1e-6 else t_arr
+    s_arr = np.interp(t_arr, t_fine, s_fine)
     x = x0 + s_arr
     y = y_line + _peak_normalized(_smooth_signal(rng, s_arr, (0.05, 0.2)), rng.uniform(*style.lateral_wobble))
     p = part.point(x, y) + rng.normal(0.0, style.position_noise, (len(s_arr), 3))
