@@ -1,0 +1,137 @@
+"""surface_encoder: encode demonstration bags of a part into a surface/force/orientation model.
+
+Services
+    ``~/encode`` (std_srvs/Trigger): read the demonstrations named by ``demo_bags`` (bag folders
+    recorded by ``demo_recorder``) and ``demo_csvs``, encode them, save the model to
+    ``model_path`` (atomic write) and publish it. On any failure the answer says why and the
+    previous model stays published.
+Publishes (reliable, transient local)
+    ``surface/model`` (std_msgs/UInt8MultiArray): the model file's bytes (the versioned .npz of
+    ``io/surface_model_file.py``), so a trajectory generator on another machine needs no shared
+    file system.
+    ``surface/cloud`` (sensor_msgs/PointCloud2, fields x, y, z, fn): the encoded surface and
+    force field on a grid over the support, for viewers.
+Parameters
+    ``demo_bags``, ``demo_csvs`` (string arrays), ``demo_dir`` (every bag folder in it),
+    ``model_path`` (string), ``load_on_start``
+    (bool, publish an existing model file at start), ``surface_method``, ``force_method``,
+    ``orientation_method`` (see ``geo-dmp encode --help``), ``frame_id`` (world).
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String, UInt8MultiArray
+from std_srvs.srv import Trigger
+
+from ..core.surface_model import encode
+from .runner import run_node
+from .surface_msgs import cloud_from_fields, model_from_bytes, model_to_bytes
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def read_demonstrations(bags: list[str], csvs: list[str], demo_dir: str = "") -> list:
+    """Demonstrations from bag folders, CSV files and every bag folder (holding a
+    metadata.yaml) directly under ``demo_dir``; ValueError naming the bad input."""
+    from ..io.bag_demo import read_demo_bag
+    from ..io.csv_io import read_demo_csv
+
+    found = sorted(str(p.parent) for p in Path(demo_dir).glob("*/metadata.yaml")) if demo_dir else []
+    if demo_dir and not Path(demo_dir).is_dir():
+        raise ValueError(f"demo_dir {demo_dir!r} is not a folder")
+    demos = [read_demo_bag(b) for b in [*bags, *found] if b] + [read_demo_csv(c) for c in csvs if c]
+    if not demos:
+        raise ValueError("no demonstrations given (set demo_bags, demo_csvs or demo_dir)")
+    return demos
+
+
+class SurfaceEncoder(Node):
+    """Thin node around :func:`geo_dmp_ros.core.surface_model.encode`."""
+
+    def __init__(self) -> None:
+        super().__init__("surface_encoder")
+        self.declare_parameter("demo_bags", [""], ParameterDescriptor(description="bag folders of demonstrations"))
+        self.declare_parameter("demo_csvs", [""], ParameterDescriptor(description="CSV demonstrations"))
+        self.declare_parameter("demo_dir", "", ParameterDescriptor(description="encode every bag folder in it"))
+        self.declare_parameter("model_path", "surface_model.npz", ParameterDescriptor(description="where the model is saved"))
+        self.declare_parameter("load_on_start", True)
+        self.declare_parameter("surface_method", "ridge")
+        self.declare_parameter("force_method", "ridge")
+        self.declare_parameter("orientation_method", "relative")
+        self.declare_parameter("frame_id", "world")
+        self._model_pub = self.create_publisher(UInt8MultiArray, "surface/model", LATCHED)
+        self._cloud_pub = self.create_publisher(PointCloud2, "surface/cloud", LATCHED)
+        self._status_pub = self.create_publisher(String, "~/status", LATCHED)
+        self.create_service(Trigger, "~/encode", self._on_encode)
+        path = Path(self.get_parameter("model_path").value)
+        if self.get_parameter("load_on_start").value and path.is_file():
+            try:
+                self._publish(path.read_bytes(), f"loaded {path}")
+            except ValueError as exc:
+                self._status(f"error: {exc}")
+
+    def _status(self, text: str) -> None:
+        self._status_pub.publish(String(data=text))
+        # rclpy ties a severity to each call site: one call per level.
+        if text.startswith("error"):
+            self.get_logger().error(text)
+        else:
+            self.get_logger().info(text)
+
+    def _publish(self, blob: bytes, what: str) -> None:
+        model = model_from_bytes(blob, what)
+        self._model_pub.publish(UInt8MultiArray(data=blob))
+        self._cloud_pub.publish(self._cloud(model))
+        self._status(f"model published ({what})")
+
+    def _cloud(self, model) -> PointCloud2:
+        lo, hi = model.support.uv.min(axis=0), model.support.uv.max(axis=0)
+        n = 60
+        u, v = np.meshgrid(np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n))
+        uv = np.column_stack([u.ravel(), v.ravel()])
+        uv = uv[model.support.contains(uv)]
+        p, _q, f, _ = model.query(uv, check=False)
+        stamp = self.get_clock().now().to_msg()
+        return cloud_from_fields({"x": p[:, 0], "y": p[:, 1], "z": p[:, 2], "fn": f},
+                                 self.get_parameter("frame_id").value, stamp)
+
+    def _on_encode(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        t0 = time.perf_counter()
+        try:
+            demos = read_demonstrations(list(self.get_parameter("demo_bags").value),
+                                        list(self.get_parameter("demo_csvs").value),
+                                        self.get_parameter("demo_dir").value)
+            model = encode(demos,
+                           surface_method=self.get_parameter("surface_method").value,
+                           force_method=self.get_parameter("force_method").value,
+                           orientation_method=self.get_parameter("orientation_method").value)
+            blob = model_to_bytes(model)
+            path = Path(self.get_parameter("model_path").value)
+            from ..io.surface_model_file import save_surface_model
+
+            save_surface_model(path, model)
+            self._publish(blob, f"{len(demos)} demonstrations -> {path}")
+        except (ValueError, FileNotFoundError, OSError) as exc:
+            resp.success = False
+            resp.message = f"encode refused: {exc}"
+            self._status(f"error: {resp.message}")
+            return resp
+        resp.success = True
+        resp.message = f"encoded {len(demos)} demonstrations in {time.perf_counter() - t0:.2f} s -> {path}"
+        return resp
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SurfaceEncoder, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
