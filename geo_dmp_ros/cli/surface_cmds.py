@@ -37,6 +37,8 @@ def _add_encode(p: argparse.ArgumentParser) -> None:
     p.add_argument("--smoothing", type=float, default=None, help="ridge smoothing length of the surface, m")
     p.add_argument("--force-smoothing", type=float, default=None, help="ridge smoothing length of the force field, m")
     p.add_argument("--support-radius", type=float, default=None, help="support radius, m (default: from the data density)")
+    p.add_argument("--pool-spacing", type=float, default=0.0005,
+                   help="thin every demonstration to one sample per this much path, m (0 keeps all; default 0.0005)")
     p.add_argument("--no-merge-repeats", action="store_true", help="pool repeated passes as they are (no DTW mean)")
 
 
@@ -61,7 +63,7 @@ def _run_encode(args: argparse.Namespace) -> int:
     model = encode(
         demos, surface_method=args.method, force_method=args.method, orientation_method=args.orientation,
         frame=args.frame, spacing=args.spacing, smoothing=args.smoothing, force_smoothing=args.force_smoothing,
-        support_radius=args.support_radius, merge_repeats=not args.no_merge_repeats,
+        support_radius=args.support_radius, pool_spacing=args.pool_spacing, merge_repeats=not args.no_merge_repeats,
     )
     elapsed = time.perf_counter() - t0
     save_surface_model(args.out, model)

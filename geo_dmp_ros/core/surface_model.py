@@ -8,9 +8,9 @@ Pipeline of :func:`encode`:
 2. **Projection frame** (:mod:`geo_dmp_ros.core.projection_frame`): the paper's XOY plane, or
    (``"auto"``, the default) a PCA plane oriented by the demonstrated tool axes, checked to be a
    height field.
-3. **Density**: the along-path spacing and the gap between passes (from the distance of probe
-   points inside the data's convex hull to the nearest data point) set the kernel spacing, the
-   support radius and the orientation radius unless given.
+3. **Density**: the along-path spacing and the gap between passes (the median distance from a
+   point to the nearest point of a neighbouring pass) set the kernel spacing, the support radius
+   and the orientation radius unless given.
 4. **Surface** S(u, v) and **force** f(u, v) by :mod:`geo_dmp_ros.core.kernel_field` (``lwr`` =
    the paper, ``ridge`` = regularized least squares, the default: it measures better, see
    ``geo-dmp experiment surface``).
@@ -173,7 +173,7 @@ def _same_direction(demo: Demonstration, like: Demonstration) -> Demonstration:
 
 def pool_demonstrations(
     demos: Sequence[Demonstration],
-    spacing: float = 0.001,
+    spacing: float = 0.0005,
     merge_repeats: bool = True,
     repeat_tol: float = 0.006,
     dtw_band: float | None = None,
@@ -540,7 +540,7 @@ def encode(
     orientation_radius: float | None = None,
     max_neighbours: int = 96,
     orientation_thin: float | None = None,
-    pool_spacing: float = 0.001,
+    pool_spacing: float = 0.0005,
     merge_repeats: bool = True,
     repeat_tol: float = 0.006,
 ) -> SurfaceModel:
