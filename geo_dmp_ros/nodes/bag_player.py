@@ -136,7 +136,7 @@ class BagPlayer(Node):
         self.create_service(Trigger, "~/play", self._on_play)
         self._wake = self.create_guard_condition(self._on_wake)
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: self._wake.trigger())
+            signal.signal(sig, self._on_os_signal)
         self.create_timer(0.1, lambda: None)  # bounds how long a signal waits for the executor
         self.get_logger().info(
             f"{self._info.path}: {sum(self._info.topics[t].count for t in self._selected)} messages on "
@@ -253,6 +253,12 @@ class BagPlayer(Node):
         else:
             self.get_logger().warning(resp.message)
         return resp
+
+    def _on_os_signal(self, _signo: int, _frame: Any) -> None:
+        try:
+            self._wake.trigger()
+        except Exception:  # a second signal while shutting down: the node is already going
+            pass
 
     def _on_wake(self) -> None:
         raise ExternalShutdownException()

@@ -190,7 +190,7 @@ class DemoRecorder(Node):
         # A signal only wakes the executor; the guard condition's callback then leaves spin().
         self._wake = self.create_guard_condition(self._on_signal)
         for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: self._wake.trigger())
+            signal.signal(sig, self._on_os_signal)
 
         self._stop_intake = threading.Event()
         self._intake = threading.Thread(target=self._intake_loop, name="recorder_intake", daemon=True)
@@ -386,6 +386,12 @@ class DemoRecorder(Node):
             self.get_logger().info(message)
         else:
             self.get_logger().warning(message)
+
+    def _on_os_signal(self, _signo: int, _frame: Any) -> None:
+        try:
+            self._wake.trigger()
+        except Exception:  # a second signal while shutting down: the node is already going
+            pass
 
     def _on_signal(self) -> None:
         raise ExternalShutdownException()
