@@ -63,8 +63,8 @@ def multiply(q1: ArrayLike, q2: ArrayLike) -> Array:
     """Hamilton product q1 * q2 (eq. 6), shape (..., 4)."""
     a = np.asarray(q1, dtype=float)
     b = np.asarray(q2, dtype=float)
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
+    w1, x1, y1, z1 = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    w2, x2, y2, z2 = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     return np.stack(
         [
             w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
@@ -103,10 +103,10 @@ def log(q: ArrayLike) -> Array:
     # Near w = +1, atan2(|u|, w)/|u| -> 1/w (Taylor form, no 0/0). Near w = -1 the angle is
     # about pi and u/|u| is still exact in floating point for any |u| > 0; only u = 0 exactly
     # (a full turn, -identity) has no axis, and gets 0 here (see callers that unwrap).
-    with np.errstate(divide="ignore", invalid="ignore"):
-        safe_nu = np.where(nu > 0, nu, 1.0)
-        scale = np.where((nu > _SMALL) | (w < 0), angle / safe_nu, 1.0 / np.where(w == 0, 1.0, w))
-        scale = np.where((nu == 0) & (w < 0), 0.0, scale)
+    # (np.where on safe denominators, not np.errstate: this runs at 1 kHz.)
+    scale = angle / np.where(nu > 0, nu, 1.0)
+    near_identity = (nu <= _SMALL) & (w > 0)
+    scale = np.where(near_identity, 1.0 / np.where(w > 0, w, 1.0), scale)
     return u * scale[..., None]
 
 
