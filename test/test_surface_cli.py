@@ -137,7 +137,8 @@ def test_encode_reads_bag_folders(workdir: Path, tmp_path: Path, capsys) -> None
 
 def test_bench_writes_json(tmp_path: Path, capsys) -> None:
     out = tmp_path / "bench.json"
-    assert main(["bench", "surface", "--sizes", "500", "1000", "2000", "--repeats", "1", "--plans", "2", "--out", str(out)]) == 0
+    assert main(["bench", "surface", "--sizes", "500", "1000", "2000", "--repeats", "1", "--plans", "2", "--quick",
+                 "--out", str(out)]) == 0
     data = json.loads(out.read_text())
     assert [r["points"] for r in data["encode"]] == sorted(r["points"] for r in data["encode"])
     assert 400 < data["encode"][0]["points"] < 700

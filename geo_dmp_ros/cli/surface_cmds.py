@@ -158,6 +158,8 @@ def _add_bench(p: argparse.ArgumentParser) -> None:
                    help="numbers of demonstration points")
     p.add_argument("--repeats", type=int, default=3, help="timing runs per size (the median is reported)")
     p.add_argument("--plans", type=int, default=20, help="plan requests timed")
+    p.add_argument("--quick", action="store_true",
+                   help="plan on a model from a lighter raster (one demonstration per line at 50 Hz)")
 
 
 def _skill_fitter():
@@ -202,9 +204,10 @@ def _run_bench(args: argparse.Namespace) -> int:
     print(f"encode time ~ points^{exponent:.2f} over the largest three sizes")
 
     # Plan latency: a 0.3 m pass on a model from the default demonstrations.
-    from ..experiments.surface import craftsman_demonstrations
+    from ..experiments.surface import CraftsmanStyle, craftsman_demonstrations
 
-    model = encode(craftsman_demonstrations(part, np.random.default_rng(0)))
+    style = CraftsmanStyle(repeats=1, rate=50.0) if args.quick else CraftsmanStyle()
+    model = encode(craftsman_demonstrations(part, np.random.default_rng(0), style))
     fit, fit_name = _skill_fitter()
     c = np.asarray(part.center)
     start = part.point(c[0] - 0.15 + 0.005, c[1] + 0.01)

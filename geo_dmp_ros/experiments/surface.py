@@ -14,7 +14,9 @@ the design tool frame (z_tool = -normal, x_tool = the demonstrated feed directio
 
 Methods: ``paper`` (LWR surface and force, intrinsic mean of the raw orientations),
 ``ridge+mean`` (least-squares fields, the paper's orientation mean: isolates the orientation
-change) and ``default`` (least-squares fields, orientation relative to the encoded surface).
+change), ``ridge+mean-wide`` (the same over the wide radius the relative field uses: isolates
+the frame from the radius) and ``default`` (least-squares fields, orientation relative to the
+encoded surface).
 """
 from __future__ import annotations
 
@@ -39,9 +41,13 @@ Array = NDArray[np.float64]
 TARGET_POSITION_MM = 1.5
 TARGET_ORIENTATION_DEG = 3.0
 
-METHODS: dict[str, dict[str, str]] = {
+METHODS: dict[str, dict[str, Any]] = {
     "paper": {"surface_method": "lwr", "force_method": "lwr", "orientation_method": "mean"},
     "ridge+mean": {"surface_method": "ridge", "force_method": "ridge", "orientation_method": "mean"},
+    # The paper's mean over the radius the relative field uses (2 gaps of the 20 mm raster):
+    # shows whether the gain is the wider average or the surface-relative frame.
+    "ridge+mean-wide": {"surface_method": "ridge", "force_method": "ridge", "orientation_method": "mean",
+                        "orientation_radius": 0.038, "orientation_thin": 0.038 / 6},
     "default": {"surface_method": "ridge", "force_method": "ridge", "orientation_method": "relative"},
 }
 
@@ -220,7 +226,7 @@ def summarize(errors: Sequence[PassErrors]) -> dict[str, float]:
     }
 
 
-def run_part(part: FreeFormPart, demos: Sequence[Demonstration], methods: dict[str, dict[str, str]]) -> tuple[dict[str, Any], dict[str, SurfaceModel], dict[str, list[Demonstration]]]:
+def run_part(part: FreeFormPart, demos: Sequence[Demonstration], methods: dict[str, dict[str, Any]]) -> tuple[dict[str, Any], dict[str, SurfaceModel], dict[str, list[Demonstration]]]:
     """Encode ``demos`` with every method, plan the crossing passes, measure the errors."""
     result: dict[str, Any] = {}
     models: dict[str, SurfaceModel] = {}
@@ -249,7 +255,7 @@ def run_part(part: FreeFormPart, demos: Sequence[Demonstration], methods: dict[s
 
 def run_surface_experiment(out_dir: str | Path, seed: int = 1, parts: Sequence[str] | None = None,
                            quick: bool = False, plots: bool = True,
-                           methods: dict[str, dict[str, str]] | None = None) -> dict[str, Any]:
+                           methods: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
     """Run the experiment and write results.json, results.md and the PNGs into ``out_dir``.
 
     Parameters
@@ -326,6 +332,17 @@ def results_markdown(payload: dict[str, Any]) -> str:
                 f"{r['ori_rms_deg']:.2f} | {r['tilt_max_deg']:.2f} | {r['tilt_rms_deg']:.2f} | {r['force_max_n']:.2f} | "
                 f"{r['force_rms_n']:.2f} | {r['encode_s']:.2f} | {r['plan_ms_median']:.1f} |"
             )
+    lines.append("")
+    legend = {
+        "paper": "LWR surface and force, intrinsic mean of the raw orientations (radius = support radius)",
+        "ridge+mean": "ridge least-squares fields, the paper's orientation mean",
+        "ridge+mean-wide": "as ridge+mean with the orientation radius of the default (38 mm)",
+        "default": "ridge least-squares fields, orientation relative to the encoded surface frame",
+    }
+    methods = next(iter(payload["parts"].values()))["methods"] if payload["parts"] else {}
+    lines += [f"- {k}: {legend.get(k, 'custom settings')}" for k in methods]
+    lines.append("- position: normal distance to the design surface; orientation: angle to the design tool frame "
+                 "(z = -normal, x = demonstrated feed); tilt: tool axis alone; force: planned minus design")
     lines.append("")
     lines.append("Meets targets on every part: " + ", ".join(f"{k}: {'yes' if v else 'no'}" for k, v in payload["meets_targets"].items()))
     return "\n".join(lines)
