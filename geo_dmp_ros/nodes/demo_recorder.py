@@ -6,7 +6,9 @@ deserialized. The subscriptions are not served by the executor: an intake thread
 waiting message of every topic each ``5 ms`` (``take_message`` on the raw handle). That avoids
 the executor's per-callback overhead: under three 1 kHz streams the recorder measured about
 19 % of a core this way against about 68 % with one executor callback per message. The DDS
-history (``qos_depth``) buffers between takes. Messages received while no demonstration is being recorded are dropped.
+history (``qos_depth``) buffers between takes. Taken messages go through an in-memory queue to
+a writer thread, so a disk that stalls (writeback throttling on a busy machine) delays writing
+but never stops the takes. Messages received while no demonstration is being recorded are dropped.
 
 Services (std_srvs/Trigger)
     ``~/start``  open a new bag ``<output_dir>/<prefix>_<YYYYmmdd-HHMMSS>[_k]``; the response
@@ -37,6 +39,7 @@ never lands in the middle of a write.
 """
 from __future__ import annotations
 
+import collections
 import importlib
 import signal
 import threading
@@ -70,6 +73,8 @@ KNOWN_TYPES = {
 DEFAULT_TOPICS = ["joint_states", "ft_sensor/wrench", "tool_pose"]
 #: Period of the intake thread, seconds (the DDS history must hold this much of each stream).
 POLL_PERIOD = 0.005
+#: Taken but unwritten data beyond this (a disk stalled for minutes) is dropped and counted.
+MAX_QUEUED_BYTES = 512 * 1024 * 1024
 
 
 class _IntakeGroup(CallbackGroup):
@@ -169,8 +174,14 @@ class DemoRecorder(Node):
         self._reliability = self._choice("reliability", ("auto", "best_effort", "reliable"))
         self._depth = int(self.get_parameter("qos_depth").value)
         self._chunk_period = float(self.get_parameter("chunk_period").value)
-        # Guards the writer and the streams between the intake thread and the executor.
+        # _lock guards the writer and the streams' channels (writer thread, services, discovery);
+        # _take_lock the takes (intake thread, stop). Taken messages wait in _queue, so a slow
+        # disk delays writing but never taking.
         self._lock = threading.Lock()
+        self._take_lock = threading.Lock()
+        self._queue: collections.deque[tuple[BagWriter, int, bytes, int, int, int]] = collections.deque()
+        self._queued_bytes = 0
+        self._overflow = 0
         self._writer: BagWriter | None = None
         self._start_ns = 0
         self._intake_group = _IntakeGroup()
@@ -193,8 +204,11 @@ class DemoRecorder(Node):
             signal.signal(sig, self._on_os_signal)
 
         self._stop_intake = threading.Event()
+        self._have_data = threading.Event()
         self._intake = threading.Thread(target=self._intake_loop, name="recorder_intake", daemon=True)
+        self._writing = threading.Thread(target=self._writer_loop, name="recorder_writer", daemon=True)
         self._intake.start()
+        self._writing.start()
         self.get_logger().info(
             f"recording ({self._reliability} QoS) "
             + ", ".join(f"{s.name} [{s.msgtype or 'type from graph'}]" for s in self._streams)
@@ -233,7 +247,7 @@ class DemoRecorder(Node):
         sub = self.create_subscription(
             message_class(s.msgtype), s.name, lambda _msg: None, qos, callback_group=self._intake_group, raw=True
         )
-        with self._lock:
+        with self._take_lock, self._lock:
             old, s.subscription = s.subscription, sub
             s.resolved = sub.topic_name
             s.reliable = reliable
@@ -276,7 +290,7 @@ class DemoRecorder(Node):
                 self._subscribe(s, reliable)
             except ValueError as exc:
                 self.get_logger().error(f"{name}: cannot record: {exc}")
-                with self._lock:
+                with self._take_lock, self._lock:
                     self._streams.remove(s)
                 continue
             self.get_logger().info(f"{name}: subscribed [{s.msgtype}, {'reliable' if reliable else 'best effort'}]")
@@ -289,16 +303,31 @@ class DemoRecorder(Node):
     def _intake_loop(self) -> None:
         while not self._stop_intake.wait(POLL_PERIOD):
             try:
-                self._drain()
+                self._take_all()
             except Exception as exc:  # never let the intake die silently: log and keep going
                 self.get_logger().error(f"intake: {type(exc).__name__}: {exc}")
 
-    def _drain(self) -> None:
-        """Take every waiting message of every topic; write those received since the bag started."""
-        with self._lock:
-            writer = self._writer
+    def _writer_loop(self) -> None:
+        while not self._stop_intake.is_set():
+            self._have_data.wait(self._chunk_period / 2)
+            self._have_data.clear()
+            try:
+                with self._lock:
+                    self._write_queued()
+            except Exception as exc:
+                self.get_logger().error(f"writer: {type(exc).__name__}: {exc}")
+
+    def _take_all(self) -> None:
+        """Take every waiting message of every topic into the queue (recording) or drop it (idle).
+
+        Taking never waits for the disk: a slow write (writeback throttling on a busy machine)
+        would otherwise stop the takes and let the DDS history overflow.
+        """
+        with self._take_lock:
+            writer = self._writer  # set after the channels on start, cleared before them on stop
+            queued = 0
             for s in self._streams:
-                sub = s.subscription
+                sub, channel = s.subscription, s.channel
                 if sub is None:
                     continue
                 while True:
@@ -306,22 +335,42 @@ class DemoRecorder(Node):
                         taken = sub.handle.take_message(sub.msg_type, True)
                     if taken is None:
                         break
-                    if writer is None or s.channel is None:
+                    if writer is None or channel is None:
                         continue  # not recording: drop
                     data, info = taken
                     recv = info.get("received_timestamp") or time.time_ns()
                     if recv < self._start_ns:
-                        continue  # waited in the queue from before the demonstration started
-                    try:
-                        writer.write(s.channel, data, recv, info.get("source_timestamp") or recv,
-                                     info.get("publication_sequence_number") or 0)
-                    except (OSError, ValueError) as exc:
-                        # Disk full or similar: keep what was written, stop instead of failing per message.
-                        self.get_logger().error(f"writing {writer.path} failed ({exc}); closing the bag")
-                        self._close_locked()
-                        return
-            if writer is not None:
-                writer.flush_if_due()
+                        continue  # waited in the DDS history from before the demonstration started
+                    if self._queued_bytes > MAX_QUEUED_BYTES:
+                        self._overflow += 1  # the disk has stalled for long: count, never block
+                        continue
+                    self._queue.append((writer, channel, data, recv, info.get("source_timestamp") or recv,
+                                        info.get("publication_sequence_number") or 0))
+                    self._queued_bytes += len(data)
+                    queued += 1
+            if queued:
+                self._have_data.set()
+
+    def _write_queued(self) -> None:
+        """Write the queued messages of the open bag (caller holds ``self._lock``)."""
+        current = self._writer
+        while True:
+            try:
+                writer, channel, data, recv, src, seq = self._queue.popleft()
+            except IndexError:
+                break
+            self._queued_bytes -= len(data)
+            if writer is not current:
+                continue  # taken just after its bag was closed
+            try:
+                writer.write(channel, data, recv, src, seq)
+            except (OSError, ValueError) as exc:
+                # Disk full or similar: keep what was written, stop instead of failing per message.
+                self.get_logger().error(f"writing {writer.path} failed ({exc}); closing the bag")
+                self._close_locked()
+                return
+        if current is not None:
+            current.flush_if_due()
 
     def _add_channel(self, writer: BagWriter, s: _Stream) -> None:
         assert s.msgtype is not None
@@ -356,8 +405,9 @@ class DemoRecorder(Node):
 
     def stop_bag(self) -> tuple[bool, str]:
         """Close the open bag; returns (success, ``<path> closed: <topic> <count>, ...`` or reason)."""
-        self._drain()  # what was received before the stop request belongs to the demonstration
+        self._take_all()  # what was received before the stop request belongs to the demonstration
         with self._lock:
+            self._write_queued()
             return self._close_locked()
 
     def _close_locked(self) -> tuple[bool, str]:
@@ -368,7 +418,10 @@ class DemoRecorder(Node):
             s.channel = None
         summary = writer.close()
         counts = ", ".join(f"{k} {v}" for k, v in summary.counts.items())
-        return True, f"{summary.path} closed: {counts}"
+        lost, self._overflow = self._overflow, 0
+        if lost:
+            self.get_logger().error(f"{summary.path}: {lost} messages dropped while the disk stalled")
+        return True, f"{summary.path} closed: {counts}" + (f"; {lost} dropped (disk stalled)" if lost else "")
 
     def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         resp.success, resp.message = self.start_bag()
@@ -399,7 +452,9 @@ class DemoRecorder(Node):
     def destroy_node(self) -> None:
         """Stop the intake, close an open bag completely (metadata written), destroy the node."""
         self._stop_intake.set()
+        self._have_data.set()
         self._intake.join(timeout=5.0)
+        self._writing.join(timeout=30.0)
         if self._writer is not None:
             ok, message = self.stop_bag()
             print(f"[demo_recorder] {message}", flush=True)  # the ROS logger may be shut down already
