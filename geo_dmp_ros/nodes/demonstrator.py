@@ -1,0 +1,352 @@
+"""demonstrator: the stand-in for the craftsman (simulation only).
+
+On ``~/demonstrate`` it drags the arm through one human-like pass of
+:mod:`geo_dmp_ros.sim.craftsman` (a raster line over a free-form part, or the chamfer edge of
+the C) by streaming the desired tool pose and normal force to the impedance controller at
+``rate`` (125 Hz) from a worker thread sleeping to absolute deadlines, fed back by the measured
+``tool_pose`` and ``ft_sensor/wrench``: it moves in the air to the hover pose above the line's
+start when the tool is elsewhere, comes down, waits until it feels the force, grinds along the
+line, eases off and lifts. The service answers when the pass is done. Successive successful
+demonstrations walk through the raster lines (``pass_index``, then the next, ...; after the
+last line the raster starts again with ``seed + 1``, so repeats differ).
+
+Topics (relative names)
+- sub ``tool_pose`` (geometry_msgs/PoseStamped, world), ``ft_sensor/wrench`` (geometry_msgs/
+  WrenchStamped, environment on tool: fn = -force.z); best effort, depth 1, and polled for the
+  latest sample by the worker rather than called back per message (the 1 kHz wrench would
+  otherwise cost a tenth of a core)
+- pub ``grind/desired_pose`` (geometry_msgs/PoseStamped, world), ``grind/desired_wrench``
+  (geometry_msgs/WrenchStamped, force.z = desired normal force), only while a pass or a move
+  is being played (so another node, e.g. the dmp_stepper, can drive the cell otherwise)
+
+Services (std_srvs/Trigger)
+- ``~/demonstrate``: play the next pass; success and a message with the pass duration
+  (``... line 9.40 s, whole pass 11.95 s``), or failure and why (busy, no feedback, no contact,
+  contact lost, tool far from the desired pose).
+- ``~/prepare``: only move (in the air) to the hover pose above the next pass's start, so a
+  recording started afterwards holds the approach, the pass and the lift alone.
+- ``~/status``: a JSON message: state (idle or the segment being played), next pass, count of
+  demonstrations, last result.
+
+Parameters (validated; changing one restarts the walk at ``pass_index``)
+- ``part`` (string, gentle): gentle | curved | ridge | chamfer, as the sim_bridge's
+- ``pattern`` (string, auto): raster | chamfer | auto (raster on free-form parts)
+- ``pass_index`` (int, 0), ``n_passes`` (int, 5), ``step_over`` (double m, 0 = spread over the
+  part), ``direction`` (x | y), ``margin`` (double m, 0.02): the raster (see
+  :func:`geo_dmp_ros.sim.craftsman.raster_lines`)
+- ``seed`` (int, 0): the craftsman's variation; ``speed`` (double factor 0.1-10, 1.0): on every
+  speed of the pass (human feed 15-30 mm/s at 1)
+- ``rate`` (double Hz, 125), ``world_frame`` (world), ``tool_frame`` (tool_disc_tcp)
+- ``contact_timeout`` (double s, 4.0): longest wait for the force after touching
+- ``feedback_timeout`` (double s, 0.5): feedback older than this counts as missing
+- ``enable_service`` (string, ``impedance_controller/enable``): called with true before each
+  pass (clears a controller FAULT; the controller then holds the current pose); empty = never
+"""
+from __future__ import annotations
+
+import json
+import threading
+import time
+from typing import Any, Sequence
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import CallbackGroup, ReentrantCallbackGroup
+from rclpy.exceptions import InvalidHandle
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.subscription import Subscription
+from std_srvs.srv import SetBool, Trigger
+
+from ..sim import craftsman as cm
+from . import conversions as conv
+from .runner import run_node
+
+#: Parameters that choose the passes (a change restarts the walk through the lines).
+PASS_PARAMETERS = ("part", "pattern", "pass_index", "n_passes", "step_over", "direction", "margin",
+                   "seed", "speed")
+
+
+class _Polled(CallbackGroup):
+    """A callback group the executor never runs: its subscriptions are polled for their latest
+    message by :meth:`Demonstrator._feedback`."""
+
+    def can_execute(self, entity: Any) -> bool:
+        return False
+
+    def beginning_execution(self, entity: Any) -> bool:
+        return False
+
+    def ending_execution(self, entity: Any) -> None:
+        return None
+
+
+class Demonstrator(Node):
+    """The simulated craftsman behind ``~/demonstrate``."""
+
+    def __init__(self) -> None:
+        super().__init__("demonstrator")
+        p = self.declare_parameter
+        p("part", "gentle")
+        p("pattern", "auto")
+        p("pass_index", 0)
+        p("n_passes", 5)
+        p("step_over", 0.0)
+        p("direction", "x")
+        p("margin", 0.02)
+        p("seed", 0)
+        p("speed", 1.0)
+        self.rate = float(p("rate", 125.0).value)
+        self.world_frame = str(p("world_frame", "world").value)
+        self.tool_frame = str(p("tool_frame", "tool_disc_tcp").value)
+        self.contact_timeout = float(p("contact_timeout", 4.0).value)
+        self.feedback_timeout = float(p("feedback_timeout", 0.5).value)
+        enable_service = str(p("enable_service", "impedance_controller/enable").value)
+        if not 10.0 <= self.rate <= 1000.0:
+            raise ValueError(f"rate must be in [10, 1000] Hz, got {self.rate}")
+        if not self.contact_timeout > 0 or not self.feedback_timeout > 0:
+            raise ValueError("contact_timeout and feedback_timeout must be > 0 s")
+        self._config = self._read_config({})
+        self._check_config(self._config)  # bad parameters stop the node at start-up
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._lock = threading.Lock()
+        self._pose: tuple[np.ndarray, np.ndarray, float] | None = None  # p, q, monotonic time
+        self._fn: tuple[float, float] | None = None  # fn, monotonic time
+        self._busy = threading.Lock()
+        self._count = 0
+        self._state = "idle"
+        self._last = ""
+        self._stop = threading.Event()
+
+        services = ReentrantCallbackGroup()
+        qos = qos_profile_sensor_data
+        # Feedback is polled (the latest sample) by whoever needs it, not called back per
+        # message: the 1 kHz wrench would cost a tenth of a core in executor callbacks.
+        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                            history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
+        polled = _Polled()
+        self._sub_pose = self.create_subscription(PoseStamped, "tool_pose", lambda _m: None, latest,
+                                                  callback_group=polled)
+        self._sub_wrench = self.create_subscription(WrenchStamped, "ft_sensor/wrench", lambda _m: None, latest,
+                                                    callback_group=polled)
+        self.pub_pose = self.create_publisher(PoseStamped, "grind/desired_pose", qos)
+        self.pub_wrench = self.create_publisher(WrenchStamped, "grind/desired_wrench", qos)
+        self.create_service(Trigger, "~/demonstrate", self._on_demonstrate, callback_group=services)
+        self.create_service(Trigger, "~/prepare", self._on_prepare, callback_group=services)
+        self.create_service(Trigger, "~/status", self._on_status, callback_group=services)
+        self._enable = (self.create_client(SetBool, enable_service, callback_group=services)
+                        if enable_service else None)
+        first = self._make_pass(0)
+        self.get_logger().info(f"demonstrator: part {self._config['part']}, next: {first.description}")
+
+    # -- parameters ---------------------------------------------------------------------------
+    def _read_config(self, override: dict[str, object]) -> dict[str, object]:
+        cfg = {name: self.get_parameter(name).value for name in PASS_PARAMETERS}
+        cfg.update(override)
+        return cfg
+
+    def _lines(self, cfg: dict[str, object]) -> int:
+        return 1 if cfg["part"] == "chamfer" else int(cfg["n_passes"])  # type: ignore[call-overload]
+
+    def _check_config(self, cfg: dict[str, object]) -> None:
+        if int(cfg["pass_index"]) < 0 or int(cfg["pass_index"]) >= self._lines(cfg):  # type: ignore[call-overload]
+            raise ValueError(f"pass_index must be in [0, {self._lines(cfg) - 1}], got {cfg['pass_index']}")
+        self._build(cfg, int(cfg["pass_index"]), 0)  # type: ignore[call-overload]
+
+    def _build(self, cfg: dict[str, object], index: int, round_: int) -> cm.DemoPass:
+        return cm.make_pass(
+            str(cfg["part"]), str(cfg["pattern"]), index, int(cfg["n_passes"]),  # type: ignore[call-overload]
+            step_over=float(cfg["step_over"]), direction=str(cfg["direction"]),  # type: ignore[arg-type]
+            margin=float(cfg["margin"]), seed=int(cfg["seed"]) + round_,  # type: ignore[arg-type, call-overload]
+            speed=float(cfg["speed"]))  # type: ignore[arg-type]
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        fixed = [prm.name for prm in params if prm.name not in PASS_PARAMETERS]
+        if fixed:
+            return SetParametersResult(successful=False, reason=f"{fixed} can only be set at start-up")
+        changes = {prm.name: prm.value for prm in params}
+        if self._busy.locked():
+            return SetParametersResult(successful=False, reason="a demonstration is running")
+        cfg = self._read_config(changes)
+        try:
+            self._check_config(cfg)
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._config = cfg
+        self._count = 0
+        return SetParametersResult(successful=True)
+
+    def _make_pass(self, offset: int) -> cm.DemoPass:
+        """The pass ``offset`` demonstrations after the next one."""
+        cfg = self._config
+        k = int(cfg["pass_index"]) + self._count + offset  # type: ignore[call-overload]
+        lines = self._lines(cfg)
+        return self._build(cfg, k % lines, k // lines)
+
+    # -- feedback -----------------------------------------------------------------------------
+    @staticmethod
+    def _take_latest(sub: Subscription) -> Any:
+        msg = None
+        while True:
+            try:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, False)
+            except InvalidHandle:  # destroyed while shutting down
+                return None
+            if taken is None:
+                return msg
+            msg = taken[0]
+
+    def _feedback(self) -> tuple[float | None, np.ndarray | None, np.ndarray | None]:
+        """The latest measured normal force (N) and TCP pose (p, q wxyz), None where missing
+        or older than ``feedback_timeout``."""
+        with self._lock:
+            now = time.monotonic()
+            pose = self._take_latest(self._sub_pose)
+            if pose is not None:
+                p, q = conv.pose_from_msg(pose.pose)
+                if np.isfinite(p).all() and np.isfinite(q).all() and abs(np.linalg.norm(q) - 1.0) < 1e-2:
+                    self._pose = (p, q, now)
+            wrench = self._take_latest(self._sub_wrench)
+            if wrench is not None:
+                fn = conv.measured_normal_force(wrench.wrench)
+                if np.isfinite(fn):
+                    self._fn = (fn, now)
+            pose_t, fn_t = self._pose, self._fn
+        fresh_pose = pose_t is not None and now - pose_t[2] < self.feedback_timeout
+        fresh_fn = fn_t is not None and now - fn_t[1] < self.feedback_timeout
+        return (fn_t[0] if fresh_fn else None,  # type: ignore[index]
+                pose_t[0] if fresh_pose else None,  # type: ignore[index]
+                pose_t[1] if fresh_pose else None)  # type: ignore[index]
+
+    # -- services -----------------------------------------------------------------------------
+    def _on_demonstrate(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        resp.success, resp.message = self._run(prepare_only=False)
+        return resp
+
+    def _on_prepare(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        resp.success, resp.message = self._run(prepare_only=True)
+        return resp
+
+    def _on_status(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        try:
+            nxt = self._make_pass(0).description
+        except ValueError as exc:
+            nxt = f"none ({exc})"
+        resp.success = True
+        resp.message = json.dumps({"state": self._state, "part": self._config["part"], "next": nxt,
+                                   "demonstrations": self._count, "last": self._last})
+        return resp
+
+    def _run(self, prepare_only: bool) -> tuple[bool, str]:
+        if not self._busy.acquire(blocking=False):
+            return False, f"busy ({self._state})"
+        try:
+            demo = self._make_pass(0)
+            fn, p, q = self._wait_feedback()
+            if p is None or q is None:
+                return False, (f"no tool_pose for {self.feedback_timeout:g} s: is the impedance_controller "
+                               "running?")
+            if not prepare_only and fn is None:
+                return False, "no ft_sensor/wrench: is the sim_bridge running?"
+            hover_p, hover_q = demo.hover_pose
+            move = cm.transfer(p, q, hover_p, hover_q, demo.travel_height, float(self._config["speed"]))  # type: ignore[arg-type]
+            if prepare_only:
+                if move is None:
+                    return True, f"already above the start of {demo.description}"
+                demo = cm.DemoPass(demo.part, demo.pattern, demo.index, (move,),
+                                   f"moved above the start of {demo.description}", demo.travel_height)
+                move = None
+            self._reset_controller()
+            player = cm.PassPlayer(demo, move, contact_timeout=self.contact_timeout)
+            ok, msg = self._play(player)
+            if prepare_only:
+                return ok, msg
+            if ok:
+                self._count += 1
+            self._last = msg
+            log = self.get_logger().info if ok else self.get_logger().error
+            log(("demonstrated " if ok else "demonstration failed: ") + msg)
+            return ok, msg
+        except ValueError as exc:
+            return False, f"cannot demonstrate: {exc}"
+        finally:
+            self._state = "idle"
+            self._busy.release()
+
+    def _wait_feedback(self) -> tuple[float | None, np.ndarray | None, np.ndarray | None]:
+        deadline = time.monotonic() + self.feedback_timeout
+        while True:
+            fn, p, q = self._feedback()
+            if (p is not None and fn is not None) or time.monotonic() > deadline or self._stop.is_set():
+                return fn, p, q
+            time.sleep(0.01)
+
+    def _reset_controller(self) -> None:
+        if self._enable is None:
+            return
+        if not self._enable.wait_for_service(timeout_sec=1.0):
+            self.get_logger().warn(f"{self._enable.srv_name} not available: controller not re-enabled")
+            return
+        done = threading.Event()
+        fut = self._enable.call_async(SetBool.Request(data=True))
+        fut.add_done_callback(lambda _f: done.set())
+        if not done.wait(2.0) or fut.result() is None or not fut.result().success:
+            self.get_logger().warn(f"{self._enable.srv_name} did not confirm")
+
+    def _play(self, player: cm.PassPlayer) -> tuple[bool, str]:
+        """Stream the player's commands at ``rate`` until it finishes (worker thread)."""
+        result: dict[str, tuple[bool, str]] = {}
+
+        def loop() -> None:
+            period = 1.0 / self.rate
+            pose_msg, wrench_msg = PoseStamped(), WrenchStamped()
+            nxt = time.monotonic()
+            while not self._stop.is_set():
+                fn, p, _ = self._feedback()
+                now = time.monotonic()
+                cmd = player.step(now, fn, p)
+                self._state = player.segment or "idle"
+                stamp = self.get_clock().now().to_msg()
+                conv.pose_stamped(cmd.p, cmd.q, self.world_frame, stamp, pose_msg)
+                wrench_msg.header.stamp, wrench_msg.header.frame_id = stamp, self.tool_frame
+                conv.desired_wrench(cmd.fn, wrench_msg.wrench)
+                self.pub_pose.publish(pose_msg)
+                self.pub_wrench.publish(wrench_msg)
+                if player.result is not None:
+                    result["r"] = (player.result.success, player.result.message)
+                    return
+                nxt += period
+                delay = nxt - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                else:
+                    nxt = time.monotonic()  # fell behind: skip the missed cycles
+            result["r"] = (False, "interrupted: the node is shutting down")
+
+        worker = threading.Thread(target=loop, name="demonstrator", daemon=True)
+        worker.start()
+        worker.join()
+        return result.get("r", (False, "the worker thread stopped without a result"))
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        super().destroy_node()
+
+
+def _create() -> Demonstrator:
+    try:
+        return Demonstrator()
+    except (ValueError, TypeError) as exc:
+        raise SystemExit(f"demonstrator: bad parameters: {exc}") from None
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(_create, args, threads=4)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

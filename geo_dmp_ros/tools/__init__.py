@@ -1,0 +1,1 @@
+"""Small command-line helpers for the shell scripts (this machine has no ``ros2`` CLI)."""

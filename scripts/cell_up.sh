@@ -1,0 +1,83 @@
+#!/usr/bin/env bash
+# Bring the simulated cell up: sim_bridge, impedance_controller, demo_recorder (bags into
+# RUN_DIR/bags) and demonstrator, plus any --with NODE, each a background process with its log
+# in RUN_DIR/logs/<node>.log and its PID in RUN_DIR/pids/<node>.pid, on a ROS_DOMAIN_ID of its
+# own (written to RUN_DIR/env.sh), discovery on this machine. Returns once the nodes are up.
+#
+# Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|chamfer] [--tool disc|pen]
+#          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]...
+#          [--record-topics T1,T2,...] [--timeout SECONDS]
+# Stop it with scripts/cell_down.sh RUN_DIR.
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+source "$here/env.sh"
+usage() { sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
+
+[ $# -ge 1 ] && [[ $1 != -* ]] || usage
+run_dir=$1; shift
+part=gentle tool="" domain=$(( $$ % 102 )) timeout=60 topics=""
+extra=() demo_params=()
+while [ $# -gt 0 ]; do
+  [ $# -ge 2 ] || { [[ $1 = -h || $1 = --help ]] || echo "cell_up: $1 needs a value" >&2; usage; }
+  case $1 in
+    --part) part=$2 ;;
+    --tool) tool=$2 ;;
+    --domain) domain=$2 ;;
+    --with) extra+=("$2") ;;
+    --demo-param) demo_params+=(-p "$2") ;;
+    --record-topics) topics=$2 ;;
+    --timeout) timeout=$2 ;;
+    *) echo "cell_up: unknown option $1" >&2; usage ;;
+  esac
+  shift 2
+done
+case $part in gentle|curved|ridge|chamfer) ;; *) echo "cell_up: unknown part '$part'" >&2; exit 2 ;; esac
+[ -n "$tool" ] || { [ "$part" = chamfer ] && tool=pen || tool=disc; }
+case $tool in disc|pen) ;; *) echo "cell_up: unknown tool '$tool' (disc or pen)" >&2; exit 2 ;; esac
+[[ $domain =~ ^[0-9]+$ ]] && [ "$domain" -le 101 ] || { echo "cell_up: --domain must be 0-101" >&2; exit 2; }
+if compgen -G "$run_dir/pids/*.pid" > /dev/null; then
+  echo "cell_up: a cell is already up in $run_dir (scripts/cell_down.sh $run_dir first)" >&2; exit 1
+fi
+
+mkdir -p "$run_dir/logs" "$run_dir/pids" "$run_dir/bags"
+run_dir="$(cd "$run_dir" && pwd)"
+export ROS_DOMAIN_ID=$domain
+printf 'export ROS_DOMAIN_ID=%s\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST\n' "$domain" > "$run_dir/env.sh"
+trap 'echo "cell_up: interrupted: bringing the cell down" >&2; "$here/cell_down.sh" "$run_dir"; exit 130' INT TERM
+
+config="$here/../config"
+start() {  # start NAME COMMAND...: a background node with its log and PID file
+  local name=$1; shift
+  "$@" > "$run_dir/logs/$name.log" 2>&1 &
+  echo $! > "$run_dir/pids/$name.pid"
+}
+# Start the arm above the first demonstration pass.
+q0="$(python -m geo_dmp_ros.tools.start_joints --part "$part" --tool "$tool")"
+recorder_args=(-p "output_dir:=$run_dir/bags")
+[ -z "$topics" ] || recorder_args+=(-p "topics:=[${topics}]")
+
+set -m  # job control: each node gets its own process group and does not ignore SIGINT
+start sim_bridge sim_bridge --ros-args --params-file "$config/sim_bridge.yaml" \
+  -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0"
+start impedance_controller impedance_controller --ros-args \
+  --params-file "$config/impedance_controller.yaml" -p "tool:=$tool"
+start demo_recorder demo_recorder --ros-args "${recorder_args[@]}"
+start demonstrator demonstrator --ros-args -p "part:=$part" -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}"
+for node in "${extra[@]}"; do
+  args=()
+  [ ! -f "$config/$node.yaml" ] || args=(--ros-args --params-file "$config/$node.yaml")
+  start "$node" "$node" "${args[@]}"
+done
+set +m
+
+echo "cell_up: waiting for the nodes (ROS_DOMAIN_ID=$domain, part $part, tool $tool)" >&2
+if ! python -m geo_dmp_ros.tools.wait_for --quiet --timeout "$timeout" \
+    --services /sim_bridge/reset /impedance_controller/enable /demo_recorder/start /demonstrator/demonstrate \
+    --topics /tool_pose /ft_sensor/wrench; then
+  for f in "$run_dir"/pids/*.pid; do
+    kill -0 "$(cat "$f")" 2>/dev/null || { n=$(basename "$f" .pid); echo "--- $n died:" >&2; tail -n 15 "$run_dir/logs/$n.log" >&2; }
+  done
+  "$here/cell_down.sh" "$run_dir"
+  exit 1
+fi
+echo "cell up in $run_dir: source $run_dir/env.sh to talk to it" >&2

@@ -1,0 +1,40 @@
+#!/usr/bin/env bash
+# Record demonstrations in a cell started by scripts/cell_up.sh. For each pass: move the tool
+# above the pass's start, start the recorder, demonstrate, stop the recorder (one helper
+# process calls the four services back to back, and stops the recorder whatever happens).
+# Prints the bag paths (one a line, on stdout); progress goes to stderr.
+#
+# Usage: scripts/record_demos.sh RUN_DIR [--passes N] [--timeout SECONDS_PER_PASS]
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+source "$here/env.sh"
+usage() { sed -n '2,7p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
+[ $# -ge 1 ] && [[ $1 != -* ]] || usage
+run_dir=$1; shift
+passes=1 timeout=300
+while [ $# -gt 0 ]; do
+  [ $# -ge 2 ] || usage
+  case $1 in
+    --passes) passes=$2 ;;
+    --timeout) timeout=$2 ;;
+    *) echo "record_demos: unknown option $1" >&2; usage ;;
+  esac
+  shift 2
+done
+[[ $passes =~ ^[1-9][0-9]*$ ]] || { echo "record_demos: --passes must be a positive integer" >&2; exit 2; }
+[ -f "$run_dir/env.sh" ] || { echo "record_demos: no cell in $run_dir (scripts/cell_up.sh $run_dir first)" >&2; exit 1; }
+source "$run_dir/env.sh"
+trap 'echo "record_demos: interrupted" >&2; exit 130' INT TERM
+
+for i in $(seq 1 "$passes"); do
+  echo "record_demos: pass $i/$passes ..." >&2
+  # Output lines: prepare's message, the bag path, demonstrate's message, stop's message.
+  if ! out=$(python -m geo_dmp_ros.tools.call_trigger --timeout "$timeout" \
+      /demonstrator/prepare /demo_recorder/start /demonstrator/demonstrate --finally /demo_recorder/stop); then
+    echo "record_demos: pass $i failed:" >&2
+    echo "$out" >&2
+    exit 1
+  fi
+  echo "record_demos: pass $i/$passes: $(sed -n 3p <<< "$out")" >&2
+  sed -n 2p <<< "$out"
+done

@@ -1,0 +1,152 @@
+"""The shell orchestration as a user runs it: cell_up.sh, record_demos.sh, cell_down.sh.
+
+One multi-process run on a free-form part: the cell comes up, one demonstrated pass is recorded
+to a bag, the cell goes down; the bag reads with ``read_demo_bag``, the tool pressed during the
+pass and stayed on the design surface, and none of the started processes is left running.
+Also: Ctrl-C while the cell comes up brings it down, and bad arguments are refused. Domain ids
+70-79 (this file uses 74 and 75).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from geo_dmp_ros.core.parts import FREEFORM_PARTS  # noqa: E402
+from geo_dmp_ros.io.bag_demo import read_demo_bag  # noqa: E402
+from geo_dmp_ros.io.bag_reader import open_bag, read_topics  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPTS = ROOT / "scripts"
+NODES = ("sim_bridge", "impedance_controller", "demo_recorder", "demonstrator")
+
+
+def _script(name: str, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    return subprocess.run(["bash", str(SCRIPTS / name), *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+
+
+def _running(pid: int) -> bool:
+    """Whether ``pid`` is a live process (a zombie has exited: it only waits to be reaped)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except (FileNotFoundError, ProcessLookupError):
+        return False
+    state = next((line.split()[1] for line in status.splitlines() if line.startswith("State:")), "?")
+    return state != "Z"
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def _pids(run_dir: Path) -> dict[str, int]:
+    return {f.stem: int(f.read_text()) for f in (run_dir / "pids").glob("*.pid")}
+
+
+def _logs(run_dir: Path) -> str:
+    out = []
+    for log in sorted((run_dir / "logs").glob("*.log")):
+        out.append(f"--- {log.name}\n" + "\n".join(log.read_text(errors="replace").splitlines()[-15:]))
+    return "\n".join(out)
+
+
+def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    part = FREEFORM_PARTS["gentle"]
+    # A shorter line (margin 6 cm, 170 mm): about 8 s of grinding. The desired force is
+    # recorded too, to tell the pass from the approach, the touch and the lift.
+    up = _script("cell_up.sh", str(run), "--part", "gentle", "--domain", "74", "--demo-param", "margin:=0.06",
+                 "--record-topics", "ft_sensor/wrench,tool_pose,grind/desired_wrench")
+    pids = _pids(run)
+    try:
+        assert up.returncode == 0, up.stderr + _logs(run)
+        assert set(pids) == set(NODES)
+        assert (run / "env.sh").read_text().count("ROS_DOMAIN_ID=74") == 1
+        assert all(_running(pid) for pid in pids.values())
+
+        rec = _script("record_demos.sh", str(run), "--passes", "1", "--timeout", "60")
+        assert rec.returncode == 0, rec.stderr + _logs(run)
+        bags = rec.stdout.split()
+        assert len(bags) == 1 and Path(bags[0]).parent == run / "bags"
+        assert "line" in rec.stderr and "whole pass" in rec.stderr  # the pass durations
+    finally:
+        down = _script("cell_down.sh", str(run))
+    assert down.returncode == 0, down.stderr
+    assert not [name for name, pid in pids.items() if _running(pid)], "processes left running"
+    assert not list((run / "pids").glob("*.pid"))
+
+    demo = read_demo_bag(bags[0])
+    # The pass: where the demonstrator asked for more than 5 N (the touch asks 2.5 N).
+    info = open_bag(bags[0])
+    data = read_topics(info, ["/tool_pose", "/ft_sensor/wrench", "/grind/desired_wrench"])
+    t_pose = np.sort([_stamp(m) for _, m in data["/tool_pose"]])
+    t_wrench = min(_stamp(m) for _, m in data["/ft_sensor/wrench"])
+    t_pose = t_pose[t_pose >= t_wrench - 0.05]  # as read_demo_bag keeps them: t = 0 at t_pose[0]
+    t_des = np.array([_stamp(m) for _, m in data["/grind/desired_wrench"]])
+    fn_des = np.array([m.wrench.force.z for _, m in data["/grind/desired_wrench"]])
+    asked = np.interp(demo.t + t_pose[0], t_des, fn_des) > 5.0
+    assert demo.t[asked][-1] - demo.t[asked][0] > 4.0, "hardly any pass"
+    assert np.mean(demo.fn[asked] > 5.0) > 0.8, "the tool did not press during the pass"
+    assert demo.fn[asked].mean() == pytest.approx(fn_des[fn_des > 5.0].mean(), rel=0.15)
+    pressing = demo.fn > 5.0
+    x, y, z = demo.p[pressing].T
+    assert np.max(np.abs(z - part.height(x, y))) < 1e-3, "the tool left the design surface"
+    assert np.ptp(x) > 0.1  # it went along the line (along x)
+    assert np.all(part.contains(x, y))
+    assert demo.fn[0] < 1.0 and demo.fn[-1] < 1.0  # starts and ends in the air
+
+
+def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    # Its own session, so the "terminal" Ctrl-C can go to its whole foreground group.
+    proc = subprocess.Popen(["bash", str(SCRIPTS / "cell_up.sh"), str(run), "--domain", "75"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60.0
+        while len(_pids(run)) < len(NODES) and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        pids = _pids(run)
+        assert set(pids) == set(NODES), proc.stderr.read() if proc.poll() is not None else "no PID files"
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            _script("cell_down.sh", str(run))
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    deadline = time.monotonic() + 5.0
+    while any(_running(pid) for pid in pids.values()) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [name for name, pid in pids.items() if _running(pid)], "processes left running"
+
+
+@pytest.mark.parametrize(
+    "script, args, code, says",
+    [
+        ("cell_up.sh", [], 2, "Usage"),
+        ("cell_up.sh", ["RUN", "--part", "teapot"], 2, "unknown part"),
+        ("cell_up.sh", ["RUN", "--tool", "hammer"], 2, "unknown tool"),
+        ("cell_up.sh", ["RUN", "--domain", "300"], 2, "0-101"),
+        ("cell_up.sh", ["RUN", "--part"], 2, "needs a value"),
+        ("cell_up.sh", ["RUN", "--colour", "red"], 2, "unknown option"),
+        ("cell_down.sh", [], 2, "Usage"),
+        ("cell_down.sh", ["RUN"], 0, "nothing running"),
+        ("record_demos.sh", ["RUN"], 1, "no cell"),
+        ("record_demos.sh", ["RUN", "--passes", "0"], 2, "positive integer"),
+    ],
+)
+def test_scripts_refuse_bad_arguments(tmp_path: Path, script: str, args: list[str], code: int, says: str) -> None:
+    out = _script(script, *[str(tmp_path / "run") if a == "RUN" else a for a in args], timeout=30)
+    assert out.returncode == code, out.stderr
+    assert says in out.stderr
+    assert not (tmp_path / "run" / "pids").exists() or not list((tmp_path / "run" / "pids").glob("*.pid"))
