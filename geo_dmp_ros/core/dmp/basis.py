@@ -70,6 +70,24 @@ class GaussianBasis:
         return a * xx if self.scale_by_phase else a
 
 
+def uniform_grid(u: Array, n_samples: int, what: str = "samples") -> tuple[float, float]:
+    """Check that u is a 1-D uniform increasing grid matching ``n_samples`` (>= 8).
+
+    Returns
+    -------
+    h : float
+        Grid spacing.
+    length : float
+        u[-1] - u[0].
+    """
+    if u.ndim != 1 or len(u) != n_samples or len(u) < 8:
+        raise ValueError(f"fit: need a 1-D grid and matching {what} (>= 8), got u {u.shape} and {n_samples} {what}")
+    du = np.diff(u)
+    if np.any(du <= 0) or np.ptp(du) > 1e-6 * np.mean(du) + 1e-12:
+        raise ValueError("fit: the grid u must be uniform and increasing")
+    return float(du[0]), float(u[-1] - u[0])
+
+
 def ridge_fit(a: Array, targets: Array, reg: float = 1e-8) -> tuple[Array, float]:
     """Ridge least squares of targets (M, D) on a (M, N); returns weights (N, D) and the
     GCV score. ``reg`` is relative to the mean diagonal of a^T a."""

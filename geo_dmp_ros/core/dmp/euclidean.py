@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from ..resample import savgol
-from .basis import GaussianBasis, fit_forcing
+from .basis import GaussianBasis, fit_forcing, uniform_grid
 
 Array = NDArray[np.float64]
 
@@ -78,13 +78,7 @@ class EuclideanDMP:
         yy = np.asarray(y, dtype=float)
         if yy.ndim == 1:
             yy = yy[:, None]
-        if uu.ndim != 1 or len(uu) != len(yy) or len(uu) < 8:
-            raise ValueError(f"fit: need a 1-D grid and matching samples (>= 8), got u {uu.shape}, y {yy.shape}")
-        du = np.diff(uu)
-        if np.any(du <= 0) or np.ptp(du) > 1e-6 * np.mean(du) + 1e-12:
-            raise ValueError("fit: the grid u must be uniform and increasing")
-        h = float(du[0])
-        length = float(uu[-1] - uu[0])
+        h, length = uniform_grid(uu, len(yy))
         yd = savgol(yy, smooth, 3, deriv=1, delta=h)
         ydd = savgol(yy, smooth, 3, deriv=2, delta=h)
         g = yy[-1]

@@ -21,7 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import quaternion as quat
 from ..resample import savgol
-from .basis import GaussianBasis, fit_forcing
+from .basis import GaussianBasis, fit_forcing, uniform_grid
 
 Array = NDArray[np.float64]
 
@@ -122,13 +122,7 @@ class OrientationDMP:
         """
         uu = np.asarray(u, dtype=float)
         qq = quat.make_continuous(quat.as_quaternions(q, "orientations", tol=1e-2))
-        if uu.ndim != 1 or len(uu) != len(qq) or len(uu) < 8:
-            raise ValueError(f"fit: need a 1-D grid and matching quaternions (>= 8), got u {uu.shape}, q {qq.shape}")
-        du = np.diff(uu)
-        if np.any(du <= 0) or np.ptp(du) > 1e-6 * np.mean(du) + 1e-12:
-            raise ValueError("fit: the grid u must be uniform and increasing")
-        h = float(du[0])
-        length = float(uu[-1] - uu[0])
+        h, length = uniform_grid(uu, len(qq), "quaternions")
         omega, omega_d = angular_rate(qq, h, smooth)
         eta = length * omega
         eta_d = length * omega_d
