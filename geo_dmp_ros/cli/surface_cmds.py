@@ -185,23 +185,24 @@ def _run_bench(args: argparse.Namespace) -> int:
         raise CliError("--repeats and --plans must be >= 1 and every size >= 100")
     part = get_freeform_part("curved")
     rows = []
-    print(f"{'points':>8} {'encode s':>9} {'us/point':>9}")
+    print(f"{'points':>8} {'encode s':>9} {'CPU s':>9} {'us/point':>9}")
     for n in sorted(args.sizes):
         demos = bench_demonstrations(part, n, seed=0)
-        times = []
+        times, cpu = [], []
         for _ in range(args.repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             model = encode(demos, pool_spacing=0.0, merge_repeats=False)
             times.append(time.perf_counter() - t0)
-        med = float(np.median(times))
+            cpu.append(time.process_time() - c0)
+        med, med_cpu = float(np.median(times)), float(np.median(cpu))
         rows.append({"points": int(model.info["points"]), "encode_s": med, "encode_s_all": times,
-                     "us_per_point": 1e6 * med / model.info["points"]})
-        print(f"{model.info['points']:>8d} {med:>9.3f} {1e6 * med / model.info['points']:>9.1f}")
+                     "encode_cpu_s": med_cpu, "us_per_point": 1e6 * med / model.info["points"]})
+        print(f"{model.info['points']:>8d} {med:>9.3f} {med_cpu:>9.3f} {1e6 * med / model.info['points']:>9.1f}")
     # Growth exponent of encode time against points (least squares on log-log, largest sizes).
     pts = np.array([r["points"] for r in rows], float)
-    secs = np.array([r["encode_s"] for r in rows], float)
+    secs = np.array([r["encode_cpu_s"] for r in rows], float)
     exponent = float(np.polyfit(np.log(pts[-3:]), np.log(secs[-3:]), 1)[0]) if len(rows) >= 3 else float("nan")
-    print(f"encode time ~ points^{exponent:.2f} over the largest three sizes")
+    print(f"encode CPU time ~ points^{exponent:.2f} over the largest three sizes")
 
     # Plan latency: a 0.3 m pass on a model from the default demonstrations.
     from ..experiments.surface import CraftsmanStyle, craftsman_demonstrations
@@ -212,26 +213,37 @@ def _run_bench(args: argparse.Namespace) -> int:
     c = np.asarray(part.center)
     start = part.point(c[0] - 0.15 + 0.005, c[1] + 0.01)
     goal = part.point(c[0] + 0.15 - 0.005, c[1] + 0.01)
-    plan_ms, fit_ms, lengths = [], [], []
+    # Wall time and this process's CPU time: on a shared machine the CPU time is the figure
+    # that other jobs disturb least.
+    # Plans and fits are timed in separate loops so that one does not disturb the other's
+    # caches (or leave BLAS threads spinning into the other's CPU time).
+    plan_ms, plan_cpu, fit_ms, fit_cpu, lengths = [], [], [], [], []
     for _ in range(args.plans):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         ref = plan_pass(model, start, goal)
-        t1 = time.perf_counter()
-        plan_ms.append(1e3 * (t1 - t0))
+        plan_ms.append(1e3 * (time.perf_counter() - t0))
+        plan_cpu.append(1e3 * (time.process_time() - c0))
         lengths.append(ref.path_length())
-        if fit is not None:
+    if fit is not None:
+        for _ in range(args.plans):
+            t0, c0 = time.perf_counter(), time.process_time()
             fit(ref)
-            fit_ms.append(1e3 * (time.perf_counter() - t1))
+            fit_ms.append(1e3 * (time.perf_counter() - t0))
+            fit_cpu.append(1e3 * (time.process_time() - c0))
     plan = {"pass_length_m": float(np.median(lengths)), "samples": len(ref),
             "plan_ms_median": float(np.median(plan_ms)), "plan_ms_max": float(np.max(plan_ms)),
+            "plan_cpu_ms_median": float(np.median(plan_cpu)),
             "skill_fit": fit_name,
             "skill_fit_ms_median": float(np.median(fit_ms)) if fit_ms else None,
-            "plan_plus_fit_ms_median": float(np.median(np.add(plan_ms, fit_ms))) if fit_ms else None,
+            "skill_fit_cpu_ms_median": float(np.median(fit_cpu)) if fit_cpu else None,
+            "plan_plus_fit_ms_median": float(np.median(plan_ms) + np.median(fit_ms)) if fit_ms else None,
             "crossing_passes": len(crossing_passes(part))}
     print(f"plan of a {plan['pass_length_m']:.3f} m pass ({plan['samples']} samples): "
-          f"median {plan['plan_ms_median']:.1f} ms, max {plan['plan_ms_max']:.1f} ms (target < 50 ms)")
+          f"median {plan['plan_ms_median']:.1f} ms wall ({plan['plan_cpu_ms_median']:.1f} ms CPU), "
+          f"max {plan['plan_ms_max']:.1f} ms (target < 50 ms)")
     if fit_ms:
-        print(f"  + {fit_name}: median {plan['skill_fit_ms_median']:.1f} ms -> plan + fit median "
+        print(f"  + {fit_name}: median {plan['skill_fit_ms_median']:.1f} ms wall "
+              f"({plan['skill_fit_cpu_ms_median']:.1f} ms CPU) -> plan + fit (sum of medians) "
               f"{plan['plan_plus_fit_ms_median']:.1f} ms")
     else:
         print("  (no skill module: fit not timed)")
