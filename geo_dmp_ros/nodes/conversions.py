@@ -65,6 +65,21 @@ def pose_stamped(p: ArrayLike, q_wxyz: ArrayLike, frame_id: str, stamp: Time,
     return out
 
 
+def pose_tuples_from_msg(msg: Pose) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
+    """((x, y, z) m, (w, x, y, z)) as plain float tuples, for high-rate paths (not validated)."""
+    pp, o = msg.position, msg.orientation
+    return (pp.x, pp.y, pp.z), (o.w, o.x, o.y, o.z)
+
+
+def set_pose_from_row(msg: Pose, row: Sequence[float]) -> Pose:
+    """Fill a geometry_msgs/Pose from a row (px, py, pz, qw, qx, qy, qz, ...) of floats, without
+    numpy: the 1 kHz stepper's set-point rows (:meth:`SynchronizedSkill.fast_step`)."""
+    pp, o = msg.position, msg.orientation
+    pp.x, pp.y, pp.z = row[0], row[1], row[2]
+    o.w, o.x, o.y, o.z = row[3], row[4], row[5], row[6]
+    return msg
+
+
 # -- wrenches ---------------------------------------------------------------------------------
 def wrench_to_msg(force: ArrayLike, torque: ArrayLike, msg: Wrench | None = None) -> Wrench:
     """geometry_msgs/Wrench from force (3,) N and torque (3,) N m."""

@@ -1,0 +1,738 @@
+"""dmp_stepper: learn a grinding skill, then stream its set-points at 1 kHz, fed back by the robot.
+
+The skill is learned from the latest ``grind/reference`` (the trajectory generator's planned
+position-orientation-force reference, see :mod:`geo_dmp_ros.nodes.reference_msgs`) or from one
+recorded demonstration (parameter ``demo_bag``, or ``demo_csv``: the paper's single-trajectory
+path, e.g. the chamfer). Whichever source arrived last is the one learned. On ``~/start`` a
+dedicated thread sleeping to *absolute* deadlines streams ``grind/desired_pose`` and
+``grind/desired_wrench``; each period it feeds the latest measured ``tool_pose`` to the skill:
+
+- ``geo`` (:class:`~geo_dmp_ros.core.skill.SynchronizedSkill`): one progress variable for
+  position, orientation and force, advanced only while the robot keeps up (phase stopping). If
+  the robot is held back the set-point waits for it.
+- ``quat`` / ``riemannian`` (:class:`~geo_dmp_ros.core.skill.TimeIndexedSkill`, the paper's
+  time-based baselines): their clock keeps running. Their step costs a few hundred
+  microseconds, so they are stepped at ``baseline_step_hz`` (dt = 1/baseline_step_hz) and the
+  stream interpolates between consecutive steps (one baseline step of delay).
+
+Timing: the period is ``1/rate_hz``; deadline k is ``t0 + k * period`` (``time.monotonic_ns``).
+A late tick publishes at once; if whole periods were missed they are skipped (counted, and the
+geo progress advances by the elapsed time), so a stall never turns into a burst.
+
+Policy
+    * Everything takes effect at the next ``~/start``: a reference (or bag, CSV, ``method``)
+      received while a pass runs is *queued*, learned when the pass ends and used by the next
+      start; the running pass is never swapped. ``~/start`` is refused while learning.
+    * Every set-point is checked before it is published: finite, unit quaternion, desired force
+      in [0, ``max_force``] (a regression ripple in [-``negative_force_tolerance``, 0) is
+      published as 0 N), and a position step from the previous set-point below ``max_jump``.
+      A violation stops the stream (status ``fault``); the bad value is never published.
+    * The stream ends (pass complete, ``~/stop``, fault, shutdown) with the last valid pose and
+      zero desired force, published for :data:`FINAL_PERIODS` periods (best-effort QoS: one
+      message may be lost), so the controller stops pressing.
+    * Without any ``tool_pose`` the set-points themselves are taken as the measurement (open
+      loop), with one warning per start.
+    * SIGTERM and Ctrl-C shut down through ``destroy_node``, so a running pass also ends with
+      its zero-force set-point.
+
+Real time: while a pass runs the process asks for SCHED_FIFO (``thread_priority``; see
+:meth:`DmpStepper._stream_body`), the interpreter switches threads every 100 us instead of
+5 ms, the garbage collector's long-lived objects are frozen, and ``tool_pose`` is taken by the
+stream thread itself (below), so no executor callback stands between two set-points.
+
+Topics (relative names)
+    - sub ``grind/reference`` (sensor_msgs/PointCloud2, reliable + transient local, depth 1)
+    - sub ``tool_pose`` (geometry_msgs/PoseStamped in ``frame_id``; best effort, depth 1: the
+      newest sample), taken once per period by the stream thread from a companion node
+      ``<name>_feedback`` that no executor spins (an rclpy executor spends ~0.3 ms of Python
+      per message). Remap it globally (``-r tool_pose:=/robot/tool_pose``); a remap aimed at
+      the node by name (``-r dmp_stepper:tool_pose:=...``) does not reach the companion.
+      Poses in another frame, non-finite or non-unit are skipped and counted in the final
+      status.
+    - pub ``grind/desired_pose`` (geometry_msgs/PoseStamped in ``frame_id``, sensor-data QoS)
+    - pub ``grind/desired_wrench`` (geometry_msgs/WrenchStamped in ``tool_frame``, sensor-data
+      QoS; force.z = desired normal force, N, positive = press; the rest zero)
+    - pub ``grind/progress`` (std_msgs/Float64, fraction of the pass in [0, 1], ~``progress_rate_hz``)
+    - pub ``~/status`` (std_msgs/String, reliable + transient local, depth 10), on every change:
+      ``"<state>: <reason>"`` with state one of ``idle``, ``learning``, ``running``, ``done``,
+      ``refused`` (a request or parameter refused; the state before it is kept), ``fault``.
+
+Services (std_srvs/Trigger)
+    - ``~/start``: refused (success false, reason) with no skill, while learning, or while a
+      pass runs.
+    - ``~/stop``: ends the stream (see above); refused when nothing runs.
+
+Parameters (doubles need a decimal point on the command line: ``-p rate_hz:=500.0``)
+    ``method`` (geo | quat | riemannian, default geo; anything else refused, the old one kept),
+    ``rate_hz`` (double 10-2000, default 1000), ``speed`` (feed factor 0.01-10, default 1),
+    ``frame_id`` (world), ``tool_frame`` (tool), ``demo_bag`` / ``demo_csv`` (paths, default
+    none; at most one), ``bag_pose_topic`` (tool_pose), ``bag_wrench_topic`` (ft_sensor/wrench),
+    ``max_force`` (N, default 60), ``max_jump`` (m, default 0.01), ``negative_force_tolerance``
+    (N, default 0.5), ``progress_rate_hz`` (default 50), ``baseline_step_hz`` (default 250),
+    ``start_from_measured`` (bool, default false: start the DMPs from the measured pose
+    instead of the reference's start), ``thread_priority`` (int 0-99, default 50: the stream
+    thread asks for SCHED_FIFO at this priority, as ros2_control does for its loop, and falls
+    back to normal scheduling with a warning where that is not permitted; 0 = do not ask).
+"""
+from __future__ import annotations
+
+import gc
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Float64, String
+from std_srvs.srv import Trigger
+
+from ..core.demonstration import Demonstration
+from ..core.skill import SynchronizedSkill, TimeIndexedSkill, fit_skill
+from . import conversions as conv
+from .realtime import promote_threads, restore_threads
+from .reference_msgs import REFERENCE_QOS, cloud_to_reference
+from .runner import run_node
+
+#: Methods this node runs (``classical`` is an offline baseline only).
+STEPPER_METHODS: tuple[str, ...] = ("geo", "quat", "riemannian")
+#: Periods for which the final zero-force set-point is repeated.
+FINAL_PERIODS = 5
+#: Allowed deviation of a set-point quaternion norm from 1.
+QUAT_NORM_TOL = 1e-6
+#: A measured orientation further than this from unit norm is ignored.
+MEASURED_NORM_TOL = 1e-2
+#: tool_pose: best effort (matches any publisher), only the newest sample is kept.
+FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.VOLATILE)
+
+#: ``~/status``: reliable, transient local, the last 10 (a late subscriber sees the recent story).
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+Row = tuple[float, ...]
+P3 = tuple[float, float, float]
+Q4 = tuple[float, float, float, float]
+
+
+# -- sources of set-points (ROS-free adapters around the skills) --------------------------------
+
+class _GeoSource:
+    """The synchronized skill: any number of periods per step (progress follows wall time)."""
+
+    def __init__(self, skill: SynchronizedSkill, speed: float, p0: P3 | None, q0: Q4 | None, dt: float) -> None:
+        sp = skill.start(p0=p0, q0=q0, speed=speed)
+        self.first: Row = (*(float(v) for v in sp.p), *(float(v) for v in sp.q), float(sp.fn))
+        self.skill = skill
+        self.dt = dt
+        self.length = skill.length
+
+    def advance(self, p: P3, q: Q4, periods: int) -> tuple[Row, float, bool]:
+        skill = self.skill
+        row = skill.fast_step(p, q, periods * self.dt)
+        lam = skill.progress
+        return row, lam / self.length, lam >= self.length
+
+
+class _TimeSource:
+    """A time-indexed baseline stepped every ``sub`` periods, interpolated in between."""
+
+    def __init__(self, skill: TimeIndexedSkill, speed: float, p0: P3 | None, q0: Q4 | None, dt: float,
+                 sub: int) -> None:
+        sp = skill.start(p0=p0, q0=q0, speed=speed, dt=dt * sub)
+        self.skill = skill
+        self.dt_sub = dt * sub
+        self.sub = sub
+        self.first = self.a = self.b = self._row(sp)
+        self.pa = self.pb = float(sp.progress)
+        self.done_b = bool(sp.done)
+        self.j = sub
+
+    @staticmethod
+    def _row(sp: Any) -> Row:
+        return (*(float(v) for v in sp.p), *(float(v) for v in sp.q), float(sp.fn))
+
+    def advance(self, p: P3, q: Q4, periods: int) -> tuple[Row, float, bool]:
+        self.j += periods
+        sub = self.sub
+        while self.j > sub:
+            if self.done_b:
+                self.j = sub
+                break
+            sp = self.skill.step(p, q, self.dt_sub)
+            self.a, self.pa = self.b, self.pb
+            b = self._row(sp)
+            a = self.a
+            if a[3] * b[3] + a[4] * b[4] + a[5] * b[5] + a[6] * b[6] < 0.0:  # same rotation, other sign
+                b = (b[0], b[1], b[2], -b[3], -b[4], -b[5], -b[6], b[7])
+            self.b, self.pb, self.done_b = b, float(sp.progress), bool(sp.done)
+            self.j -= sub
+        f = self.j / sub
+        g = 1.0 - f
+        a, b = self.a, self.b
+        qw, qx, qy, qz = (g * a[3] + f * b[3], g * a[4] + f * b[4], g * a[5] + f * b[5], g * a[6] + f * b[6])
+        nq = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        row = (g * a[0] + f * b[0], g * a[1] + f * b[1], g * a[2] + f * b[2],
+               qw / nq, qx / nq, qy / nq, qz / nq, g * a[7] + f * b[7])
+        return row, g * self.pa + f * self.pb, self.done_b and self.j >= sub
+
+
+def _check_row(row: Row, last_p: P3, max_force: float, neg_tol: float, max_jump2: float) -> tuple[float, str]:
+    """(force to publish, "" if valid else the reason the set-point is refused)."""
+    px, py, pz, qw, qx, qy, qz, fn = row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7]
+    isf = math.isfinite
+    if not (isf(px) and isf(py) and isf(pz) and isf(qw) and isf(qx) and isf(qy) and isf(qz) and isf(fn)):
+        return fn, f"non-finite value in set-point {row[:8]}"
+    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    if abs(n - 1.0) > QUAT_NORM_TOL:
+        return fn, f"orientation is not a unit quaternion (norm {n:.9f})"
+    if fn < 0.0:
+        if fn < -neg_tol:
+            return fn, f"desired force {fn:.3f} N is negative (below -{neg_tol:g} N)"
+        fn = 0.0
+    elif fn > max_force:
+        return fn, f"desired force {fn:.3f} N is above max_force {max_force:g} N"
+    dx, dy, dz = px - last_p[0], py - last_p[1], pz - last_p[2]
+    d2 = dx * dx + dy * dy + dz * dz
+    if d2 >= max_jump2:
+        return fn, f"position jumps {math.sqrt(d2) * 1e3:.3f} mm from the previous set-point (max_jump {math.sqrt(max_jump2) * 1e3:g} mm)"
+    return fn, ""
+
+
+@dataclass
+class _Learned:
+    skill: SynchronizedSkill | TimeIndexedSkill
+    method: str
+    source: str
+    summary: str
+
+
+@dataclass
+class _Job:
+    demo: Demonstration
+    method: str
+    source: str
+
+
+@dataclass
+class _Run:
+    skill: SynchronizedSkill | TimeIndexedSkill
+    method: str
+    source: str
+    speed: float
+    period_ns: int
+    sub: int
+    progress_every: int
+    max_force: float
+    max_jump: float
+    neg_tol: float
+    start_from_measured: bool
+    priority: int
+    stop: threading.Event
+    stopped_by: str = "~/stop"
+    progress: float = 0.0
+    published: int = 0
+    missed: int = 0
+    max_late_ns: int = 0
+    outcome: str = ""
+
+
+def _range(lo: float, hi: float, text: str) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
+
+
+class DmpStepper(Node):
+    """The 1 kHz DMP stepper (see module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__("dmp_stepper")
+        dp = self.declare_parameter
+        dp("method", "geo", ParameterDescriptor(description="skill: geo (synchronized), quat or riemannian (time-based)",
+                                                additional_constraints="one of: " + ", ".join(STEPPER_METHODS)))
+        dp("rate_hz", 1000.0, _range(10.0, 2000.0, "set-point rate, Hz"))
+        dp("speed", 1.0, _range(0.01, 10.0, "feed factor on the demonstrated speed"))
+        dp("frame_id", "world", ParameterDescriptor(description="frame of poses", read_only=True))
+        dp("tool_frame", "tool", ParameterDescriptor(description="frame of desired_wrench", read_only=True))
+        dp("demo_bag", "", ParameterDescriptor(description="learn from this demonstration bag"))
+        dp("demo_csv", "", ParameterDescriptor(description="learn from this demonstration CSV"))
+        dp("bag_pose_topic", "tool_pose", ParameterDescriptor(description="pose topic in demo_bag"))
+        dp("bag_wrench_topic", "ft_sensor/wrench", ParameterDescriptor(description="wrench topic in demo_bag"))
+        dp("max_force", 60.0, _range(0.0, 1000.0, "largest desired normal force published, N"))
+        dp("max_jump", 0.01, _range(1e-5, 1.0, "largest position step between set-points, m"))
+        dp("negative_force_tolerance", 0.5, _range(0.0, 10.0, "desired forces in [-tol, 0) go out as 0 N"))
+        dp("progress_rate_hz", 50.0, _range(1.0, 1000.0, "grind/progress rate, Hz"))
+        dp("baseline_step_hz", 250.0, _range(10.0, 2000.0, "step rate of the time-based baselines, Hz"))
+        dp("start_from_measured", False, ParameterDescriptor(description="start the DMPs at the measured pose"))
+        dp("thread_priority", 50, ParameterDescriptor(
+            description="SCHED_FIFO priority of the stream thread (0 = normal scheduling)",
+            integer_range=[IntegerRange(from_value=0, to_value=99)]))
+
+        self.frame_id = str(self.get_parameter("frame_id").value)
+        self.tool_frame = str(self.get_parameter("tool_frame").value)
+        self._lock = threading.Lock()
+        self._cv = threading.Condition(self._lock)
+        self._learned: _Learned | None = None
+        self._job: _Job | None = None
+        self._learning: _Job | None = None
+        self._demo: tuple[Demonstration, str] | None = None
+        self._run: _Run | None = None
+        self._thread: threading.Thread | None = None
+        self._streaming = False  # from ~/start until the stream's final status (under _cv)
+        self._closing = False
+        self._state = "idle"
+        self._measured: tuple[P3, Q4] | None = None
+        self._executor_tid = 0
+
+        self.pub_status = self.create_publisher(String, "~/status", STATUS_QOS)
+        self.pub_pose = self.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
+        self.pub_wrench = self.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
+        self.pub_progress = self.create_publisher(Float64, "grind/progress", 10)
+
+        method = str(self.get_parameter("method").value)
+        if method not in STEPPER_METHODS:
+            self._refuse(f"parameter method {method!r} refused: choose one of {', '.join(STEPPER_METHODS)}; "
+                         "keeping geo")
+            self.set_parameters([Parameter("method", Parameter.Type.STRING, "geo")])
+        self._method = str(self.get_parameter("method").value)
+        bag = str(self.get_parameter("demo_bag").value)
+        csv = str(self.get_parameter("demo_csv").value)
+        if bag and csv:
+            raise ValueError("set at most one of demo_bag and demo_csv")
+        if bag or csv:
+            demo, source = self._load_file(bag, csv)  # a bad file at start-up ends the node
+            self._demo = (demo, source)
+            self._job = _Job(demo, self._method, source)
+        else:
+            self._set_status("idle", "no skill yet: publish grind/reference or set demo_bag / demo_csv")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.create_subscription(PointCloud2, "grind/reference", self._on_reference, REFERENCE_QOS)
+        # tool_pose is taken by the stream thread itself, once per period, from a subscription of
+        # a companion node that no executor spins: an rclpy executor spends ~0.3 ms of Python
+        # (and of the GIL) per message, which at a 1 kHz tool_pose starves the stream.
+        self._feedback_node = Node(f"{self.get_name()}_feedback", namespace=self.get_namespace(),
+                                   context=self.context, start_parameter_services=False)
+        self._feedback = self._feedback_node.create_subscription(PoseStamped, "tool_pose", lambda _m: None,
+                                                                 FEEDBACK_QOS)
+        self._ignored_poses = 0
+        self.create_service(Trigger, "~/start", self._on_start)
+        self.create_service(Trigger, "~/stop", self._on_stop)
+        # Ctrl-C as SIGTERM (run_node): a normal shutdown through destroy_node, so a running pass
+        # still ends with its zero-force set-point (rclpy's own SIGINT handler would invalidate
+        # the context first). A Python handler runs only when the executor's wait returns: the
+        # timer bounds that wait.
+        signal.signal(signal.SIGINT, _interrupt)
+        self.create_timer(0.1, lambda: None)
+        self._learner = threading.Thread(target=self._learn_loop, name="dmp_learner", daemon=True)
+        self._learner.start()
+        self.get_logger().info(f"dmp_stepper: method {self._method}, {self.get_parameter('rate_hz').value:g} Hz, "
+                               f"frame {self.frame_id}, tool frame {self.tool_frame}")
+
+    # -- status ---------------------------------------------------------------------------------
+
+    def _set_status(self, state: str, reason: str) -> None:
+        """Publish ``"<state>: <reason>"`` and log it (never called from the 1 kHz loop body)."""
+        if state != "refused":
+            self._state = state
+        text = f"{state}: {reason}"
+        try:
+            self.pub_status.publish(String(data=text))
+        except Exception:  # noqa: BLE001 - the context is gone (Ctrl-C): the log still has it
+            pass
+        if state in ("refused", "fault"):
+            self.get_logger().error(text) if state == "fault" else self.get_logger().warning(text)
+        else:
+            self.get_logger().info(text)
+
+    def _refuse(self, reason: str) -> str:
+        self._set_status("refused", reason)
+        return reason
+
+    # -- sources --------------------------------------------------------------------------------
+
+    def _load_file(self, bag: str, csv: str) -> tuple[Demonstration, str]:
+        if bag:
+            from ..io.bag_demo import read_demo_bag
+
+            demo = read_demo_bag(Path(bag).expanduser(), pose_topic=str(self.get_parameter("bag_pose_topic").value),
+                                 wrench_topic=str(self.get_parameter("bag_wrench_topic").value))
+            return demo, f"bag {bag}"
+        from ..io.csv_io import read_demo_csv
+
+        return read_demo_csv(Path(csv).expanduser()), f"CSV {csv}"
+
+    def _queue(self, demo: Demonstration, method: str, source: str) -> None:
+        """Queue a learning job (the latest wins); it runs as soon as no pass is running."""
+        with self._cv:
+            self._demo = (demo, source)
+            self._job = _Job(demo, method, source)
+            running = self._is_running()
+            self._cv.notify_all()
+        if running:
+            self._set_status("running", f"{method} skill from {source} queued: learned when this pass ends, "
+                                        "used at the next ~/start")
+
+    def _on_reference(self, msg: PointCloud2) -> None:
+        if msg.header.frame_id not in ("", self.frame_id):
+            self._refuse(f"grind/reference in frame {msg.header.frame_id!r} ignored (expected {self.frame_id!r})")
+            return
+        try:
+            demo = cloud_to_reference(msg)
+        except ValueError as exc:
+            self._refuse(f"grind/reference ignored: {exc}")
+            return
+        self._queue(demo, self._method, f"grind/reference ({len(demo)} samples)")
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        changes = {p.name: p.value for p in params}
+        method = str(changes.get("method", self._method))
+        if method not in STEPPER_METHODS:
+            reason = f"parameter method {method!r} refused: choose one of {', '.join(STEPPER_METHODS)}; keeping {self._method}"
+            self._refuse(reason)
+            return SetParametersResult(successful=False, reason=reason)
+        bag = str(changes.get("demo_bag", self.get_parameter("demo_bag").value))
+        csv = str(changes.get("demo_csv", self.get_parameter("demo_csv").value))
+        new_file = ("demo_bag" in changes and bag) or ("demo_csv" in changes and csv)
+        loaded: tuple[Demonstration, str] | None = None
+        if new_file:
+            if bag and csv:
+                reason = "set at most one of demo_bag and demo_csv (clear the other with '')"
+                self._refuse(reason)
+                return SetParametersResult(successful=False, reason=reason)
+            try:
+                loaded = self._load_file(bag, csv)
+            except (OSError, ValueError) as exc:
+                reason = f"demonstration refused, keeping the current skill: {exc}"
+                self._refuse(reason)
+                return SetParametersResult(successful=False, reason=reason)
+        changed_method = method != self._method
+        self._method = method
+        if loaded is not None:
+            self._queue(loaded[0], method, loaded[1])
+        elif changed_method:
+            if self._demo is not None:
+                self._queue(self._demo[0], method, self._demo[1])
+            else:
+                self._set_status(self._state, f"method {method}; no skill yet")
+        return SetParametersResult(successful=True)
+
+    def _take_measured(self) -> tuple[P3, Q4] | None:
+        """The newest valid ``tool_pose`` (or the previous one if none arrived since); called by
+        the stream thread only. Poses in another frame, non-finite or with a non-unit
+        quaternion are skipped and counted (reported when the stream ends)."""
+        handle = self._feedback.handle
+        with handle:
+            taken = handle.take_message(PoseStamped, False)
+        if taken is None:
+            return self._measured
+        msg = taken[0]
+        frame = msg.header.frame_id
+        p, q = conv.pose_tuples_from_msg(msg.pose)
+        n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        if ((frame and frame != self.frame_id) or not (math.isfinite(p[0]) and math.isfinite(p[1])
+                                                         and math.isfinite(p[2]) and math.isfinite(n))
+                or abs(n - 1.0) > MEASURED_NORM_TOL):
+            self._ignored_poses += 1
+            return self._measured
+        self._measured = (p, (q[0] / n, q[1] / n, q[2] / n, q[3] / n))
+        return self._measured
+
+    # -- learning -------------------------------------------------------------------------------
+
+    def _is_running(self) -> bool:
+        return self._streaming
+
+    def _learn_loop(self) -> None:
+        while True:
+            with self._cv:
+                while not self._closing and (self._job is None or self._is_running()):
+                    self._cv.wait(0.5)
+                if self._closing:
+                    return
+                job, self._job = self._job, None
+                self._learning = job
+            assert job is not None
+            self._set_status("learning", f"{job.method} skill from {job.source}")
+            t0 = time.monotonic()
+            try:
+                skill = fit_skill(job.demo, job.method)
+            except Exception as exc:  # noqa: BLE001 - any failure to learn is reported, the old skill kept
+                with self._cv:
+                    self._learning = None
+                    kept = self._learned.summary if self._learned else "no skill"
+                self._set_status("refused", f"learning {job.method} from {job.source} failed: {exc}; keeping {kept}")
+                self._set_status("idle", kept)
+                continue
+            if isinstance(skill, SynchronizedSkill):
+                what = f"{skill.length:.3f} m of progress"
+            else:
+                what = f"{skill.duration:.2f} s"
+            summary = (f"{job.method} skill learned from {job.source}: {what}, "
+                       f"{job.demo.duration:.2f} s demonstrated (fit {time.monotonic() - t0:.1f} s)")
+            with self._cv:
+                self._learned = _Learned(skill, job.method, job.source, summary)
+                self._learning = None
+                pending = self._job is not None
+            if not pending:
+                self._set_status("idle", summary)
+
+    # -- services -------------------------------------------------------------------------------
+
+    def _on_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        self._executor_tid = threading.get_native_id()  # the thread that runs the callbacks
+        with self._cv:
+            reason = ""
+            if self._is_running():
+                run = self._run
+                assert run is not None
+                reason = (f"a {run.method} pass is already running (progress {run.progress:.3f}): ~/stop it first; "
+                          "a reference received meanwhile is used at the next start")
+            elif self._learning is not None or self._job is not None:
+                job = self._learning or self._job
+                assert job is not None
+                reason = f"still learning the {job.method} skill from {job.source}: try again in a moment"
+            elif self._learned is None:
+                reason = ("no skill learned: no reference on grind/reference and no demo_bag / demo_csv yet "
+                          "(a reference is learned within about a second of arriving)")
+            if not reason:
+                learned = self._learned
+                assert learned is not None
+                gp = self.get_parameter
+                rate = float(gp("rate_hz").value)
+                period_ns = int(round(1e9 / rate))
+                run = _Run(
+                    skill=learned.skill, method=learned.method, source=learned.source,
+                    speed=float(gp("speed").value), period_ns=period_ns,
+                    sub=max(1, int(round(rate / float(gp("baseline_step_hz").value)))),
+                    progress_every=max(1, int(round(rate / float(gp("progress_rate_hz").value)))),
+                    max_force=float(gp("max_force").value), max_jump=float(gp("max_jump").value),
+                    neg_tol=float(gp("negative_force_tolerance").value),
+                    start_from_measured=bool(gp("start_from_measured").value),
+                    priority=int(gp("thread_priority").value), stop=threading.Event())
+                self._run = run
+                self._thread = threading.Thread(target=self._stream, args=(run,), name="dmp_stream", daemon=True)
+                self._streaming = True
+                self._thread.start()
+        if reason:
+            resp.success, resp.message = False, self._refuse("start: " + reason)
+        else:
+            resp.success = True
+            resp.message = (f"started the {run.method} pass from {run.source}: speed {run.speed:g}, "
+                            f"{1e9 / run.period_ns:g} Hz")
+        return resp
+
+    def _on_stop(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        with self._cv:
+            run, thread = self._run, self._thread
+            running = self._is_running()
+        if not running or run is None or thread is None:
+            resp.success, resp.message = False, self._refuse("stop: no pass is running")
+            return resp
+        run.stop.set()
+        thread.join(timeout=5.0)
+        resp.success = not thread.is_alive()
+        resp.message = (f"stopped at progress {run.progress:.3f} after {run.published} set-points, "
+                        f"{run.missed} missed periods"
+                        if resp.success else "the stream thread did not end within 5 s")
+        return resp
+
+    # -- the stream thread ----------------------------------------------------------------------
+
+    def _stream(self, run: _Run) -> None:
+        """The stream thread: run the pass, then publish how it ended (and only then let the
+        learner or a new ~/start in, so "done" comes before "learning" and a start that
+        follows "done" is not refused)."""
+        try:
+            state, reason = self._stream_body(run)
+        except Exception as exc:  # noqa: BLE001 - reported, the node lives on
+            state, reason = "fault", f"stream thread failed: {type(exc).__name__}: {exc}"
+        gc.unfreeze()
+        with self._cv:
+            self._streaming = False
+            self._set_status(state, reason)
+            self._cv.notify_all()
+
+    def _stream_body(self, run: _Run) -> tuple[str, str]:
+        """Run the pass with the whole process at real-time priority (:mod:`.realtime`): the
+        stream thread at ``thread_priority``, the executor one below, the middleware's threads
+        two below, back to normal scheduling afterwards.
+
+        The stream thread alone is not enough on a busy machine: it shares the GIL with the
+        executor thread and takes and publishes through DDS locks whose threads, preempted by
+        the rest of the machine, hold it back. Measured here at load 6-8 on 2 cores, 6 s passes
+        with a 1 kHz tool_pose: ~1000 missed periods at normal scheduling, 3-6 with the stream
+        and executor threads at SCHED_FIFO, none with the whole process. Learning waits for the
+        pass to end, so no thread but the stream's computes at real-time priority, and the
+        stream sleeps most of each period.
+        """
+        favoured = {self._executor_tid: run.priority - 1} if self._executor_tid else None
+        promotion = promote_threads(run.priority, favoured)
+        if promotion.refused:
+            self.get_logger().warning(f"{promotion.refused}: the stream runs with normal scheduling")
+        try:
+            return self._stream_run(run)
+        finally:
+            restore_threads(promotion)
+
+    def _stream_run(self, run: _Run) -> tuple[str, str]:
+        """Start the skill and stream until done, stopped or a refused set-point; returns the
+        final (state, reason)."""
+        self._ignored_poses = 0
+        meas = self._take_measured()
+        p0 = q0 = None
+        if run.start_from_measured and meas is not None:
+            p0, q0 = meas
+        dt = run.period_ns * 1e-9
+        try:
+            if isinstance(run.skill, SynchronizedSkill):
+                src: _GeoSource | _TimeSource = _GeoSource(run.skill, run.speed, p0, q0, dt)
+            else:
+                src = _TimeSource(run.skill, run.speed, p0, q0, dt, run.sub)
+        except ValueError as exc:
+            return "fault", f"the {run.method} skill cannot start: {exc}"
+        if run.stop.is_set():
+            return "idle", f"stopped by {run.stopped_by} before the first set-point"
+        row = src.first
+        max_jump2 = run.max_jump * run.max_jump
+        fn, bad = _check_row(row, (row[0], row[1], row[2]), run.max_force, run.neg_tol, max_jump2)
+        if bad:
+            return "fault", f"first set-point refused: {bad}; nothing published"
+        if meas is None:
+            self.get_logger().warning("no tool_pose received yet: the set-points are fed back as the measurement "
+                                      "(open loop) until one arrives")
+        pose_msg = PoseStamped()
+        pose_msg.header.frame_id = self.frame_id
+        wrench_msg = WrenchStamped()
+        wrench_msg.header.frame_id = self.tool_frame
+        force = wrench_msg.wrench.force
+        prog_msg = Float64()
+        pose, pstamp, wstamp = pose_msg.pose, pose_msg.header.stamp, wrench_msg.header.stamp
+        conv.set_pose_from_row(pose, row)
+        force.z = fn
+        pub_pose, pub_wrench, pub_prog = self.pub_pose.publish, self.pub_wrench.publish, self.pub_progress.publish
+        advance = src.advance
+        take_measured = self._take_measured
+        prog_every = run.progress_every
+        period_ns = run.period_ns
+        max_force, neg_tol = run.max_force, run.neg_tol
+        stop = run.stop
+        mono, wall, sleep = time.monotonic_ns, time.time_ns, time.sleep
+        progress, done, periods, k, late_max = 0.0, False, 1, 0, 0
+        outcome = ""
+        self._set_status("running", f"{run.method} pass from {run.source}: speed {run.speed:g}, "
+                                    f"{1e9 / period_ns:g} Hz")
+        gc.collect()
+        gc.freeze()  # the long-lived objects leave the collector's view: short gen-2 pauses
+        t0 = mono()
+        while True:
+            ns = wall()
+            pstamp.sec = wstamp.sec = ns // 1_000_000_000
+            pstamp.nanosec = wstamp.nanosec = ns % 1_000_000_000
+            pub_pose(pose_msg)
+            pub_wrench(wrench_msg)
+            run.published += 1
+            run.progress = progress
+            if run.published % prog_every == 0:
+                prog_msg.data = progress
+                pub_prog(prog_msg)
+            if done:
+                outcome = "done"
+                break
+            if stop.is_set():
+                outcome = "stopped"
+                break
+            m = take_measured()
+            if m is None:
+                nxt, progress, done = advance((row[0], row[1], row[2]), (row[3], row[4], row[5], row[6]), periods)
+            else:
+                nxt, progress, done = advance(m[0], m[1], periods)
+            fn, bad = _check_row(nxt, (row[0], row[1], row[2]), max_force, neg_tol, max_jump2)
+            if bad:
+                outcome = "fault: set-point refused: " + bad
+                break
+            row = nxt
+            conv.set_pose_from_row(pose, row)
+            force.z = fn
+            k += 1
+            deadline = t0 + k * period_ns
+            now = mono()
+            if now < deadline:
+                sleep((deadline - now) * 1e-9)
+                periods = 1
+            else:
+                late = now - deadline
+                if late > late_max:
+                    late_max = late
+                skip = late // period_ns
+                k += skip
+                run.missed += skip
+                periods = 1 + skip
+        elapsed = (mono() - t0) * 1e-9
+        gc.unfreeze()
+        run.max_late_ns = late_max
+        # The end of every stream: the last valid pose with zero desired force, a few times.
+        force.z = 0.0
+        for _ in range(FINAL_PERIODS):
+            ns = wall()
+            pstamp.sec = wstamp.sec = ns // 1_000_000_000
+            pstamp.nanosec = wstamp.nanosec = ns % 1_000_000_000
+            pub_pose(pose_msg)
+            pub_wrench(wrench_msg)
+            sleep(period_ns * 1e-9)
+        prog_msg.data = progress
+        pub_prog(prog_msg)
+        run.outcome = outcome
+        stats = (f"{run.published} set-points in {elapsed:.2f} s ({run.published / max(elapsed, 1e-9):.1f} Hz), "
+                 f"{run.missed} missed periods, latest tick {late_max / 1e3:.0f} us late"
+                 + (f", {self._ignored_poses} tool_pose messages ignored (frame, NaN or non-unit quaternion)"
+                    if self._ignored_poses else ""))
+        if outcome == "done":
+            return "done", f"{run.method} pass complete (progress {progress:.3f}): {stats}"
+        if outcome == "stopped":
+            return "idle", f"stopped by {run.stopped_by} at progress {progress:.3f}: {stats}"
+        return "fault", (f"{outcome[len('fault: '):]}; streaming stopped at progress {progress:.3f} "
+                         f"with a final 0 N set-point at the last valid pose ({stats})")
+
+    def destroy_node(self) -> None:
+        """End a running pass (final zero-force set-point) and the learner, then destroy the node."""
+        with self._cv:
+            self._closing = True
+            run, thread = self._run, self._thread
+            self._cv.notify_all()
+        if run is not None and thread is not None and thread.is_alive():
+            run.stopped_by = "shutdown"
+            run.stop.set()
+            thread.join(timeout=5.0)
+        self._learner.join(timeout=5.0)
+        self._feedback_node.destroy_node()
+        super().destroy_node()
+
+
+def _interrupt(_signo: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Console script ``dmp_stepper``."""
+    # The 1 kHz thread shares the interpreter with the executor: hand the GIL over after 100 us
+    # instead of 5 ms. Measured in `geo-dmp bench nodes`: the executor's 10 Hz wake-up alone
+    # held set-points back by ~0.45 ms at the 99th percentile with 0.5 ms, ~0.12 ms with 0.1 ms.
+    sys.setswitchinterval(0.0001)
+    try:
+        return run_node(DmpStepper, args)
+    except (ValueError, FileNotFoundError, InvalidParameterValueException, InvalidParameterTypeException) as exc:
+        print(f"dmp_stepper: error: {exc}", flush=True)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
