@@ -95,3 +95,21 @@ class Demonstration:
     def slice(self, start: int, stop: int) -> "Demonstration":
         """Samples [start, stop) as a new demonstration (no copy of validation)."""
         return Demonstration(self.t[start:stop], self.p[start:stop], self.q[start:stop], self.fn[start:stop])
+
+    def contact_segment(self, fn_min: float = 2.0, min_samples: int = 10) -> "Demonstration":
+        """The longest run of samples pressing with more than ``fn_min`` newtons: the pass
+        itself, without the approach and lift-off in the air a recorded demonstration has.
+
+        Raises
+        ------
+        ValueError
+            If no run of at least ``min_samples`` samples presses that hard.
+        """
+        pressing = np.concatenate([[False], self.fn > fn_min, [False]])
+        edges = np.flatnonzero(np.diff(pressing.astype(np.int8)))
+        starts, stops = edges[::2], edges[1::2]
+        if len(starts) == 0 or int(np.max(stops - starts)) < min_samples:
+            raise ValueError(f"no contact: the tool never pressed with more than {fn_min} N for {min_samples} samples")
+        k = int(np.argmax(stops - starts))
+        return self.slice(int(starts[k]), int(stops[k]))
+

@@ -1,0 +1,39 @@
+"""``geo-dmp report``: measure executed grinds from their bags (see experiments/cell_report.py)."""
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from .main import CliError, Command
+
+
+def _add(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="report folder (report.md, report.json, PNGs)")
+    p.add_argument("--grinds", nargs="*", default=[], help="execution bags on a free-form part")
+    p.add_argument("--part", default="curved", help="the free-form part of --grinds")
+    p.add_argument("--chamfer", nargs="*", default=[], help="execution bags on the chamfer part")
+    p.add_argument("--chamfer-experiment", help="results.json of geo-dmp experiment chamfer, summarized too")
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..experiments.cell_report import grind_metrics, write_report
+
+    if not args.grinds and not args.chamfer:
+        raise CliError("no bags given (--grinds and/or --chamfer)")
+    results = []
+    for bag, part in [(b, args.part) for b in args.grinds] + [(b, "chamfer") for b in args.chamfer]:
+        m, streams = grind_metrics(bag, part)
+        name = f"{'chamfer_' if part == 'chamfer' else ''}{Path(bag).name}"
+        results.append((name, m, streams))
+    extra = {}
+    if args.chamfer_experiment and Path(args.chamfer_experiment).is_file():
+        exp = json.loads(Path(args.chamfer_experiment).read_text())
+        extra["chamfer experiment (offline), nominal max orientation error geo/quat"] = round(exp["ratios"]["geo_over_quat_ori_max"], 3)
+        extra["chamfer experiment (offline), nominal max orientation error geo/riemannian"] = round(exp["ratios"]["geo_over_riemannian_ori_max"], 3)
+    path = write_report(args.out, results, extra)
+    print(path.read_text())
+    return 0
+
+
+COMMANDS = {"report": Command("measure executed grinds from their bags: path vs design, force, stepper rate", _add, _run)}

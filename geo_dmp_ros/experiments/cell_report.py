@@ -1,0 +1,194 @@
+"""Measure executed grinds from their bags: the path against the design model, the force
+against the command, and the set-point stream's rate.
+
+An execution bag holds ``sim/tool_pose`` (ground truth from the simulator), ``ft_sensor/wrench``,
+``grind/desired_pose`` and ``grind/desired_wrench`` (and optionally ``joint_commands``). Contact
+is where the measured normal force exceeds ``contact_n``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..core import quaternion as quat
+from ..core.parts import CHAMFER_PART, ChamferPart, FreeFormPart, get_freeform_part
+from ..io.bag_reader import open_bag, read_topics
+
+Array = NDArray[np.float64]
+
+TOPICS = ("sim/tool_pose", "ft_sensor/wrench", "grind/desired_pose", "grind/desired_wrench")
+
+
+@dataclass(frozen=True)
+class Streams:
+    """Arrays from one execution bag (times in s from the bag's first message)."""
+
+    t_pose: Array
+    p: Array
+    q: Array
+    t_wrench: Array
+    fn: Array
+    t_des: Array
+    p_des: Array
+    t_des_wrench: Array
+    fn_des: Array
+    t_cmd: Array
+
+
+def _stamp_s(raw: Any, t0: int) -> float:
+    return (raw.log_time_ns - t0) * 1e-9
+
+
+def read_streams(bag: str | Path) -> Streams:
+    """Read the execution topics of ``bag`` into arrays (ValueError if one is missing)."""
+    info = open_bag(bag)
+    have = set(info.topics)
+    wanted = list(TOPICS) + (["joint_commands"] if any(t.endswith("joint_commands") for t in have) else [])
+    data = read_topics(info, wanted)
+    t0 = min(raw.log_time_ns for msgs in data.values() for raw, _ in msgs[:1])
+
+    def poses(name: str) -> tuple[Array, Array, Array]:
+        msgs = data[name]
+        t = np.array([_stamp_s(r, t0) for r, _ in msgs])
+        p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in msgs]).reshape(-1, 3)
+        q = np.array([[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z]
+                      for _, m in msgs]).reshape(-1, 4)
+        return t, p, q
+
+    def forces(name: str, sign: float) -> tuple[Array, Array]:
+        msgs = data[name]
+        return np.array([_stamp_s(r, t0) for r, _ in msgs]), np.array([sign * m.wrench.force.z for _, m in msgs])
+
+    t_pose, p, q = poses("sim/tool_pose")
+    t_des, p_des, _ = poses("grind/desired_pose")
+    t_w, fn = forces("ft_sensor/wrench", -1.0)  # environment on tool: fn = -force.z
+    t_dw, fn_des = forces("grind/desired_wrench", 1.0)
+    t_cmd = np.array([_stamp_s(r, t0) for r, _ in data.get("joint_commands", [])])
+    return Streams(t_pose, p, q, t_w, fn, t_des, p_des, t_dw, fn_des, t_cmd)
+
+
+def _rate_stats(t: Array, nominal_hz: float) -> dict[str, float]:
+    if len(t) < 3:
+        return {"mean_hz": 0.0, "p50_dev_us": float("nan"), "p99_dev_us": float("nan"), "max_gap_ms": float("nan")}
+    dt = np.diff(t)
+    dev = np.abs(dt - 1.0 / nominal_hz) * 1e6
+    return {"mean_hz": float((len(t) - 1) / (t[-1] - t[0])), "p50_dev_us": float(np.percentile(dev, 50)),
+            "p99_dev_us": float(np.percentile(dev, 99)), "max_gap_ms": float(dt.max() * 1e3)}
+
+
+def _freeform_errors(part: FreeFormPart, p: Array, q: Array) -> tuple[Array, Array]:
+    """Normal distance (mm) of tool points to the design surface and tool-axis tilt error (deg)."""
+    gx, gy = part.gradient(p[:, 0], p[:, 1])
+    dist = (p[:, 2] - part.height(p[:, 0], p[:, 1])) / np.sqrt(1.0 + gx**2 + gy**2)
+    axis = quat.rotate(q, np.array([0.0, 0.0, 1.0]))
+    tilt = np.degrees(np.arccos(np.clip(np.sum(axis * -part.normal(p[:, 0], p[:, 1]), axis=1), -1, 1)))
+    return dist * 1e3, tilt
+
+
+def _chamfer_errors(part: ChamferPart, p: Array, q: Array) -> tuple[Array, Array]:
+    """Distance (mm) of tool points to the chamfer's centre line and the tool-axis error (deg)
+    against the design orientation at the same angle."""
+    phi = np.arctan2(p[:, 1] - part.center[1], p[:, 0] - part.center[0])
+    phi = np.unwrap(phi)
+    phi = phi + 2 * np.pi * np.round((part.phi_start - phi[0]) / (2 * np.pi)) if len(phi) else phi
+    dist = np.linalg.norm(p - part.edge_point(phi), axis=1)
+    axis = quat.rotate(q, np.array([0.0, 0.0, 1.0]))
+    design_axis = quat.rotate(part.design_orientation(phi), np.array([0.0, 0.0, 1.0]))
+    err = np.degrees(np.arccos(np.clip(np.sum(axis * design_axis, axis=1), -1, 1)))
+    return dist * 1e3, err
+
+
+def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0) -> tuple[dict[str, Any], Streams]:
+    """Metrics of one executed grind (see the module doc)."""
+    s = read_streams(bag)
+    fn_at_pose = np.interp(s.t_pose, s.t_wrench, s.fn)
+    contact = fn_at_pose > contact_n
+    if part == "chamfer":
+        pos_err, ori_err = _chamfer_errors(CHAMFER_PART, s.p[contact], s.q[contact])
+    else:
+        pos_err, ori_err = _freeform_errors(get_freeform_part(part), s.p[contact], s.q[contact])
+    in_contact_w = s.fn > contact_n
+    cmd = np.interp(s.t_wrench, s.t_des_wrench, s.fn_des) if len(s.t_des_wrench) else np.zeros_like(s.fn)
+    ferr = (s.fn - cmd)[in_contact_w]
+
+    def stats(x: Array) -> dict[str, float]:
+        if len(x) == 0:
+            return {"max": float("nan"), "rms": float("nan"), "mean": float("nan")}
+        return {"max": float(np.max(np.abs(x))), "rms": float(np.sqrt(np.mean(x**2))), "mean": float(np.mean(x))}
+
+    out = {
+        "bag": str(bag),
+        "part": part,
+        "contact_fraction": float(np.mean(contact)) if len(contact) else 0.0,
+        "contact_s": float(np.sum(np.diff(s.t_pose)[contact[1:]])) if len(s.t_pose) > 1 else 0.0,
+        "position_error_mm": stats(pos_err),
+        "orientation_error_deg": stats(ori_err),
+        "force_error_n": stats(ferr),
+        "stepper": _rate_stats(s.t_des, 1000.0),
+        "controller": _rate_stats(s.t_cmd, 125.0) if len(s.t_cmd) else None,
+    }
+    return out, s
+
+
+def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], Streams]], extra: dict[str, Any] | None = None) -> Path:
+    """Markdown + JSON + PNGs for a list of (name, metrics, streams)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    lines = ["| grind | contact (s) | pos err max / RMS (mm) | ori err max / RMS (deg) | force err RMS / max (N) | stepper (Hz, p99 dev us, max gap ms) |",
+             "|---|---|---|---|---|---|"]
+    for name, m, _ in results:
+        pe, oe, fe, st = m["position_error_mm"], m["orientation_error_deg"], m["force_error_n"], m["stepper"]
+        lines.append(f"| {name} | {m['contact_s']:.1f} | {pe['max']:.2f} / {pe['rms']:.2f} | {oe['max']:.2f} / {oe['rms']:.2f} | "
+                     f"{fe['rms']:.2f} / {fe['max']:.2f} | {st['mean_hz']:.1f}, {st['p99_dev_us']:.0f}, {st['max_gap_ms']:.1f} |")
+    md = "# Executed grinds in the simulated cell\n\n" + "\n".join(lines) + "\n"
+    if extra:
+        md += "\n" + "\n".join(f"- {k}: {v}" for k, v in extra.items()) + "\n"
+    (out / "report.md").write_text(md)
+    (out / "report.json").write_text(json.dumps({"grinds": {n: m for n, m, _ in results}, **(extra or {})}, indent=2, default=float))
+    for name, m, s in results:
+        fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+        ax = axes[0, 0]
+        ax.plot(s.p_des[:, 0], s.p_des[:, 1], lw=1, label="commanded")
+        ax.plot(s.p[:, 0], s.p[:, 1], lw=1, label="executed (ground truth)")
+        ax.set_aspect("equal")
+        ax.set_title("tool path, top view (m)")
+        ax.legend(fontsize=8)
+        ax = axes[0, 1]
+        ax.plot(s.t_wrench, s.fn, lw=0.6, label="measured fn")
+        ax.plot(s.t_des_wrench, s.fn_des, lw=1, label="commanded fn")
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("N")
+        ax.legend(fontsize=8)
+        ax.set_title("normal force")
+        ax = axes[1, 0]
+        fn_at_pose = np.interp(s.t_pose, s.t_wrench, s.fn)
+        contact = fn_at_pose > 3.0
+        if m["part"] == "chamfer":
+            pe, oe = _chamfer_errors(CHAMFER_PART, s.p, s.q)
+        else:
+            pe, oe = _freeform_errors(get_freeform_part(m["part"]), s.p, s.q)
+        ax.plot(s.t_pose[contact], pe[contact], ".", ms=1, label="position error (mm)")
+        ax.plot(s.t_pose[contact], oe[contact], ".", ms=1, label="orientation error (deg)")
+        ax.set_xlabel("t (s)")
+        ax.legend(fontsize=8)
+        ax.set_title("errors against the design model, in contact")
+        ax = axes[1, 1]
+        if len(s.t_des) > 2:
+            ax.hist(np.diff(s.t_des) * 1e3, bins=80, log=True)
+        ax.set_xlabel("set-point period (ms)")
+        ax.set_title("stepper period histogram")
+        fig.suptitle(name)
+        fig.tight_layout()
+        fig.savefig(out / f"{name}.png", dpi=100)
+        plt.close(fig)
+    return out / "report.md"
