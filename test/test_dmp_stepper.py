@@ -362,3 +362,17 @@ def test_a_refused_set_point_stops_the_stream_and_is_never_published(stepper) ->
     assert len(probe.poses) == n, "streaming went on after the fault"
     assert probe.call(f"{STEPPER}/start").success  # a fault ends the pass, not the node
     assert probe.call(f"{STEPPER}/stop").success
+
+
+def test_bench_stream_statistics() -> None:
+    from geo_dmp_ros.cli.node_cmds import cpu_seconds, stream_stats
+
+    t = list(np.arange(0, 1000) * 1_000_000)
+    t[500:] = [v + 7_000_000 for v in t[500:]]  # one 8 ms gap
+    st = stream_stats(t, 0.001)
+    assert st["n"] == 1000 and st["max_gap_ms"] == pytest.approx(8.0) and st["gaps_over_5ms"] == 1
+    assert st["deviation_us"]["p50"] == pytest.approx(0.0) and st["deviation_us"]["max"] == pytest.approx(7000.0)
+    assert st["mean_hz"] == pytest.approx(999 / 1.006)
+    with pytest.raises(ValueError, match="at least 2"):
+        stream_stats([5], 0.001)
+    assert cpu_seconds() > 0.0

@@ -86,6 +86,44 @@ def steal_seconds() -> float:
     return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
 
 
+def sleep_loop_baseline(seconds: float, rate: float, priority: int) -> dict[str, Any]:
+    """The machine's own floor: a bare Python loop sleeping to absolute deadlines (no ROS, no
+    work), at SCHED_FIFO ``priority`` where permitted, for ``seconds``. Returns its wake-up
+    times' :func:`stream_stats`, the wake-up lateness (p50, p99, max, us) and the host steal."""
+    period_ns = int(round(1e9 / rate))
+    fifo = False
+    if priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+            fifo = True
+        except (OSError, AttributeError):
+            pass
+    wakes: list[int] = []
+    steal0 = steal_seconds()
+    try:
+        t0 = time.monotonic_ns()
+        end = t0 + int(seconds * 1e9)
+        k = 0
+        while True:
+            k += 1
+            deadline = t0 + k * period_ns
+            now = time.monotonic_ns()
+            if now >= end:
+                break
+            if now < deadline:
+                time.sleep((deadline - now) * 1e-9)
+            else:
+                k += (now - deadline) // period_ns
+            wakes.append(time.monotonic_ns())
+    finally:
+        if fifo:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    stats: dict[str, Any] = stream_stats(wakes, 1.0 / rate)
+    stats["fifo"] = fifo
+    stats["host_steal_ms"] = 1e3 * (steal_seconds() - steal0)
+    return stats
+
+
 def _add_bench_nodes(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=30.0, help="measuring window, s")
     p.add_argument("--warmup", type=float, default=2.0, help="seconds of streaming before the window")
@@ -96,6 +134,8 @@ def _add_bench_nodes(p: argparse.ArgumentParser) -> None:
     p.add_argument("--subscriber-priority", type=int, default=40,
                    help="SCHED_FIFO priority of the measuring subscriber during the window (0 = normal)")
     p.add_argument("--stepper-priority", type=int, default=50, help="the stepper's thread_priority parameter")
+    p.add_argument("--baseline", type=float, default=0.0,
+                   help="then run a bare sleep loop (no ROS) this many seconds: the machine's own floor")
     p.add_argument("--domain", type=int, default=BENCH_DOMAIN_ID, help="ROS_DOMAIN_ID of the run")
     p.add_argument("--out", default="bench_nodes.json", help="JSON file for the results")
 
@@ -172,6 +212,7 @@ def _run_bench_nodes(args: argparse.Namespace) -> int:
         if nxt == "missed" and word.isdigit():
             missed = int(word)
     rate_target = RATE_TARGET_HZ * args.rate / 1000.0
+    baseline = sleep_loop_baseline(args.baseline, args.rate, args.subscriber_priority) if args.baseline > 0 else None
     checks = {
         "mean_rate": recv["mean_hz"] >= rate_target,
         "p99_deviation": recv["deviation_us"]["p99"] <= P99_DEVIATION_TARGET_US,
@@ -194,6 +235,7 @@ def _run_bench_nodes(args: argparse.Namespace) -> int:
         "targets": {"mean_hz": rate_target, "p99_deviation_us": P99_DEVIATION_TARGET_US,
                     "max_gap_ms": MAX_GAP_TARGET_MS, "stepper_cpu_percent": CPU_TARGET_PERCENT},
         "checks": checks,
+        "baseline_sleep_loop": baseline,
         "stepper_exit_code": code,
     }
 
@@ -218,6 +260,14 @@ def _run_bench_nodes(args: argparse.Namespace) -> int:
         ("CPU stolen by the host in the window (ms)", f"{results['host_steal_ms']:.0f}", ""),
         ("load average (1, 5, 15 min)", ", ".join(f"{v:.2f}" for v in results["machine"]["load_avg"]), ""),
     ]
+    if baseline is not None:
+        rows += [
+            (f"bare sleep loop, no ROS, {args.baseline:g} s: rate (Hz)", f"{baseline['mean_hz']:.2f}", ""),
+            ("  |period - 1/rate| p50 / p99 / max (us)",
+             f"{baseline['deviation_us']['p50']:.0f} / {baseline['deviation_us']['p99']:.0f} / "
+             f"{baseline['deviation_us']['max']:.0f}", ""),
+            ("  largest gap (ms), host steal (ms)", f"{baseline['max_gap_ms']:.2f}, {baseline['host_steal_ms']:.0f}", ""),
+        ]
     width = max(len(r[0]) for r in rows)
     for name, value, check in rows:
         print(f"{name:<{width}}  {value:<36} {check}")
