@@ -76,7 +76,7 @@ def test_bench_recorder_smoke(tmp_path: Path) -> None:
     """A 2 s run of `geo-dmp bench recorder` (the 60 s / 600 s runs are measurements, not tests)."""
     report = tmp_path / "r.json"
     r = subprocess.run([GEO_DMP, "bench", "recorder", "--duration", "2", "--domain", "40", "--reliability", "reliable",
-                        "--out", str(tmp_path / "work"), "--json", str(report)],
+                        "--work", str(tmp_path / "work"), "--out", str(report)],
                        capture_output=True, text=True, timeout=180)
     assert r.returncode == 0, r.stdout + r.stderr
     result = json.loads(report.read_text())

@@ -129,10 +129,11 @@ def _add_bench_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rate", type=float, default=1000.0, help="rate of each of the three publishers, Hz")
     p.add_argument("--domain", type=int, default=47, help="ROS_DOMAIN_ID of the run (default 47)")
     p.add_argument("--sample", type=float, default=1.0, help="recorder RSS/CPU sampling period, s")
+    p.add_argument("--qos-depth", type=int, default=None, help="recorder history depth (default: the node's)")
     p.add_argument("--reliability", choices=("best_effort", "reliable"), default="best_effort",
                    help="QoS of publishers and recorder (best_effort = sensor data, the default)")
-    p.add_argument("--out", help="folder for the bag and the JSON report (default: a temporary folder, removed)")
-    p.add_argument("--json", dest="json_path", help="write the JSON report here")
+    p.add_argument("--out", default="bench_recorder.json", help="JSON file for the results (with the RSS samples)")
+    p.add_argument("--work", help="folder kept for the bag and the recorder log (default: a temporary one, removed)")
 
 
 def _proc_stats(pid: int) -> tuple[float, float]:
@@ -180,7 +181,7 @@ def _bench_recorder(args: argparse.Namespace) -> int:
 
     exe = Path(sys.executable).parent / "demo_recorder"
     recorder_cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "geo_dmp_ros.nodes.demo_recorder"]
-    work = Path(args.out) if args.out else Path(tempfile.mkdtemp(prefix="geo_dmp_bench_"))
+    work = Path(args.work) if args.work else Path(tempfile.mkdtemp(prefix="geo_dmp_bench_"))
     work.mkdir(parents=True, exist_ok=True)
     out_dir = work / "bags"
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
@@ -193,7 +194,8 @@ def _bench_recorder(args: argparse.Namespace) -> int:
     samples: list[dict[str, float]] = []
     try:
         rec = subprocess.Popen(recorder_cmd + ["--ros-args", "-p", f"output_dir:={out_dir}", "-p", "prefix:=bench",
-                                               "-p", "autostart:=true", "-p", f"reliability:={args.reliability}"],
+                                               "-p", "autostart:=true", "-p", f"reliability:={args.reliability}"]
+                               + (["-p", f"qos_depth:={args.qos_depth}"] if args.qos_depth else []),
                                env=env, stdout=rec_log, stderr=subprocess.STDOUT)
         procs.append(rec)
         pubs = [
@@ -266,6 +268,7 @@ def _bench_recorder(args: argparse.Namespace) -> int:
                             "slope_mb_per_min": 60.0 * _slope([s["t"] for s in steady], rss)},
         "recorder_cpu_percent": 100.0 * samples[-1]["cpu_s"] / elapsed if elapsed > 0 else 0.0,
         "reliability": args.reliability,
+        "qos_depth": args.qos_depth,
         "gaps": gaps,
         "load1_max": max((s["load1"] for s in samples), default=0.0),
         "rss_samples": [(round(s["t"], 2), round(s["rss_mb"], 2)) for s in samples],
@@ -282,13 +285,11 @@ def _bench_recorder(args: argparse.Namespace) -> int:
           f"machine load (1 min) up to {result['load1_max']:.1f} on {os.cpu_count()} cores")
     for g in gaps[:20]:
         print(f"  gap on {g['topic']} at t={g['t_s']:.2f} s: {g['missing']} message(s) missing")
-    if args.json_path:
-        Path(args.json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json_path).write_text(json.dumps(result, indent=1) + "\n")
-        print(f"JSON report (with the RSS samples): {args.json_path}")
-    else:
-        print(json.dumps({k: v for k, v in result.items() if k != "rss_samples"}, indent=2))
-    if not args.out:
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"JSON report (with the RSS samples): {out}")
+    if not args.work:
         shutil.rmtree(work, ignore_errors=True)
     return 0 if result["dropped_total"] == 0 and code == 0 else 1
 
