@@ -180,7 +180,9 @@ class DemoRecorder(Node):
         self._lock = threading.Lock()
         self._take_lock = threading.Lock()
         self._queue: collections.deque[tuple[BagWriter, int, bytes, int, int, int]] = collections.deque()
-        self._queued_bytes = 0
+        # Bytes queued = in - out; one writer thread per counter, so no update is lost.
+        self._bytes_in = 0
+        self._bytes_out = 0
         self._overflow = 0
         self._writer: BagWriter | None = None
         self._start_ns = 0
@@ -341,12 +343,12 @@ class DemoRecorder(Node):
                     recv = info.get("received_timestamp") or time.time_ns()
                     if recv < self._start_ns:
                         continue  # waited in the DDS history from before the demonstration started
-                    if self._queued_bytes > MAX_QUEUED_BYTES:
+                    if self._bytes_in - self._bytes_out > MAX_QUEUED_BYTES:
                         self._overflow += 1  # the disk has stalled for long: count, never block
                         continue
                     self._queue.append((writer, channel, data, recv, info.get("source_timestamp") or recv,
                                         info.get("publication_sequence_number") or 0))
-                    self._queued_bytes += len(data)
+                    self._bytes_in += len(data)
                     queued += 1
             if queued:
                 self._have_data.set()
@@ -359,7 +361,7 @@ class DemoRecorder(Node):
                 writer, channel, data, recv, src, seq = self._queue.popleft()
             except IndexError:
                 break
-            self._queued_bytes -= len(data)
+            self._bytes_out += len(data)
             if writer is not current:
                 continue  # taken just after its bag was closed
             try:
