@@ -78,9 +78,13 @@ def test_bench_recorder_smoke(tmp_path: Path) -> None:
     r = subprocess.run([GEO_DMP, "bench", "recorder", "--duration", "2", "--domain", "40", "--reliability", "reliable",
                         "--work", str(tmp_path / "work"), "--out", str(report)],
                        capture_output=True, text=True, timeout=180)
-    assert r.returncode == 0, r.stdout + r.stderr
+    # Exit 1 means drops were measured: that is a result (it depends on the machine's load,
+    # see the recorder tests for the drop-free assertion), not a broken bench.
+    assert r.returncode in (0, 1), r.stdout + r.stderr
     result = json.loads(report.read_text())
     assert [row["published"] for row in result["topics"]] == [2000, 2000, 2000]
-    assert [row["recorded"] for row in result["topics"]] == [2000, 2000, 2000]
-    assert result["exit_code"] == 0 and result["gaps"] == []
-    assert open_bag(result["bag"]).message_count == 6000
+    assert all(row["recorded"] + row["dropped"] == 2000 and row["recorded"] > 0 for row in result["topics"])
+    assert result["dropped_total"] == sum(g["missing"] for g in result["gaps"])  # every loss located
+    assert result["exit_code"] == 0  # SIGINT closed the bag
+    assert open_bag(result["bag"]).message_count == sum(row["recorded"] for row in result["topics"])
+    assert (r.returncode == 0) == (result["dropped_total"] == 0)

@@ -155,22 +155,26 @@ def _slope(xs: list[float], ys: list[float]) -> float:
     return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / den if den else 0.0
 
 
-def _sequence_gaps(info: Any) -> list[dict[str, Any]]:
+def _sequence_gaps(info: Any, published: dict[str, int]) -> list[dict[str, Any]]:
     """Where messages are missing, from the publishers' sequence numbers (one publisher per topic).
 
-    A gap on every topic at the same time points at a stall of the whole machine or of the
-    recorder's DDS transport; scattered gaps at the recorder keeping up.
+    RTPS numbers a writer's samples from 1, so losses at the start and at the end (against the
+    published count) are found too. A gap on every topic at the same time points at a stall of
+    the whole machine; scattered gaps at the recorder not keeping up.
     """
     from ..io.bag_reader import iter_raw
 
-    last: dict[str, int] = {}
+    last: dict[str, int] = {t: 0 for t in published}
     gaps: list[dict[str, Any]] = []
     for m in iter_raw(info):
-        prev = last.get(m.topic)
-        if prev is not None and m.sequence != prev + 1:
+        prev = last.get(m.topic, 0)
+        if m.sequence != prev + 1:
             gaps.append({"topic": m.topic, "t_s": (m.log_time_ns - info.start_ns) / 1e9,
                          "missing": m.sequence - prev - 1})
         last[m.topic] = m.sequence
+    for topic, n in published.items():
+        if last[topic] < n:
+            gaps.append({"topic": topic, "t_s": info.duration, "missing": n - last[topic]})
     return gaps
 
 
@@ -248,7 +252,7 @@ def _bench_recorder(args: argparse.Namespace) -> int:
         raise CliError(f"expected one bag in {out_dir}, found {len(bags)}; see {work / 'recorder.log'}")
     info = open_bag(bags[0])
     recorded = {t: v.count for t, v in info.topics.items()}
-    gaps = _sequence_gaps(info)
+    gaps = _sequence_gaps(info, {rep["topic"]: int(rep["published"]) for rep in reports})
     rows = []
     for rep in reports:
         pub_n = int(rep["published"])
