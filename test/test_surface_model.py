@@ -61,6 +61,22 @@ def test_query_off_the_support_is_refused(model) -> None:
         model.query(np.array([[np.nan, 0.0]]))
 
 
+def test_support_allows_gaps_between_passes_but_not_extrapolation_outwards(model, demos) -> None:
+    lines = np.sort([np.median(d.p[:, 1]) for d in demos]) - PART.center[1]
+    mid = 0.5 * (lines[6] + lines[7])  # midway between two lines, about 10 mm from each
+    between = model.frame.to_uvh(_local(0.0, mid)[None])[0]
+    assert model.support.contains(between)[0]
+    model.query(between)
+    # The same distance outwards, beyond the outermost line, would be an extrapolation.
+    outside = model.frame.to_uvh(_local(0.0, lines[-1] + (lines[7] - lines[6]) / 2)[None])[0]
+    assert model.support.radius > model.support.distance(outside)[0] > model.support.edge_radius
+    with pytest.raises(ValueError, match="beyond the edge of the demonstrated region"):
+        model.query(outside)
+    # A few millimetres outwards is still answered.
+    rim = model.frame.to_uvh(_local(0.0, lines[-1] + 0.5 * model.support.edge_radius)[None])[0]
+    assert model.support.contains(rim)[0]
+
+
 def test_plan_pass_is_even_in_arc_length_on_the_surface(model) -> None:
     start, goal = _local(-0.1, -0.1), _local(0.1, 0.08)
     ref = plan_pass(model, start, goal, step=0.002, feed=0.04)

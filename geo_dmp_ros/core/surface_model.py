@@ -17,7 +17,8 @@ Pipeline of :func:`encode`:
 5. **Orientation** by :mod:`geo_dmp_ros.core.orientation_field` (``mean`` = the paper,
    ``relative`` = relative to the encoded surface frame, the default).
 6. **Support**: a query farther than the support radius (in the plane) from every demonstration
-   point is refused with ValueError: the model never extrapolates silently.
+   point, or farther than a narrow edge radius outwards from the outermost ones, is refused
+   with ValueError: the model never extrapolates silently.
 
 The model is plain data: :meth:`SurfaceModel.to_state` / :meth:`SurfaceModel.from_state` give a
 JSON-ready dict plus named arrays (the file format lives in
@@ -316,18 +317,35 @@ def estimate_density(uv: ArrayLike, pass_id: ArrayLike, path_s: ArrayLike, max_q
 
 @dataclass(frozen=True)
 class Support:
-    """Where the model may answer: within ``radius`` (plane metres) of a demonstration point.
+    """Where the model may answer without extrapolating.
+
+    A plane point is in the support when a demonstration point lies within ``radius`` of it
+    and either one lies within ``edge_radius`` or the point is *enclosed*: some demonstration
+    point within twice the radius lies on the far side, more than ``enclose_deg`` away from the
+    direction of the nearest one. Between two passes the far pass encloses the point and the
+    full radius applies; beyond the outermost pass or past the ends of the passes nothing does,
+    the fit would extrapolate, and only a narrow rim of ``edge_radius`` is allowed.
 
     Attributes
     ----------
     uv : ndarray, shape (N, 2)
-        Demonstration points in the plane.
+        Demonstration points in the plane (thinned, see :meth:`build`).
     radius : float
         Metres.
+    edge_radius : float, optional
+        Metres (<= radius); ``radius`` when omitted (no edge rule).
+    enclose_deg : float
+        Angle from the direction of the nearest point beyond which a point counts as the far
+        side, degrees.
+    max_neighbours : int
+        Neighbours examined for the enclosure.
     """
 
     uv: Array
     radius: float
+    edge_radius: float | None = None
+    enclose_deg: float = 135.0
+    max_neighbours: int = 256
     _tree: cKDTree = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -336,8 +354,55 @@ class Support:
             raise ValueError(f"Support: need finite uv of shape (N, 2), got {x.shape}")
         if not (np.isfinite(self.radius) and self.radius > 0):
             raise ValueError(f"Support: radius must be positive, got {self.radius}")
+        edge = self.radius if self.edge_radius is None else float(self.edge_radius)
+        if not (np.isfinite(edge) and 0 < edge <= self.radius):
+            raise ValueError(f"Support: edge radius must be in (0, radius], got {edge}")
+        if not 90.0 <= self.enclose_deg <= 180.0:
+            raise ValueError(f"Support: enclose_deg must be in [90, 180], got {self.enclose_deg}")
         object.__setattr__(self, "uv", x)
+        object.__setattr__(self, "edge_radius", edge)
         object.__setattr__(self, "_tree", cKDTree(x))
+
+    @classmethod
+    def build(cls, uv: ArrayLike, radius: float, edge_radius: float | None = None, thin: float | None = None) -> "Support":
+        """A support from all demonstration points uv (N, 2), thinned to one point per cell of
+        ``thin`` metres (radius / 6 when omitted) so the enclosure test sees every side at any
+        sampling rate."""
+        x = np.asarray(uv, float)
+        c = radius / 6.0 if thin is None else thin
+        if c > 0 and len(x):
+            cell = np.floor((x - x.min(axis=0)) / c).astype(np.int64)
+            _, keep = np.unique(cell, axis=0, return_index=True)
+            x = x[np.sort(keep)]
+        return cls(x, float(radius), edge_radius)
+
+    def enclosed(self, uv: ArrayLike) -> Array:
+        """Whether demonstration points lie on the far side of each uv (Q, 2), (Q,) bool."""
+        x = np.atleast_2d(np.asarray(uv, float))
+        k = min(self.max_neighbours, len(self.uv))
+        dist, idx = self._tree.query(x, k=k, distance_upper_bound=2.0 * self.radius)
+        dist, idx = dist.reshape(len(x), k), idx.reshape(len(x), k)
+        found = np.isfinite(dist)
+        off = self.uv[np.where(found, idx, 0)] - x[:, None, :]
+        norm = np.maximum(np.linalg.norm(off, axis=-1), 1e-12)
+        nearest = off[:, 0, :] / norm[:, :1]
+        cosang = np.einsum("qkd,qd->qk", off, nearest) / norm
+        return np.any(found & (cosang < np.cos(np.radians(self.enclose_deg))), axis=1)
+
+    def check(self, uv: ArrayLike) -> tuple[Array, Array, Array]:
+        """(inside (Q,) bool, distance (Q,) m, beyond_edge (Q,) bool) for uv (Q, 2)."""
+        x = np.atleast_2d(np.asarray(uv, float))
+        d = self.distance(x)
+        inside = d <= self.radius
+        beyond = np.zeros(len(x), dtype=bool)
+        assert self.edge_radius is not None
+        if self.edge_radius < self.radius:
+            # Only points in the rim between the two radii need the enclosure test.
+            rim = inside & (d > self.edge_radius)
+            if np.any(rim):
+                beyond[rim] = ~self.enclosed(x[rim])
+            inside &= ~beyond
+        return inside, d, beyond
 
     def distance(self, uv: ArrayLike) -> Array:
         """Plane distance (Q,) from uv (Q, 2) to the nearest demonstration point, metres."""
@@ -345,15 +410,15 @@ class Support:
 
     def contains(self, uv: ArrayLike) -> Array:
         """Whether each uv (Q, 2) is in the support, (Q,) bool."""
-        return self.distance(uv) <= self.radius
+        return self.check(uv)[0]
 
     def area(self, cell: float | None = None) -> float:
-        """Area of the support (union of discs), square metres, counted on a grid of ``cell``."""
+        """Area of the support, square metres, counted on a grid of ``cell``."""
         c = self.radius / 4.0 if cell is None else cell
         lo = self.uv.min(axis=0) - self.radius
         hi = self.uv.max(axis=0) + self.radius
         # Cap the probe count: coarsen the cell on huge regions.
-        c = max(c, float(np.sqrt(np.prod(hi - lo) / 250_000)))
+        c = max(c, float(np.sqrt(np.prod(hi - lo) / 40_000)))
         gu = np.arange(lo[0], hi[0], c) + 0.5 * c
         gv = np.arange(lo[1], hi[1], c) + 0.5 * c
         probes = np.stack(np.meshgrid(gu, gv, indexing="ij"), axis=-1).reshape(-1, 2)
@@ -411,20 +476,22 @@ class SurfaceModel:
         x = np.atleast_2d(np.asarray(uv, float))
         if not np.all(np.isfinite(x)):
             raise ValueError(f"{what}: NaN or inf in the coordinates")
-        d = self.support.distance(x)
-        out = d > self.support.radius
-        if np.any(out):
-            k = int(np.argmax(d))
+        inside, d, beyond = self.support.check(x)
+        if not np.all(inside):
+            bad = np.flatnonzero(~inside)
+            k = int(bad[np.argmax(d[bad])])
             if shown is not None:
                 p = np.atleast_2d(np.asarray(shown, float))[k]
             else:
                 h = self.surface(x[k:k + 1])[0]
                 p = self.frame.to_world(x[k], h if np.isfinite(h) else 0.0)
-            raise ValueError(
-                f"{what} at ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m is outside the demonstrated "
-                f"region: {1000 * d[k]:.1f} mm from the nearest demonstration point (support radius "
-                f"{1000 * self.support.radius:.1f} mm)"
-            )
+            if beyond[k]:
+                why = (f"beyond the edge of the demonstrated region: {1000 * d[k]:.1f} mm past the outermost "
+                       f"demonstration points (at most {1000 * self.support.edge_radius:.1f} mm outwards)")
+            else:
+                why = (f"outside the demonstrated region: {1000 * d[k]:.1f} mm from the nearest demonstration "
+                       f"point (support radius {1000 * self.support.radius:.1f} mm)")
+            raise ValueError(f"{what} at ({p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}) m is {why}")
 
     def query(self, uv: ArrayLike, check: bool = True) -> tuple[Array, Array, Array, Array]:
         """Position, orientation, force and normal at plane parameters.
@@ -463,7 +530,8 @@ class SurfaceModel:
             "force": self.force.to_dict(),
             "orientation": {"method": self.orientation.method, "radius": self.orientation.radius,
                             "max_neighbours": self.orientation.max_neighbours},
-            "support": {"radius": self.support.radius},
+            "support": {"radius": self.support.radius, "edge_radius": self.support.edge_radius,
+                        "enclose_deg": self.support.enclose_deg},
             "info": self.info,
         }
         arrays = {
@@ -486,7 +554,8 @@ class SurfaceModel:
                 KernelField.from_dict(meta["force"], arrays["force_weights"]),
                 OrientationField(str(o["method"]), arrays["orientation_points"], arrays["orientation_q"],
                                  float(o["radius"]), int(o["max_neighbours"])),
-                Support(arrays["support_uv"], float(meta["support"]["radius"])),
+                Support(arrays["support_uv"], float(meta["support"]["radius"]),
+                        meta["support"].get("edge_radius"), float(meta["support"].get("enclose_deg", 135.0))),
                 dict(meta.get("info", {})),
             )
         except KeyError as exc:
@@ -538,6 +607,7 @@ def encode(
     force_smoothing: float | None = None,
     support_radius: float | None = None,
     orientation_radius: float | None = None,
+    edge_radius: float | None = None,
     max_neighbours: int = 96,
     orientation_thin: float | None = None,
     pool_spacing: float = 0.0005,
@@ -568,6 +638,10 @@ def encode(
     support_radius : float, optional
         Metres; 0.8 x the gap between passes when omitted (points midway between two passes
         are in, with room for a few millimetres of wobble).
+    edge_radius : float, optional
+        How far beyond the outermost demonstration points (where the neighbourhood is
+        one-sided) a query may lie, metres; 0.3 x the gap between passes when omitted (the
+        fit extrapolates there). See :class:`Support`.
     orientation_radius : float, optional
         The radius d of eqs. 5-7, metres: the support radius for "mean", twice the gap
         between passes for "relative" (the residual varies slowly) when omitted.
@@ -601,7 +675,8 @@ def encode(
     if orientation_method not in ORIENTATION_METHODS:
         raise ValueError(f"unknown orientation method {orientation_method!r}; choose from {', '.join(ORIENTATION_METHODS)}")
     for name, val in (("spacing", spacing), ("smoothing", smoothing), ("force_smoothing", force_smoothing),
-                      ("support_radius", support_radius), ("orientation_radius", orientation_radius)):
+                      ("support_radius", support_radius), ("orientation_radius", orientation_radius),
+                      ("edge_radius", edge_radius)):
         if val is not None and not (np.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be a positive number of metres, got {val}")
     pts = pool_demonstrations(demos, spacing=pool_spacing, merge_repeats=merge_repeats, repeat_tol=repeat_tol)
@@ -616,12 +691,14 @@ def encode(
     k_step = spacing if spacing is not None else max(dens.gap / 4.25, 3.0 * dens.track)
     s_len = smoothing if smoothing is not None else 0.6 * k_step
     f_len = force_smoothing if force_smoothing is not None else 0.6 * k_step
-    grid = make_grid(uv, k_step, width_factor)
+    r_support = support_radius if support_radius is not None else 0.8 * dens.gap
+    # Kernels out to the support radius and two cells beyond: a normalized kernel sum flattens
+    # where its window is cut off, so every query in the support needs a (nearly) full window.
+    grid = make_grid(uv, k_step, width_factor, margin=float(np.ceil(r_support / k_step)) + 2.0)
     design = prepare_design(grid, uv)
     surf = fit_field(surface_method, grid, uv, h, s_len, design)
     frc = fit_field(force_method, grid, uv, pts.f, f_len, design)
 
-    r_support = support_radius if support_radius is not None else 0.8 * dens.gap
     if orientation_radius is not None:
         r_orient = orientation_radius
     else:
@@ -637,7 +714,8 @@ def encode(
         # over thinned samples averages more passes at the same cost.
         orientation_thin = 0.0 if orientation_method == "mean" else r_orient / 6.0
     ori = OrientationField.build(orientation_method, pts.p, pts.q, r_orient, max_neighbours, frames, orientation_thin)
-    sup = Support(uv, r_support)
+    r_edge = min(edge_radius if edge_radius is not None else 0.3 * dens.gap, r_support)
+    sup = Support.build(uv, r_support, r_edge)
 
     resid_h = h_fit - h
     resid_f = frc(uv) - pts.f
@@ -653,6 +731,7 @@ def encode(
                     "surface_smoothing_m": s_len if surface_method == "ridge" else 0.0,
                     "force_smoothing_m": f_len if force_method == "ridge" else 0.0},
         "support_radius_m": r_support,
+        "edge_radius_m": r_edge,
         "orientation_radius_m": r_orient,
         "support_area_m2": sup.area(),
         "residuals": {

@@ -226,6 +226,23 @@ def summarize(errors: Sequence[PassErrors]) -> dict[str, float]:
     }
 
 
+def support_grid_errors(part: FreeFormPart, model: SurfaceModel, step: float = 0.002) -> dict[str, float]:
+    """Errors of the model's fields on a ``step`` grid over everything its support accepts
+    (not only along planned passes): the worst case anywhere a plan could go."""
+    xc, yc, _ = part.center
+    hx, hy = part.half_size
+    gx, gy = np.meshgrid(np.arange(xc - hx - 0.01, xc + hx + 0.01, step), np.arange(yc - hy - 0.01, yc + hy + 0.01, step))
+    uv, _ = model.frame.to_uvh(part.point(gx.ravel(), gy.ravel()))
+    uv = uv[model.support.contains(uv)]
+    p, q, f, _ = model.query(uv, check=False)
+    ref = Demonstration(np.arange(len(p), dtype=float), p, q, f)
+    e = pass_errors(part, ref)
+    out = summarize([e])
+    out["ori_p99_deg"] = float(np.percentile(e.orientation, 99))
+    out["points"] = int(len(p))
+    return out
+
+
 def run_part(part: FreeFormPart, demos: Sequence[Demonstration], methods: dict[str, dict[str, Any]]) -> tuple[dict[str, Any], dict[str, SurfaceModel], dict[str, list[Demonstration]]]:
     """Encode ``demos`` with every method, plan the crossing passes, measure the errors."""
     result: dict[str, Any] = {}
@@ -247,7 +264,8 @@ def run_part(part: FreeFormPart, demos: Sequence[Demonstration], methods: dict[s
             per_pass[name] = {k: round(v, 4) for k, v in summarize([e]).items()}
             per_pass[name]["length_m"] = round(ref.path_length(), 4)
         result[label] = {**summarize(errs), "encode_s": t_enc, "plan_ms_median": float(np.median(plan_ms)),
-                         "per_pass": per_pass, "settings": kwargs, "encoding": model.info}
+                         "per_pass": per_pass, "support_grid": support_grid_errors(part, model),
+                         "settings": kwargs, "encoding": model.info}
         models[label] = model
         refs[label] = planned
     return result, models, refs
@@ -332,6 +350,18 @@ def results_markdown(payload: dict[str, Any]) -> str:
                 f"{r['ori_rms_deg']:.2f} | {r['tilt_max_deg']:.2f} | {r['tilt_rms_deg']:.2f} | {r['force_max_n']:.2f} | "
                 f"{r['force_rms_n']:.2f} | {r['encode_s']:.2f} | {r['plan_ms_median']:.1f} |"
             )
+    lines += [
+        "",
+        "Over the whole support (every 2 mm grid point the model accepts, not only the planned passes):",
+        "",
+        "| part | method | points | pos max mm | pos rms mm | ori max deg | ori p99 deg | tilt max deg | force max N |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, pr in payload["parts"].items():
+        for label, r in pr["methods"].items():
+            g = r["support_grid"]
+            lines.append(f"| {name} | {label} | {g['points']} | {g['pos_max_mm']:.2f} | {g['pos_rms_mm']:.2f} | "
+                         f"{g['ori_max_deg']:.2f} | {g['ori_p99_deg']:.2f} | {g['tilt_max_deg']:.2f} | {g['force_max_n']:.2f} |")
     lines.append("")
     legend = {
         "paper": "LWR surface and force, intrinsic mean of the raw orientations (radius = support radius)",
