@@ -85,12 +85,16 @@ def test_over_force_stops_and_backs_off() -> None:
     p0, r0 = ROBOT.fk_matrix(DEFAULT_POSTURE)
     p1, _ = ROBOT.fk_matrix(q_set)
     assert (p1 - p0) @ r0[:, 2] == pytest.approx(-PARAMS.retract_speed * PARAMS.dt, rel=1e-3)
-    # Later targets are ignored until a fresh state.
+    # Later targets are ignored: the retract lifts lift_distance straight back, then holds.
     far = law.Targets(tgt.p + np.array([0.05, 0, 0]), tgt.rot, 10.0)
-    q_hold, state, info = _step(state, far, 0.0)
-    assert info.phase == law.Phase.FAULT
-    np.testing.assert_allclose(q_hold, state.q_ref)
-    np.testing.assert_allclose(q_hold, q_set, atol=1e-12)
+    for _ in range(int(PARAMS.lift_distance / (PARAMS.retract_speed * PARAMS.dt)) + 5):
+        q_hold, state, info = _step(state, far, 0.0)
+    assert info.phase == law.Phase.FAULT and law.is_safe(state, PARAMS)
+    q_again, state, _ = _step(state, far, 0.0)
+    np.testing.assert_allclose(q_again, q_hold, atol=1e-12)
+    p2, _ = ROBOT.fk_matrix(q_hold)
+    assert (p0 - p2) @ r0[:, 2] == pytest.approx(PARAMS.lift_distance, rel=1e-2)
+    assert np.linalg.norm((p2 - p0) - ((p2 - p0) @ r0[:, 2]) * r0[:, 2]) < 1e-4
 
 
 def test_no_surface_within_max_offset_faults() -> None:

@@ -24,11 +24,15 @@ What one step does (period ``dt``, 125 Hz in the node):
 4. **Differential IK.** The kinematic reference ``q_ref`` moves towards the commanded pose
    (desired pose + offset + tangential correction) by one damped least-squares step per cycle,
    the redundant degree of freedom pulled towards a posture in the null space.
-5. **Limits.** Cartesian speed (linear and angular) of the commanded pose, joint speed, a
-   joint-limit margin, and a maximum force. Breaking the joint margin or the force limit, or
-   an offset beyond ``max_offset`` (no surface where one was expected) puts the law in FAULT:
-   it stops following targets, backs off along the tool axis at ``retract_speed`` while in
-   contact, then holds. Only a new :func:`initial_state` leaves FAULT.
+5. **Limits.** Cartesian speed (linear and angular) of the commanded pose and joint speed
+   are clipped. A measured normal force above ``max_force``, a measured TCP speed above
+   ``max_cartesian_speed``, the joint-limit margin, an offset beyond ``max_offset`` (no
+   surface where one was expected), or a caller's :func:`trip` (a watchdog) put the law in
+   FAULT: a **safe retract**. It stops following targets, ramps the force feedforward out over
+   ``retract_ramp_time``, lifts the reference along -z_tool at ``retract_speed`` by
+   ``lift_distance`` (further while it still feels contact, up to ``max_offset`` more), then
+   holds. Every step of the retract is as smooth as a normal one (no set-point jump). Only a
+   new :func:`initial_state` leaves FAULT.
 
 Frames and units: world frame; positions m, rotation matrices (3, 3), forces N; fn is the
 force the tool presses along +z_tool (positive in contact).
@@ -84,11 +88,18 @@ class LawParams:
     max_force : float
         Measured normal force that trips FAULT, N.
     max_speed, max_angular_speed : float
-        Cartesian speed limits of the commanded pose, m/s and rad/s.
+        Cartesian speed limits of the commanded pose (clipped), m/s and rad/s.
+    max_cartesian_speed : float
+        Measured TCP speed that trips FAULT (a safe retract), m/s; above ``max_speed``.
     joint_margin : float
         Distance to keep from the joint limits, rad; crossing it -> FAULT.
     retract_speed : float
-        Back-off speed in FAULT while in contact, m/s.
+        Lift-off speed along -z_tool in FAULT, m/s.
+    retract_ramp_time : float
+        Time to ramp the force feedforward from its value at the fault to zero, s.
+    lift_distance : float
+        How far the retract lifts the reference along -z_tool, m (0: only ramp the force out;
+        the law lifts further while it still feels contact).
     ik_damping : float
         Damping of the least-squares step.
     posture_gain : float
@@ -109,8 +120,11 @@ class LawParams:
     max_force: float = 60.0
     max_speed: float = 0.25
     max_angular_speed: float = 1.0
+    max_cartesian_speed: float = 0.5
     joint_margin: float = np.deg2rad(3.0)
-    retract_speed: float = 0.02
+    retract_speed: float = 0.05
+    retract_ramp_time: float = 0.03
+    lift_distance: float = 0.01
     ik_damping: float = 0.01
     posture_gain: float = 0.02
 
@@ -118,7 +132,8 @@ class LawParams:
         k = np.broadcast_to(np.asarray(self.stiffness, float), (7,)).copy()
         object.__setattr__(self, "stiffness", k)
         positive = ("dt", "admittance_gain", "approach_speed", "contact_force", "ff_ramp_time",
-                    "max_offset", "max_force", "max_speed", "max_angular_speed", "retract_speed")
+                    "max_offset", "max_force", "max_speed", "max_angular_speed", "max_cartesian_speed",
+                    "retract_speed", "retract_ramp_time")
         for name in positive:
             if not float(getattr(self, name)) > 0:
                 raise ValueError(f"LawParams.{name} must be > 0, got {getattr(self, name)}")
@@ -128,6 +143,8 @@ class LawParams:
             raise ValueError("LawParams: need 0 <= release_force < contact_force < max_force")
         if not 0 <= self.posture_gain <= 1 or self.tangential_deadband < 0:
             raise ValueError("LawParams: posture_gain in [0, 1] and tangential_deadband >= 0")
+        if not 0 <= self.lift_distance <= 0.1 or not 0 <= self.joint_margin < 0.5:
+            raise ValueError("LawParams: lift_distance in [0, 0.1] m and joint_margin in [0, 0.5) rad")
 
 
 @dataclass(frozen=True)
@@ -147,6 +164,12 @@ class LawState:
         Time since contact was detected, s.
     fault : str
         Why the law stopped ('' unless FAULT).
+    ff_force : float
+        Normal force fed forward through the compliance in the last step, N.
+    fault_ff : float
+        ``ff_force`` when FAULT began (the retract ramps it out from there), N.
+    lift : float
+        How far the retract has lifted the reference so far, m.
     """
 
     q_ref: Array
@@ -155,6 +178,9 @@ class LawState:
     phase: Phase = Phase.FREE
     contact_time: float = 0.0
     fault: str = ""
+    ff_force: float = 0.0
+    fault_ff: float = 0.0
+    lift: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -173,6 +199,8 @@ class Measured:
         Measured force the environment exerts on the tool, world, N.
     p_ref, rot_ref, jac_ref : ndarray, shapes (3,), (3, 3), (6, 7)
         TCP pose and world-aligned Jacobian at the state's q_ref.
+    v : ndarray, shape (3,), optional
+        Measured TCP linear velocity, world, m/s (None: the speed limit is not checked).
     """
 
     q: Array
@@ -183,6 +211,7 @@ class Measured:
     p_ref: Array
     rot_ref: Array
     jac_ref: Array
+    v: Array | None = None
 
 
 @dataclass(frozen=True)
@@ -214,6 +243,37 @@ def initial_state(q: ArrayLike) -> LawState:
     return LawState(q_ref=arr.copy())
 
 
+def trip(state: LawState, reason: str) -> LawState:
+    """Put the law in FAULT (a safe retract starts at the next :func:`control_step`).
+
+    For callers' watchdogs (e.g. the set-point stream stopped while pressing). A state already
+    in FAULT keeps its first reason.
+    """
+    if state.phase == Phase.FAULT:
+        return state
+    if not reason:
+        raise ValueError("trip: a reason is required")
+    return replace(state, phase=Phase.FAULT, fault=reason, fault_ff=state.ff_force, lift=0.0)
+
+
+def is_safe(state: LawState, params: LawParams) -> bool:
+    """Whether a FAULT retract has finished: the feedforward is out and the lift is done."""
+    return (state.phase == Phase.FAULT and state.ff_force <= 0.0
+            and state.lift >= params.lift_distance - 1e-12)
+
+
+def limit_fault(meas: Measured, params: LawParams) -> str:
+    """Why the measurement breaks a limit that trips FAULT ('' if none): the normal force above
+    ``max_force`` or the TCP speed above ``max_cartesian_speed``."""
+    if meas.fn > params.max_force:
+        return f"normal force {meas.fn:.1f} N above the limit {params.max_force:.0f} N"
+    if meas.v is not None:
+        speed = float(np.sqrt(meas.v @ meas.v))
+        if speed > params.max_cartesian_speed:
+            return f"TCP speed {speed:.2f} m/s above the limit {params.max_cartesian_speed:.2f} m/s"
+    return ""
+
+
 def check_targets(targets: Targets, params: LawParams) -> None:
     """Refuse targets that are not finite or ask for an unsafe force (ValueError)."""
     if np.shape(targets.p) != (3,) or not np.isfinite(targets.p).all():
@@ -241,7 +301,7 @@ def control_step(
     ----------
     meas : Measured
     targets : Targets
-        Validated with :func:`check_targets` here (ValueError if bad).
+        Validated with :func:`check_targets` here (ValueError if bad); ignored in FAULT.
     state : LawState
     params : LawParams
     q_min, q_max, qd_max : ndarray, shape (7,)
@@ -256,16 +316,18 @@ def control_step(
     state : LawState
     info : StepInfo
     """
-    check_targets(targets, params)
     dt = params.dt
     fn = float(meas.fn)
     z_ref = meas.rot_ref[:, 2]
     s = state
 
-    if s.phase != Phase.FAULT and fn > params.max_force:
-        s = replace(s, phase=Phase.FAULT, fault=f"normal force {fn:.1f} N above the limit {params.max_force:.0f} N")
+    if s.phase != Phase.FAULT:
+        reason = limit_fault(meas, params)
+        if reason:
+            s = trip(s, reason)
     if s.phase == Phase.FAULT:
         return _fault_step(meas, s, params, q_min, q_max, fn, targets.fn)
+    check_targets(targets, params)
 
     # 1. Phase and admittance.
     want_force = targets.fn > 0
@@ -291,8 +353,7 @@ def control_step(
     rate = min(max(rate, -params.approach_speed), params.approach_speed)
     offset = s.offset + rate * dt
     if offset > params.max_offset:
-        s = replace(s, phase=Phase.FAULT,
-                    fault=f"no contact within {params.max_offset * 1e3:.0f} mm of the desired pose")
+        s = trip(s, f"no contact within {params.max_offset * 1e3:.0f} mm of the desired pose")
         return _fault_step(meas, s, params, q_min, q_max, fn, targets.fn)
 
     # 2. Feedforward of the force reference through the joint compliance.
@@ -334,26 +395,38 @@ def control_step(
     lo, hi = q_min + params.joint_margin, q_max - params.joint_margin
     if not ((q_ref >= lo).all() and (q_ref <= hi).all()):
         j = int(np.argmax(np.maximum(lo - q_ref, q_ref - hi)))
-        s = replace(s, phase=Phase.FAULT,
-                    fault=f"joint {j + 1} would come within {np.rad2deg(params.joint_margin):.1f} deg of its limit")
+        s = trip(s, f"joint {j + 1} would come within {np.rad2deg(params.joint_margin):.1f} deg of its limit")
         return _fault_step(meas, s, params, q_min, q_max, fn, targets.fn)
 
     q_set = q_ref + (jac.T @ np.concatenate([f_push, np.zeros(3)])) / params.stiffness
     q_set = _safe_set_point(q_set, q_min, q_max, params.joint_margin)
-    new = LawState(q_ref, offset, tangential, phase, contact_time, "")
+    ff = fn_ref if phase == Phase.CONTACT else 0.0
+    new = LawState(q_ref, offset, tangential, phase, contact_time, "", ff)
     return q_set, new, StepInfo(phase, targets.fn - fn if want_force else 0.0, offset, limited, "")
 
 
 def _fault_step(meas: Measured, s: LawState, params: LawParams, q_min: Array, q_max: Array,
                 fn: float, fn_d: float) -> tuple[Array, LawState, StepInfo]:
-    # Stopped: ignore the targets. While the tool still presses, back off along its axis.
-    q_ref = s.q_ref
-    if fn > params.release_force:
-        jac = meas.jac_ref
-        step = np.concatenate([-params.retract_speed * params.dt * meas.rot_ref[:, 2], np.zeros(3)])
+    # The safe retract: ignore the targets, ramp the force feedforward out, lift the reference
+    # along -z_tool by lift_distance (further while contact is still felt), then hold.
+    dt = params.dt
+    jac = meas.jac_ref
+    z_ref = meas.rot_ref[:, 2]
+    rate = max(s.fault_ff, params.contact_force) / params.retract_ramp_time
+    ff = max(s.ff_force - rate * dt, 0.0)
+    q_ref, lift = s.q_ref, s.lift
+    still_pressing = fn > params.release_force and lift < params.lift_distance + params.max_offset
+    if lift < params.lift_distance or still_pressing:
+        dz = params.retract_speed * dt
+        if not still_pressing:
+            dz = min(dz, params.lift_distance - lift)
+        step = np.concatenate([-dz * z_ref, np.zeros(3)])
         q_ref = q_ref + jac.T @ np.linalg.solve(jac @ jac.T + params.ik_damping**2 * np.eye(6), step)
-    q_set = _safe_set_point(q_ref, q_min, q_max, 0.0)
-    new = replace(s, q_ref=q_set.copy(), phase=Phase.FAULT)
+        lift += dz
+    q_ref = _safe_set_point(q_ref, q_min, q_max, 0.0)
+    q_set = q_ref + (jac.T @ np.concatenate([ff * z_ref, np.zeros(3)])) / params.stiffness
+    q_set = _safe_set_point(q_set, q_min, q_max, 0.0)
+    new = replace(s, q_ref=q_ref, phase=Phase.FAULT, ff_force=ff, lift=lift)
     return q_set, new, StepInfo(Phase.FAULT, fn_d - fn, s.offset, False, s.fault)
 
 

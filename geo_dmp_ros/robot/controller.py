@@ -58,18 +58,65 @@ class GrindingController:
         law.check_targets(t, self.params)
         self.targets = t
 
-    def update(self, q: ArrayLike, wrench: ArrayLike) -> Array:
-        """One cycle: measured joints (7,) rad and F/T reading (6,) (environment on tool,
-        sensor frame, N and N m) -> joint impedance set-point (7,) rad."""
+    @property
+    def in_fault(self) -> bool:
+        """Whether the law is in FAULT (retracting or holding after a retract)."""
+        return self.state is not None and self.state.phase == law.Phase.FAULT
+
+    @property
+    def retract_done(self) -> bool:
+        """Whether a FAULT retract has finished (force feedforward out, lift done)."""
+        return self.state is not None and law.is_safe(self.state, self.params)
+
+    @property
+    def fault(self) -> str:
+        """Why the law is in FAULT ('' otherwise)."""
+        return self.state.fault if self.state is not None else ""
+
+    def trip(self, reason: str) -> None:
+        """Start a safe retract now (a watchdog's call); no effect before :meth:`reset`."""
+        if self.state is not None:
+            self.state = law.trip(self.state, reason)
+
+    def commanded_pose(self) -> tuple[Array, Array]:
+        """TCP pose (p (3,) m, rotation (3, 3)) of the law's kinematic reference q_ref."""
+        if self.state is None:
+            raise RuntimeError("GrindingController.commanded_pose before reset()")
+        return self.robot.fk_matrix(self.state.q_ref)
+
+    def update(self, q: ArrayLike, wrench: ArrayLike, qd: ArrayLike | None = None) -> Array:
+        """One cycle: measured joints (7,) rad, F/T reading (6,) (environment on tool, sensor
+        frame, N and N m) and optionally measured joint speeds (7,) rad/s (for the TCP speed
+        limit) -> joint impedance set-point (7,) rad.
+
+        Targets that the law refuses at this point (e.g. after ``params.max_force`` was lowered
+        below the desired force) trip a safe retract instead of raising.
+        """
         if self.state is None or self.targets is None:
             raise RuntimeError("GrindingController.update before reset()")
         qq = self.robot.check_q(q)
         w = np.asarray(wrench, float)
         if w.shape != (6,) or not np.isfinite(w).all():
             raise ValueError(f"wrench: expected 6 finite values, got {w!r}")
-        (p, r), (_, r_s) = self.robot.placements(qq, (self.robot.tcp_frame, desc.FT_FRAME))
+        p, r, jac = self.robot.fk_jacobian(qq)
+        _, r_s = self.robot.fk_matrix(qq, desc.FT_FRAME)
+        v = None
+        if qd is not None:
+            qdd = np.asarray(qd, float)
+            if qdd.shape != (7,) or not np.isfinite(qdd).all():
+                raise ValueError(f"joint speeds: expected 7 finite values, got {qdd!r}")
+            v = jac[:3] @ qdd
         p_ref, r_ref, j_ref = self.robot.fk_jacobian(self.state.q_ref)
-        meas = law.Measured(qq, p, r, float(-w[2]), r_s @ w[:3], p_ref, r_ref, j_ref)
+        meas = law.Measured(qq, p, r, float(-w[2]), r_s @ w[:3], p_ref, r_ref, j_ref, v)
+        if self.state.phase != law.Phase.FAULT:
+            reason = law.limit_fault(meas, self.params)
+            if not reason:
+                try:
+                    law.check_targets(self.targets, self.params)
+                except ValueError as exc:
+                    reason = f"targets refused by the law: {exc}"
+            if reason:
+                self.state = law.trip(self.state, reason)
         q_set, self.state, self.last_info = law.control_step(
             meas, self.targets, self.state, self.params, self.robot.q_min, self.robot.q_max,
             self.robot.qd_max, self.posture)
