@@ -13,11 +13,54 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.signal import lfilter, lfiltic, ss2tf
 
 from ..resample import savgol
 from .basis import GaussianBasis, fit_forcing, uniform_grid
 
 Array = NDArray[np.float64]
+
+
+def integrate_linear(y0: Array, z0: Array, goal: Array, forcing: Array, du: float, length: float,
+                     a_z: float, b_z: float) -> tuple[Array, Array]:
+    """Semi-implicit Euler of U z' = a_z (b_z (g - y) - z) + F, U y' = z with F known at every step.
+
+    The forcing does not depend on the state, so the recursion is a linear filter: it runs in
+    scipy's C loop (``lfilter``) instead of a Python loop, with the same result to rounding.
+
+    Parameters
+    ----------
+    y0, z0, goal : ndarray, shape (D,)
+    forcing : ndarray, shape (K, D)
+        F at each of the K steps' u (the last value is unused).
+    du : float
+        Step, domain units.
+
+    Returns
+    -------
+    y, z : ndarray, shape (K, D)
+    """
+    c = du / length
+    # x_{i} = A x_{i-1} + B u_{i-1}, x = (y, z), u = a_z b_z g + F (the recursion below).
+    a = np.array([[1.0 - c * c * a_z * b_z, c * (1.0 - c * a_z)], [-c * a_z * b_z, 1.0 - c * a_z]])
+    b = np.array([c * c, c])
+    num, den = ss2tf(a, b[:, None], np.array([[1.0, 0.0]]), np.zeros((1, 1)))
+    num = num[0]
+    inp = a_z * b_z * np.asarray(goal, float) + np.asarray(forcing, float)
+    k = len(inp)
+    y = np.empty((k, len(y0)))
+    y[0] = y0
+    if k > 1:
+        x1 = a @ np.vstack([y0, z0]) + np.outer(b, inp[0])
+        y[1] = x1[0]
+    if k > 2:
+        for d in range(len(y0)):
+            zi = lfiltic(num, den, [y[1, d], y[0, d]], [inp[1, d], inp[0, d]])
+            y[2:, d] = lfilter(num, den, inp[2:, d], zi=zi)[0]
+    z = np.empty_like(y)
+    z[0] = z0
+    z[1:] = np.diff(y, axis=0) / c
+    return y, z
 
 
 @dataclass(frozen=True)
@@ -130,18 +173,8 @@ class EuclideanDMP:
         k = int(n) if n is not None else 1000
         u = np.linspace(0.0, u_end, k)
         fine = np.linspace(0.0, u_end, (k - 1) * substeps + 1)
-        du = float(fine[1] - fine[0])
-        forcing = self.forcing(fine)
-        d = len(self.y0)
-        y = self.y0.astype(float).copy()
-        z = np.zeros(d) if self.z0 is None else self.z0.copy()
-        ys = np.empty((k, d))
-        zs = np.empty((k, d))
-        ys[0], zs[0] = y, z
-        a_z, b_z, length, g = self.a_z, self.b_z, self.length, self.goal
-        for i in range(1, len(fine)):
-            z = z + du * (a_z * (b_z * (g - y) - z) + forcing[i - 1]) / length
-            y = y + du * z / length
-            if i % substeps == 0:
-                ys[i // substeps], zs[i // substeps] = y, z
-        return u, ys, zs / length
+        y0 = self.y0.astype(float)
+        z0 = np.zeros(len(y0)) if self.z0 is None else self.z0.astype(float)
+        y, z = integrate_linear(y0, z0, self.goal, self.forcing(fine), float(fine[1] - fine[0]),
+                                self.length, self.a_z, self.b_z)
+        return u, y[::substeps], z[::substeps] / self.length
