@@ -3,19 +3,21 @@
 # RUN_DIR/bags) and demonstrator, plus any --with NODE, each a background process with its log
 # in RUN_DIR/logs/<node>.log and its PID in RUN_DIR/pids/<node>.pid, on a ROS_DOMAIN_ID of its
 # own (written to RUN_DIR/env.sh), discovery on this machine. Returns once the nodes are up.
+# The nodes run at niceness --nice (default -10, where permitted): the simulation and the
+# controllers are real-time loops, and a busy machine otherwise starves them.
 #
 # Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|chamfer] [--tool disc|pen]
 #          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]...
-#          [--record-topics T1,T2,...] [--timeout SECONDS]
+#          [--record-topics T1,T2,...] [--nice N] [--timeout SECONDS]
 # Stop it with scripts/cell_down.sh RUN_DIR.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
-usage() { sed -n '2,10p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
+usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 
 [ $# -ge 1 ] && [[ $1 != -* ]] || usage
 run_dir=$1; shift
-part=gentle tool="" domain=$(( $$ % 102 )) timeout=60 topics=""
+part=gentle tool="" domain=$(( $$ % 102 )) timeout=60 topics="" niceness=-10
 extra=() demo_params=()
 while [ $# -gt 0 ]; do
   [ $# -ge 2 ] || { [[ $1 = -h || $1 = --help ]] || echo "cell_up: $1 needs a value" >&2; usage; }
@@ -26,6 +28,7 @@ while [ $# -gt 0 ]; do
     --with) extra+=("$2") ;;
     --demo-param) demo_params+=(-p "$2") ;;
     --record-topics) topics=$2 ;;
+    --nice) niceness=$2 ;;
     --timeout) timeout=$2 ;;
     *) echo "cell_up: unknown option $1" >&2; usage ;;
   esac
@@ -35,6 +38,7 @@ case $part in gentle|curved|ridge|chamfer) ;; *) echo "cell_up: unknown part '$p
 [ -n "$tool" ] || { [ "$part" = chamfer ] && tool=pen || tool=disc; }
 case $tool in disc|pen) ;; *) echo "cell_up: unknown tool '$tool' (disc or pen)" >&2; exit 2 ;; esac
 [[ $domain =~ ^[0-9]+$ ]] && [ "$domain" -le 101 ] || { echo "cell_up: --domain must be 0-101" >&2; exit 2; }
+[[ $niceness =~ ^-?[0-9]+$ ]] || { echo "cell_up: --nice must be an integer" >&2; exit 2; }
 if compgen -G "$run_dir/pids/*.pid" > /dev/null; then
   echo "cell_up: a cell is already up in $run_dir (scripts/cell_down.sh $run_dir first)" >&2; exit 1
 fi
@@ -46,9 +50,13 @@ printf 'export ROS_DOMAIN_ID=%s\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST\
 trap 'echo "cell_up: interrupted: bringing the cell down" >&2; "$here/cell_down.sh" "$run_dir"; exit 130' INT TERM
 
 config="$here/../config"
+prio=()  # raise the nodes' priority only where permitted (nice execs: the PID stays the node's)
+if [ "$niceness" != 0 ] && [ "$(nice -n "$niceness" nice 2>/dev/null)" != "$(nice)" ]; then
+  prio=(nice -n "$niceness")
+fi
 start() {  # start NAME COMMAND...: a background node with its log and PID file
   local name=$1; shift
-  "$@" > "$run_dir/logs/$name.log" 2>&1 &
+  "${prio[@]}" "$@" > "$run_dir/logs/$name.log" 2>&1 &
   echo $! > "$run_dir/pids/$name.pid"
 }
 # Start the arm above the first demonstration pass.

@@ -30,7 +30,7 @@ record() {  # record NAME PART PASSES BAG_NAME...: one cell session, bags moved 
   cell="$work/$name"
   "$here/cell_up.sh" "$cell" --part "$p" --domain "$domain" --record-topics "tool_pose,ft_sensor/wrench"
   local bags
-  bags=$("$here/record_demos.sh" "$cell" --passes "$n")
+  bags=$("$here/record_demos.sh" "$cell" --passes "$n" --retries 3)
   "$here/cell_down.sh" "$cell"
   cell=""
   mkdir -p "$out/$name"

@@ -2,39 +2,51 @@
 # Record demonstrations in a cell started by scripts/cell_up.sh. For each pass: move the tool
 # above the pass's start, start the recorder, demonstrate, stop the recorder (one helper
 # process calls the four services back to back, and stops the recorder whatever happens).
-# Prints the bag paths (one a line, on stdout); progress goes to stderr.
+# A failed pass is given up, or with --retries, its bag deleted and the pass demonstrated
+# again. Prints the bag paths (one a line, on stdout); progress goes to stderr.
 #
-# Usage: scripts/record_demos.sh RUN_DIR [--passes N] [--timeout SECONDS_PER_PASS]
+# Usage: scripts/record_demos.sh RUN_DIR [--passes N] [--retries N] [--timeout SECONDS_PER_PASS]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
-usage() { sed -n '2,7p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
+usage() { sed -n '2,9p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 [ $# -ge 1 ] && [[ $1 != -* ]] || usage
 run_dir=$1; shift
-passes=1 timeout=300
+passes=1 retries=0 timeout=300
 while [ $# -gt 0 ]; do
   [ $# -ge 2 ] || usage
   case $1 in
     --passes) passes=$2 ;;
+    --retries) retries=$2 ;;
     --timeout) timeout=$2 ;;
     *) echo "record_demos: unknown option $1" >&2; usage ;;
   esac
   shift 2
 done
 [[ $passes =~ ^[1-9][0-9]*$ ]] || { echo "record_demos: --passes must be a positive integer" >&2; exit 2; }
+[[ $retries =~ ^[0-9]+$ ]] || { echo "record_demos: --retries must be a non-negative integer" >&2; exit 2; }
 [ -f "$run_dir/env.sh" ] || { echo "record_demos: no cell in $run_dir (scripts/cell_up.sh $run_dir first)" >&2; exit 1; }
 source "$run_dir/env.sh"
 trap 'echo "record_demos: interrupted" >&2; exit 130' INT TERM
 
-for i in $(seq 1 "$passes"); do
+i=1 tries=0
+while [ "$i" -le "$passes" ]; do
   echo "record_demos: pass $i/$passes ..." >&2
   # Output lines: prepare's message, the bag path, demonstrate's message, stop's message.
-  if ! out=$(python -m geo_dmp_ros.tools.call_trigger --timeout "$timeout" \
+  if out=$(python -m geo_dmp_ros.tools.call_trigger --timeout "$timeout" \
       /demonstrator/prepare /demo_recorder/start /demonstrator/demonstrate --finally /demo_recorder/stop); then
-    echo "record_demos: pass $i failed:" >&2
-    echo "$out" >&2
+    echo "record_demos: pass $i/$passes: $(sed -n 3p <<< "$out")" >&2
+    sed -n 2p <<< "$out"
+    i=$((i + 1)) tries=0
+    continue
+  fi
+  bag=$(sed -n 2p <<< "$out")
+  echo "record_demos: pass $i failed: $(sed -n 3p <<< "$out")" >&2
+  tries=$((tries + 1))
+  if [ "$tries" -gt "$retries" ]; then
+    [ -z "$bag" ] || echo "record_demos: its bag is kept: $bag" >&2
     exit 1
   fi
-  echo "record_demos: pass $i/$passes: $(sed -n 3p <<< "$out")" >&2
-  sed -n 2p <<< "$out"
+  [[ $bag != /* || ! -f $bag/metadata.yaml ]] || rm -rf -- "$bag"
+  echo "record_demos: retrying pass $i ($tries/$retries)" >&2
 done

@@ -8,9 +8,11 @@ Also: Ctrl-C while the cell comes up brings it down, and bad arguments are refus
 """
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -77,6 +79,12 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path) -> N
         bags = rec.stdout.split()
         assert len(bags) == 1 and Path(bags[0]).parent == run / "bags"
         assert "line" in rec.stderr and "whole pass" in rec.stderr  # the pass durations
+        status = subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/demonstrator/status"],
+                                capture_output=True, text=True, timeout=60, env=dict(os.environ, ROS_DOMAIN_ID="74"))
+        assert status.returncode == 0, status.stderr
+        state = json.loads(status.stdout)
+        assert state["state"] == "idle" and state["demonstrations"] == 1
+        assert "line 2/5" in state["next"] and "line 1/5" in state["last"]
     finally:
         down = _script("cell_down.sh", str(run))
     assert down.returncode == 0, down.stderr
@@ -130,6 +138,16 @@ def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path) -> None:
     assert not [name for name, pid in pids.items() if _running(pid)], "processes left running"
 
 
+def test_the_demonstrator_refuses_bad_parameters_at_start_up() -> None:
+    exe = Path(sys.executable).parent / "demonstrator"
+    env = dict(os.environ, ROS_DOMAIN_ID="75")
+    for args, says in ((["-p", "part:=teapot"], "unknown part"), (["-p", "speed:=0.0"], "speed"),
+                       (["-p", "part:=chamfer", "-p", "pattern:=raster"], "free-form part")):
+        out = subprocess.run([str(exe), "--ros-args", *args], capture_output=True, text=True, timeout=60, env=env)
+        assert out.returncode != 0
+        assert "bad parameters" in out.stderr and says in out.stderr, out.stderr
+
+
 @pytest.mark.parametrize(
     "script, args, code, says",
     [
@@ -143,6 +161,8 @@ def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path) -> None:
         ("cell_down.sh", ["RUN"], 0, "nothing running"),
         ("record_demos.sh", ["RUN"], 1, "no cell"),
         ("record_demos.sh", ["RUN", "--passes", "0"], 2, "positive integer"),
+        ("record_demos.sh", ["RUN", "--retries", "-1"], 2, "non-negative"),
+        ("cell_up.sh", ["RUN", "--nice", "low"], 2, "integer"),
     ],
 )
 def test_scripts_refuse_bad_arguments(tmp_path: Path, script: str, args: list[str], code: int, says: str) -> None:

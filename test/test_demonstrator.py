@@ -3,6 +3,8 @@ reach, the pass player's feedback logic, and one pass played through the MuJoCo 
 grinding controller without ROS."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -355,3 +357,34 @@ def test_a_pass_played_through_the_simulated_cell_stays_on_the_surface() -> None
     assert np.all(line[:, 1] > 5.0)
     x, y, z = line[:, 2:].T
     assert np.max(np.abs(z - GENTLE.height(x, y))) < 1e-3
+
+
+# -- the shipped sample bags --------------------------------------------------------------------
+BAGS = Path(__file__).resolve().parents[1] / "bags"
+
+
+@pytest.mark.parametrize("bag", ["curved_raster/pass_1", "curved_raster/pass_2", "curved_raster/pass_3",
+                                 "curved_raster/pass_4", "curved_raster/pass_5", "chamfer/edge"])
+def test_the_shipped_bags_are_demonstrations_on_the_part(bag: str) -> None:
+    from geo_dmp_ros.io.bag_demo import read_demo_bag
+
+    demo = read_demo_bag(BAGS / bag)
+    pressing = demo.fn > 5.0
+    k0, k1 = np.flatnonzero(pressing)[[0, -1]]
+    assert demo.t[k1] - demo.t[k0] > 7.0  # a whole line in contact
+    assert np.mean(pressing[k0:k1 + 1]) > 0.85
+    assert demo.fn[0] < 1.0 and demo.fn[-1] < 1.0  # from the air, back to the air
+    x, y, z = demo.p[pressing].T
+    if bag.startswith("chamfer"):
+        part = CHAMFER_PART
+        r = np.hypot(x - part.center[0], y - part.center[1])
+        assert np.all(np.abs(r - part.radius) < 3e-3)  # along the edge (the face is 5.7 mm wide)
+        face = ((r - part.radius) + (z - part.z_edge)) / np.sqrt(2.0)
+        assert np.all(np.abs(face) < 1e-3)  # on the chamfer face
+        ang = np.unwrap(np.arctan2(y - part.center[1], x - part.center[0]))
+        assert np.degrees(np.ptp(ang)) > 250.0  # the whole C
+    else:
+        part = FREEFORM_PARTS["curved"]
+        assert np.all(np.abs(z - part.height(x, y)) < 1e-3)
+        assert np.ptp(x) > 0.15 and np.ptp(y) < 8e-3  # along one raster line
+        assert np.median(demo.fn[pressing] / part.force(x, y)) == pytest.approx(1.0, abs=0.1)

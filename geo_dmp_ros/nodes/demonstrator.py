@@ -245,7 +245,10 @@ class Demonstrator(Node):
         if not self._busy.acquire(blocking=False):
             return False, f"busy ({self._state})"
         try:
-            demo = self._make_pass(0)
+            try:
+                demo = self._make_pass(0)
+            except ValueError as exc:
+                return False, f"cannot demonstrate: {exc}"
             fn, p, q = self._wait_feedback()
             if p is None or q is None:
                 return False, (f"no tool_pose for {self.feedback_timeout:g} s: is the impedance_controller "
@@ -265,14 +268,13 @@ class Demonstrator(Node):
             ok, msg = self._play(player)
             if prepare_only:
                 return ok, msg
+            self._last = msg
             if ok:
                 self._count += 1
-            self._last = msg
-            log = self.get_logger().info if ok else self.get_logger().error
-            log(("demonstrated " if ok else "demonstration failed: ") + msg)
+                self.get_logger().info(f"demonstrated {msg}")
+            else:
+                self.get_logger().error(f"demonstration failed: {msg}")
             return ok, msg
-        except ValueError as exc:
-            return False, f"cannot demonstrate: {exc}"
         finally:
             self._state = "idle"
             self._busy.release()

@@ -15,9 +15,10 @@ Patterns
     Parallel lines along ``x`` or ``y`` (boustrophedon: every other line runs backwards), a
     step-over apart, covering the part's demonstrable rectangle shrunk by ``margin`` and clipped
     to the arm's comfortable reach (the part's world x range in :data:`RASTER_X_RANGE`: closer
-    to the base joint 4 nears its limit). The tool is held along the design normal with x_tool along +x world on
-    every line (a disc grinder is symmetric about its axis, and the orientation field stays
-    consistent across lines).
+    to the base joint 4 nears its limit). The tool is held along the design normal with x_tool
+    along +x world on every line (a disc grinder is symmetric about its axis, and the
+    orientation field stays consistent across lines). The ridge's crease is too sharp for the
+    cell's controller at these speeds (the disc jumps over it): prefer gentle or curved.
 ``chamfer`` (:func:`chamfer_pass`, the C-shaped part)
     The whole C in one pass (increasing phi), :data:`CHAMFER_END_MARGIN_DEG` short of each end,
     the pen tilted by :data:`CHAMFER_TILT_DEG` about the feed from the chamfer normal (with the
