@@ -148,6 +148,36 @@ def test_the_demonstrator_refuses_bad_parameters_at_start_up() -> None:
         assert "bad parameters" in out.stderr and says in out.stderr, out.stderr
 
 
+def test_the_demonstrator_validates_parameter_changes_and_needs_feedback() -> None:
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_srvs.srv import Trigger
+
+    from geo_dmp_ros.nodes.demonstrator import Demonstrator
+
+    rclpy.init(args=None, domain_id=75)
+    node = None
+    try:
+        node = Demonstrator()
+        refused = {
+            "speed": 0.0, "pass_index": 5, "direction": "z", "part": "teapot", "rate": 50.0,
+        }
+        for name, value in refused.items():
+            (res,) = node.set_parameters([Parameter(name, value=value)])
+            assert not res.successful and res.reason, name
+        res = node.set_parameters_atomically([Parameter("n_passes", value=3), Parameter("pass_index", value=2)])
+        assert res.successful, res.reason
+        status = json.loads(node._on_status(Trigger.Request(), Trigger.Response()).message)
+        assert status["state"] == "idle" and "line 3/3" in status["next"]
+        # Nothing publishes tool_pose on this domain: the demonstration is refused, with why.
+        resp = node._on_demonstrate(Trigger.Request(), Trigger.Response())
+        assert not resp.success and "no tool_pose" in resp.message
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
 @pytest.mark.parametrize(
     "script, args, code, says",
     [
