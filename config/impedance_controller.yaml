@@ -1,11 +1,18 @@
 # impedance_controller: desired pose + normal force -> joint impedance set-points.
+# Every number is range-checked (the range is in each parameter's description); a value out of
+# range, or a combination the law refuses (e.g. release_force >= contact_force), is refused at
+# start-up and at run time (SetParameters). See docs/faults.md for the watchdogs and limits.
 /**:
   ros__parameters:
-    tool: disc                 # must match the mounted tool: disc | pen
-    rate: 125.0                # Hz
-    world_frame: world
-    state_timeout: 0.1         # s without joint_states -> no commands
+    tool: disc                 # must match the mounted tool: disc | pen (read-only)
+    rate: 125.0                # Hz (read-only)
+    world_frame: world         # frame_id required on grind/desired_pose (read-only)
+    tool_frame: ""             # frame_id accepted on grind/desired_wrench besides "tool";
+                               # "" = the mounted tool's TCP frame (tool_disc_tcp / tool_pen_tcp)
+    sensor_frame: ft_sensor    # frame_id required on ft_sensor/wrench (read-only)
     start_enabled: true
+    diagnostics_period: 1.0    # s between diagnostics messages (read-only)
+    # -- control law
     stiffness: 1500.0          # the arm's joint stiffness, N m/rad (compliance feedforward)
     admittance_gain: 0.002     # m/(N s): normal offset speed per newton of force error
     approach_speed: 0.01       # m/s, largest normal offset speed
@@ -15,9 +22,25 @@
     tangential_gain: 4.0       # 1/s, integral on tangential position error
     tangential_deadband: 0.00005  # m
     max_tangential_correction: 0.005  # m
-    max_offset: 0.03           # m beyond the desired pose without contact -> FAULT
-    max_force: 60.0            # N measured -> FAULT (back off)
-    max_speed: 0.25            # m/s commanded TCP speed limit
-    max_angular_speed: 1.0     # rad/s
-    joint_margin_deg: 3.0      # deg from the joint limits -> FAULT
-    retract_speed: 0.02        # m/s back-off in FAULT
+    # -- limits (breaking one starts a safe retract, latched until ~/reset_fault or ~/enable)
+    max_offset: 0.03           # m beyond the desired pose without contact -> retract
+    max_force: 60.0            # N measured -> retract; desired forces must be below it
+    max_speed: 0.25            # m/s commanded TCP speed limit (clipped, no fault)
+    max_angular_speed: 1.0     # rad/s (clipped, no fault)
+    max_cartesian_speed: 0.5   # m/s measured TCP speed or desired-pose stream speed -> retract
+    joint_margin_deg: 3.0      # deg from the joint limits -> retract
+    retract_speed: 0.05        # m/s lift-off speed along -z_tool
+    retract_ramp_time: 0.03    # s to ramp the pressing force out
+    lift_distance: 0.01        # m lifted along -z_tool
+    # -- watchdogs
+    sensor_timeout: 0.05       # s without joint_states or ft_sensor/wrench -> stop commanding
+    sensor_recovery: 0.5       # s: a shorter sensor gap is ridden through, a longer one latches
+    setpoint_timeout: 0.05     # s without set-points (after a stream) -> retract if pressing, else hold
+    confirm_ticks: 2           # cycles a watchdog condition must hold before it acts (integer)
+    # -- input checks (rejected messages are counted on diagnostics and ~/status)
+    max_stamp_age: 0.5         # s, largest |now - header stamp| (stamp 0 = unstamped, accepted)
+    quaternion_tol: 0.001      # largest |norm - 1| of a desired orientation
+    max_jump: 0.05             # m, largest step of the desired position from the last accepted
+    max_jump_angle_deg: 20.0   # deg, largest step of the desired orientation
+    workspace_min: [0.2, -0.6, 0.1]   # world box the desired positions must lie in, m
+    workspace_max: [1.0, 0.6, 1.0]

@@ -48,7 +48,10 @@ def cell_processes():
     xy = (0.6, 0.05)
     bridge = _spawn("sim_bridge", "--params-file", str(ROOT / "config/sim_bridge.yaml"),
                     "-p", "part:=gentle", "-p", f"start_where:=[{xy[0]}, {xy[1]}]", "-p", "start_clearance:=0.01")
-    ctl = _spawn("impedance_controller", "--params-file", str(ROOT / "config/impedance_controller.yaml"))
+    # A generous set-point watchdog: this probe publishes from its own loop on a possibly loaded
+    # machine (the watchdogs are tested in test_controller_faults.py and test_cell_faults.py).
+    ctl = _spawn("impedance_controller", "--params-file", str(ROOT / "config/impedance_controller.yaml"),
+                 "-p", "setpoint_timeout:=0.5")
     procs = [bridge, ctl]
     try:
         yield xy, procs
@@ -84,11 +87,16 @@ def test_arm_reaches_the_desired_pose_and_force(cell_processes) -> None:
             executor.spin_once(timeout_sec=0.05)
         assert got["pose"] and got["fn"], "no tool_pose / wrench from the nodes"
 
+        # Come down from the start (10 mm above) at 10 mm/s: a target stepped onto a hard part
+        # hits it at the controller's speed limit (a force spike beyond max_force).
+        p_start = got["pose"][-1][0]
+        t_start = time.monotonic()
         reached = False
         deadline = time.monotonic() + 30.0
         while time.monotonic() < deadline and not reached:
             stamp = node.get_clock().now().to_msg()
-            pub_pose.publish(conv.pose_stamped(p_des, q_des, "world", stamp))
+            a = min((time.monotonic() - t_start) * 0.01 / max(np.linalg.norm(p_start - p_des), 1e-6), 1.0)
+            pub_pose.publish(conv.pose_stamped(p_start + a * (p_des - p_start), q_des, "world", stamp))
             w = WrenchStamped()
             w.header.stamp, w.header.frame_id = stamp, "tool"
             conv.desired_wrench(fn_des, w.wrench)

@@ -207,16 +207,29 @@ def test_sensor_gap_stops_commands_then_rides_through(lost: str) -> None:
     assert back[-1].command and sup.mode == safety.Mode.RUNNING and sup.events["sensor_gaps"] == 1
 
 
-def test_long_sensor_loss_latches_until_reset() -> None:
+def test_long_sensor_loss_while_pressing_latches_until_reset() -> None:
     sup = safety.Supervisor(safety.SafetyParams())
-    _feed(sup, 0.0, 0.5)
-    _feed(sup, 0.5, 1.2, joints=False)
-    assert sup.mode == safety.Mode.SENSOR_FAULT
+    _feed(sup, 0.0, 0.5, pressing=True)
+    _feed(sup, 0.5, 1.2, joints=False, pressing=True)
+    assert sup.mode == safety.Mode.SENSOR_FAULT and "while pressing" in sup.fault
     assert "cannot reset" in sup.reset(1.2)  # nothing fresh to restart from
-    back = _feed(sup, 1.2, 1.5)
+    back = _feed(sup, 1.2, 1.5, pressing=True)
     assert not any(d.command for d in back)  # latched: still silent with fresh sensors
     assert sup.reset(1.5) == "" and sup.needs_reset
     assert _feed(sup, 1.5, 1.6)[-1].command and sup.mode == safety.Mode.RUNNING
+
+
+def test_long_sensor_loss_while_idle_restarts_from_the_measured_joints() -> None:
+    # E.g. the driver restarted while the controller only held a pose: no latch, a fresh start.
+    sup = safety.Supervisor(safety.SafetyParams())
+    _feed(sup, 0.0, 0.5)
+    sup.after_step("")
+    assert not sup.needs_reset
+    lost = _feed(sup, 0.5, 2.0, joints=False, wrench=False)
+    assert not any(d.command for d in lost[7:]) and sup.mode == safety.Mode.SENSOR_LOST
+    back = _feed(sup, 2.0, 2.1)
+    assert back[-1].command and sup.mode == safety.Mode.RUNNING and sup.needs_reset
+    assert sup.last_gap > 1.0 and sup.events["sensor_faults"] == 0
 
 
 def test_a_late_tick_does_not_trip() -> None:

@@ -2,169 +2,457 @@
 
 Topics (relative names)
 - sub ``joint_states`` (sensor_msgs/JointState), ``ft_sensor/wrench`` (geometry_msgs/
-  WrenchStamped, environment on tool, sensor frame), ``grind/desired_pose`` (geometry_msgs/
-  PoseStamped, TCP in ``world``), ``grind/desired_wrench`` (geometry_msgs/WrenchStamped in the
-  tool frame; force.z = desired normal force, positive = press)
+  WrenchStamped, environment on tool, frame ``sensor_frame``), ``grind/desired_pose``
+  (geometry_msgs/PoseStamped, TCP in ``world_frame``), ``grind/desired_wrench``
+  (geometry_msgs/WrenchStamped in the tool frame; force.z = desired normal force, positive =
+  press)
 - pub ``joint_commands`` (sensor_msgs/JointState, position = set-point), ``tool_pose``
-  (geometry_msgs/PoseStamped: FK of the measured joints, ``world``)
+  (geometry_msgs/PoseStamped: FK of the measured joints, ``world``; only while joint_states
+  are fresh), ``diagnostics`` (diagnostic_msgs/DiagnosticArray every ``diagnostics_period``:
+  state, fault, phase, watchdog events and rejection counters), ``~/status`` (std_msgs/String,
+  JSON, on change, reliable + transient local: ``state``, ``fault``, ``phase``, ``enabled``,
+  ``rejected`` = the topic.reason keys seen so far)
 - srv ``~/enable`` (std_srvs/SetBool): true = (re)start from the measured joints holding the
-  current pose (also leaves FAULT); false = stop commanding (the arm holds its last set-point).
+  current pose (clears any fault); false = stop commanding (the arm holds its last set-point).
+  ``~/reset_fault`` (std_srvs/Trigger): clear a latched fault (retract or sensor fault) and
+  restart from the measured joints holding the current pose; refused while the sensors are
+  stale.
 
-Parameters: see ``config/impedance_controller.yaml``. High-rate streams use sensor-data QoS.
+What happens when things go wrong (docs/faults.md): every input is checked at the boundary
+(:mod:`geo_dmp_ros.robot.safety`; rejected messages are counted per topic and reason and
+change nothing), the watchdogs and limits run each cycle (:class:`~geo_dmp_ros.robot.safety.
+Supervisor`, :mod:`geo_dmp_ros.robot.control_law`), and the last gate before a joint command
+keeps it finite, inside the joint limits and within ``1.5 qd_max / rate`` of the previous one.
+
+Parameters: see ``config/impedance_controller.yaml``; every number has a range-checked
+descriptor and combinations are checked on set (a bad value is refused with its reason).
+High-rate streams use sensor-data QoS.
 """
 from __future__ import annotations
 
+import json
+import math
 import time
-from typing import Sequence
+from dataclasses import dataclass
+from typing import Any, Sequence
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
-from std_srvs.srv import SetBool
+from std_msgs.msg import String
+from std_srvs.srv import SetBool, Trigger
 
 from ..core import quaternion as quat
 from ..robot import control_law as law
 from ..robot import model as desc
+from ..robot import safety
 from ..robot.controller import GrindingController
 from ..robot.kinematics import RobotModel
 from . import conversions as conv
 from .runner import run_node
 
 
+@dataclass(frozen=True)
+class _Param:
+    name: str
+    default: Any
+    lo: float | None
+    hi: float | None
+    description: str
+    read_only: bool = False
+
+
+#: Every parameter: name, default, range (None: not a number), description, read-only.
+PARAMETERS: tuple[_Param, ...] = (
+    _Param("tool", "disc", None, None, "mounted tool: disc | pen", True),
+    _Param("rate", 125.0, 10.0, 1000.0, "control rate, Hz", True),
+    _Param("world_frame", "world", None, None, "frame_id required on grind/desired_pose", True),
+    _Param("tool_frame", "", None, None, "frame_id accepted on grind/desired_wrench besides 'tool' "
+           "('' = the mounted tool's TCP frame, tool_<tool>_tcp)", True),
+    _Param("sensor_frame", desc.FT_FRAME, None, None, "frame_id required on ft_sensor/wrench", True),
+    _Param("start_enabled", True, None, None, "command from start-up"),
+    _Param("diagnostics_period", 1.0, 0.1, 60.0, "s between diagnostics messages", True),
+    # control law
+    _Param("stiffness", 1500.0, 10.0, 20000.0, "the arm's joint stiffness, N m/rad"),
+    _Param("admittance_gain", 0.002, 1e-5, 0.05, "m/(N s): normal offset speed per newton of error"),
+    _Param("approach_speed", 0.01, 0.001, 0.1, "largest normal offset speed, m/s"),
+    _Param("contact_force", 2.0, 0.1, 50.0, "contact detected above, N"),
+    _Param("release_force", 0.5, 0.0, 50.0, "contact lost below, N"),
+    _Param("ff_ramp_time", 0.3, 0.01, 5.0, "force reference ramp after contact, s"),
+    _Param("tangential_gain", 4.0, 0.0, 50.0, "integral gain on the tangential error, 1/s"),
+    _Param("tangential_deadband", 5e-5, 0.0, 0.005, "tangential error dead band, m"),
+    _Param("max_tangential_correction", 0.005, 0.0, 0.05, "bound of the tangential correction, m"),
+    _Param("max_offset", 0.03, 0.001, 0.1, "m beyond the desired pose without contact -> retract"),
+    _Param("max_force", 60.0, 1.0, 150.0, "measured normal force that trips a retract, N; desired "
+           "forces must be below it"),
+    _Param("max_speed", 0.25, 0.01, 1.0, "commanded TCP speed limit (clipped), m/s"),
+    _Param("max_angular_speed", 1.0, 0.05, 3.0, "commanded TCP angular speed limit (clipped), rad/s"),
+    _Param("max_cartesian_speed", 0.5, 0.02, 2.0, "measured TCP speed or desired pose stream speed "
+           "that trips a retract, m/s"),
+    _Param("joint_margin_deg", 3.0, 0.0, 20.0, "deg from the joint limits -> retract"),
+    _Param("retract_speed", 0.05, 0.005, 0.25, "lift-off speed of a retract, m/s"),
+    _Param("retract_ramp_time", 0.03, 0.008, 1.0, "time to ramp the force out in a retract, s"),
+    _Param("lift_distance", 0.01, 0.0, 0.1, "how far a retract lifts along -z_tool, m"),
+    # watchdogs and input checks
+    _Param("sensor_timeout", 0.05, 0.005, 1.0, "joint_states / wrench older than this -> no commands, s"),
+    _Param("sensor_recovery", 0.5, 0.005, 10.0, "sensor gaps up to this are ridden through; longer "
+           "latch a fault, s"),
+    _Param("setpoint_timeout", 0.05, 0.005, 1.0, "set-point stream silent this long -> retract "
+           "(pressing) or hold, s"),
+    _Param("confirm_ticks", 2, 1, 10, "consecutive cycles a watchdog condition must hold"),
+    _Param("max_stamp_age", 0.5, 0.01, 60.0, "largest |now - stamp| of a stamped input, s"),
+    _Param("quaternion_tol", 1e-3, 1e-6, 0.1, "largest |norm - 1| of a desired orientation"),
+    _Param("max_jump", 0.05, 0.001, 0.5, "largest desired position step from the last accepted, m"),
+    _Param("max_jump_angle_deg", 20.0, 0.1, 180.0, "largest desired orientation step, deg"),
+    _Param("workspace_min", [0.2, -0.6, 0.1], None, None, "desired positions box, lower corner (world, m)"),
+    _Param("workspace_max", [1.0, 0.6, 1.0], None, None, "desired positions box, upper corner (world, m)"),
+)
+_BY_NAME = {p.name: p for p in PARAMETERS}
+
+
+def _law_params(v: dict[str, Any]) -> law.LawParams:
+    return law.LawParams(
+        dt=1.0 / float(v["rate"]), stiffness=np.full(7, float(v["stiffness"])),
+        admittance_gain=v["admittance_gain"], approach_speed=v["approach_speed"],
+        contact_force=v["contact_force"], release_force=v["release_force"], ff_ramp_time=v["ff_ramp_time"],
+        tangential_gain=v["tangential_gain"], tangential_deadband=v["tangential_deadband"],
+        max_tangential_correction=v["max_tangential_correction"], max_offset=v["max_offset"],
+        max_force=v["max_force"], max_speed=v["max_speed"], max_angular_speed=v["max_angular_speed"],
+        max_cartesian_speed=v["max_cartesian_speed"], joint_margin=math.radians(v["joint_margin_deg"]),
+        retract_speed=v["retract_speed"], retract_ramp_time=v["retract_ramp_time"],
+        lift_distance=v["lift_distance"])
+
+
+def _safety_params(v: dict[str, Any]) -> safety.SafetyParams:
+    return safety.SafetyParams(
+        sensor_timeout=v["sensor_timeout"], sensor_recovery=v["sensor_recovery"],
+        setpoint_timeout=v["setpoint_timeout"], confirm_ticks=int(v["confirm_ticks"]),
+        max_stamp_age=v["max_stamp_age"], quaternion_tol=v["quaternion_tol"], max_jump=v["max_jump"],
+        max_jump_angle=math.radians(v["max_jump_angle_deg"]),
+        workspace_min=np.asarray(v["workspace_min"], float), workspace_max=np.asarray(v["workspace_max"], float),
+        max_cartesian_speed=v["max_cartesian_speed"])
+
+
+def _descriptor(p: _Param) -> ParameterDescriptor:
+    lo_hi = f" [{p.lo:g}, {p.hi:g}]" if p.lo is not None and p.hi is not None else ""
+    d = ParameterDescriptor(description=p.description + lo_hi, read_only=p.read_only)
+    if isinstance(p.default, bool) or p.lo is None or p.hi is None:
+        return d
+    if isinstance(p.default, int):
+        d.integer_range = [IntegerRange(from_value=int(p.lo), to_value=int(p.hi), step=1)]
+    else:
+        d.floating_point_range = [FloatingPointRange(from_value=float(p.lo), to_value=float(p.hi), step=0.0)]
+    return d
+
+
+_LEVEL = {safety.Mode.RUNNING: DiagnosticStatus.OK, safety.Mode.HOLDING: DiagnosticStatus.OK,
+          safety.Mode.DISABLED: DiagnosticStatus.WARN, safety.Mode.WAITING: DiagnosticStatus.WARN,
+          safety.Mode.SENSOR_LOST: DiagnosticStatus.ERROR, safety.Mode.FAULT: DiagnosticStatus.ERROR,
+          safety.Mode.SENSOR_FAULT: DiagnosticStatus.ERROR}
+
+
 class ImpedanceController(Node):
-    """Grinding controller node around :class:`GrindingController`."""
+    """Grinding controller node around :class:`GrindingController` and :class:`safety.Supervisor`."""
 
     def __init__(self) -> None:
         super().__init__("impedance_controller")
-        p = self.declare_parameter
-        tool = str(p("tool", "disc").value)
-        self.rate = float(p("rate", 125.0).value)
-        self.world_frame = str(p("world_frame", "world").value)
-        self.state_timeout = float(p("state_timeout", 0.1).value)
-        enabled = bool(p("start_enabled", True).value)
-        params = law.LawParams(
-            dt=1.0 / self.rate,
-            stiffness=np.full(7, float(p("stiffness", 1500.0).value)),
-            admittance_gain=float(p("admittance_gain", 0.002).value),
-            approach_speed=float(p("approach_speed", 0.01).value),
-            contact_force=float(p("contact_force", 2.0).value),
-            release_force=float(p("release_force", 0.5).value),
-            ff_ramp_time=float(p("ff_ramp_time", 0.3).value),
-            tangential_gain=float(p("tangential_gain", 4.0).value),
-            tangential_deadband=float(p("tangential_deadband", 5e-5).value),
-            max_tangential_correction=float(p("max_tangential_correction", 0.005).value),
-            max_offset=float(p("max_offset", 0.03).value),
-            max_force=float(p("max_force", 60.0).value),
-            max_speed=float(p("max_speed", 0.25).value),
-            max_angular_speed=float(p("max_angular_speed", 1.0).value),
-            joint_margin=np.deg2rad(float(p("joint_margin_deg", 3.0).value)),
-            retract_speed=float(p("retract_speed", 0.02).value),
-        )
-        self.controller = GrindingController(RobotModel(tool), params)
-        self.enabled = enabled
+        for p in PARAMETERS:
+            value = [float(x) for x in p.default] if isinstance(p.default, list) else p.default
+            self.declare_parameter(p.name, value, _descriptor(p))
+        v = self._values()
+        try:
+            law_params, safety_params = _law_params(v), _safety_params(v)
+        except ValueError as exc:
+            raise ValueError(f"impedance_controller: bad parameters: {exc}") from None
+        tool = str(v["tool"])
+        self.rate = float(v["rate"])
+        self.world_frame = str(v["world_frame"])
+        robot = RobotModel(tool)
+        self.tool_frames = tuple(dict.fromkeys([str(v["tool_frame"]) or robot.tcp_frame, "tool"]))
+        self.sensor_frame = str(v["sensor_frame"])
+        self.controller = GrindingController(robot, law_params)
+        self.supervisor = safety.Supervisor(safety_params, enabled=bool(v["start_enabled"]))
+        self.rejections = safety.RejectionCounter()
+        self._speed = safety.SpeedMonitor(safety_params.speed_window)
+        self._max_step = 1.5 * robot.qd_max / self.rate
+
         self._q: np.ndarray | None = None
-        self._q_time = 0.0
+        self._qd: np.ndarray | None = None
         self._wrench = np.zeros(6)
+        self._fn_measured = 0.0
         self._pose_target: tuple[np.ndarray, np.ndarray] | None = None
         self._fn_target = 0.0
-        self._needs_reset = True
-        self._reported_fault = ""
+        self._last_pose: tuple[np.ndarray, np.ndarray] | None = None  # jump reference
+        self._last_cmd: np.ndarray | None = None
+        self._status_key: tuple = ()
+        self._log_times: dict[tuple[str, str], float] = {}
 
         qos = qos_profile_sensor_data
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", qos)
         self.pub_pose = self.create_publisher(PoseStamped, "tool_pose", qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.pub_status = self.create_publisher(String, "~/status", latched)
         self.create_subscription(JointState, "joint_states", self._on_joints, qos)
         self.create_subscription(WrenchStamped, "ft_sensor/wrench", self._on_wrench, qos)
         self.create_subscription(PoseStamped, "grind/desired_pose", self._on_desired_pose, qos)
         self.create_subscription(WrenchStamped, "grind/desired_wrench", self._on_desired_wrench, qos)
         self.create_service(SetBool, "~/enable", self._on_enable)
+        self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self._cmd = JointState()
         self._pose = PoseStamped()
         self.create_timer(1.0 / self.rate, self._tick)
-        self.get_logger().info(f"impedance_controller: tool {tool}, {self.rate:.0f} Hz, enabled {enabled}")
+        self.create_timer(float(v["diagnostics_period"]), self._publish_diagnostics)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._publish_status(force=True)
+        self.get_logger().info(
+            f"impedance_controller: tool {tool}, {self.rate:.0f} Hz, enabled {self.supervisor.enabled}, "
+            f"max force {law_params.max_force:g} N, watchdogs: sensors {safety_params.sensor_timeout * 1e3:.0f} ms, "
+            f"set-points {safety_params.setpoint_timeout * 1e3:.0f} ms; desired_wrench frames {self.tool_frames}")
+
+    # -- parameters -------------------------------------------------------------------------
+    def _values(self) -> dict[str, Any]:
+        return {p.name: self.get_parameter(p.name).value for p in PARAMETERS}
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        v = self._values()
+        for prm in params:
+            if prm.name not in _BY_NAME:
+                return SetParametersResult(successful=False, reason=f"unknown parameter {prm.name!r}")
+            v[prm.name] = prm.value
+        for name in ("workspace_min", "workspace_max"):
+            arr = v[name]
+            if arr is None or len(arr) != 3:
+                return SetParametersResult(successful=False, reason=f"{name} must be 3 values (m)")
+        try:
+            law_params, safety_params = _law_params(v), _safety_params(v)
+        except (ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.controller.params = law_params
+        self.supervisor.params = safety_params
+        self.supervisor.pose.arm_gap = self.supervisor.force.arm_gap = safety_params.setpoint_timeout
+        self._speed.window = safety_params.speed_window
+        self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value}" for p in params))
+        return SetParametersResult(successful=True)
 
     # -- inputs -----------------------------------------------------------------------------
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _reject(self, topic: str, rej: safety.Rejected) -> None:
+        n = self.rejections.add(topic, rej)
+        key = (topic, rej.reason)
+        now = time.monotonic()
+        if now - self._log_times.get(key, -math.inf) >= 1.0:
+            self._log_times[key] = now
+            self.get_logger().warn(f"{topic} rejected ({rej.reason}, {n} so far): {rej}")
+        self._publish_status()
+
     def _on_joints(self, msg: JointState) -> None:
+        t = time.monotonic()
         try:
-            self._q = conv.joint_positions(msg, desc.JOINT_NAMES)
-            self._q_time = time.monotonic()
-        except ValueError as exc:
-            self.get_logger().warn(f"joint_states ignored: {exc}", throttle_duration_sec=1.0)
+            try:
+                q = conv.joint_positions(msg, desc.JOINT_NAMES)
+            except ValueError as exc:
+                raise safety.Rejected("nonfinite" if "NaN" in str(exc) else "malformed", str(exc)) from None
+            safety.check_stamp(conv.stamp_to_sec(msg.header.stamp), self._now(),
+                               self.supervisor.params.max_stamp_age)
+        except safety.Rejected as rej:
+            self._reject("joint_states", rej)
+            return
+        self._q, self._qd = q, _velocities(msg)
+        self.supervisor.on_joint_state(t)
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
-        w = conv.wrench_from_msg(msg.wrench)
-        if np.isfinite(w).all():
-            self._wrench = w
+        t = time.monotonic()
+        try:
+            w = safety.check_measured_wrench(conv.wrench_from_msg(msg.wrench), msg.header.frame_id,
+                                             conv.stamp_to_sec(msg.header.stamp), self._now(),
+                                             self.sensor_frame, self.supervisor.params)
+        except safety.Rejected as rej:
+            self._reject("ft_sensor/wrench", rej)
+            return
+        self._wrench = w
+        self._fn_measured = float(-w[2])
+        self.supervisor.on_wrench(t)
 
     def _on_desired_pose(self, msg: PoseStamped) -> None:
-        if msg.header.frame_id not in ("", self.world_frame):
-            self.get_logger().warn(f"desired pose in frame {msg.header.frame_id!r} ignored "
-                                   f"(expected {self.world_frame!r})", throttle_duration_sec=1.0)
-            return
+        t = time.monotonic()
+        sp = self.supervisor.params
+        stamp = conv.stamp_to_sec(msg.header.stamp)
         p, q = conv.pose_from_msg(msg.pose)
         try:
-            q = quat.as_quaternions(q, "desired orientation")
-            if not np.isfinite(p).all():
-                raise ValueError("desired position contains NaN or inf")
-        except ValueError as exc:
-            self.get_logger().warn(f"desired pose ignored: {exc}", throttle_duration_sec=1.0)
+            p, q = safety.check_desired_pose(p, q, msg.header.frame_id, stamp, self._now(),
+                                             self.world_frame, sp, self._last_pose)
+            t_s = stamp if stamp != 0.0 else t
+            speed = self._speed.speed_if(t_s, p)
+            if speed is not None and speed > sp.max_cartesian_speed:
+                reason = (f"desired pose stream moves at {speed:.2f} m/s, above max_cartesian_speed "
+                          f"{sp.max_cartesian_speed:g} m/s")
+                self.supervisor.request_trip(reason + ": retracting", "speed_trips")
+                raise safety.Rejected("speed", reason)
+        except safety.Rejected as rej:
+            self._reject("grind/desired_pose", rej)
             return
-        self._pose_target = (p, q)
+        self._speed.add(t_s, p)
+        self._pose_target = self._last_pose = (p, q)
+        self.supervisor.on_desired_pose(t)
 
     def _on_desired_wrench(self, msg: WrenchStamped) -> None:
-        fn = conv.desired_normal_force(msg.wrench)
-        if not np.isfinite(fn) or fn < 0 or fn >= self.controller.params.max_force:
-            self.get_logger().warn(f"desired normal force {fn} N ignored", throttle_duration_sec=1.0)
+        t = time.monotonic()
+        try:
+            fn = safety.check_desired_force(conv.wrench_from_msg(msg.wrench), msg.header.frame_id,
+                                            conv.stamp_to_sec(msg.header.stamp), self._now(), self.tool_frames,
+                                            self.controller.params.max_force, self.supervisor.params)
+        except safety.Rejected as rej:
+            self._reject("grind/desired_wrench", rej)
             return
         self._fn_target = fn
+        self.supervisor.on_desired_wrench(t)
 
+    # -- services ---------------------------------------------------------------------------
     def _on_enable(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:
-        self.enabled = bool(req.data)
-        if self.enabled:
-            self._needs_reset = True
-            # A fresh start holds the current pose until new targets arrive.
-            self._pose_target = None
-            self._fn_target = 0.0
-        resp.success, resp.message = True, "enabled" if self.enabled else "disabled"
+        why = self.supervisor.set_enabled(bool(req.data), time.monotonic())
+        resp.success = not why
+        resp.message = why or ("enabled: holding the current pose" if req.data else
+                               "disabled: not commanding (the arm holds its last set-point)")
+        if req.data and not why:
+            self._clear_targets()
+        self._publish_status()
         return resp
 
+    def _on_reset_fault(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        sup = self.supervisor
+        before = sup.fault
+        why = "controller disabled (call ~/enable true)" if not sup.enabled else sup.reset(time.monotonic())
+        resp.success = not why
+        resp.message = why or (f"cleared ({before})" if before else "no fault: restarted holding the current pose")
+        if not why:
+            self._clear_targets()
+            self.get_logger().info(f"~/reset_fault: {resp.message}")
+        self._publish_status()
+        return resp
+
+    def _clear_targets(self) -> None:
+        # A fresh start holds the current pose until new set-points arrive; the jump check of
+        # the next ones refers to where the arm is.
+        self._pose_target = None
+        self._fn_target = 0.0
+        self._speed.clear()
+        if self._q is not None:
+            p, r = self.controller.robot.fk_matrix(self._q)
+            self._last_pose = (p, quat.from_matrix(r))
+
     # -- cycle ------------------------------------------------------------------------------
-    def _tick(self) -> None:
-        if self._q is None:
-            return
-        q = self._q
-        stamp = self.get_clock().now().to_msg()
-        p, r = self.controller.robot.fk_matrix(q)
-        conv.pose_stamped(p, quat.from_matrix(r), self.world_frame, stamp, self._pose)
-        self.pub_pose.publish(self._pose)
-        if not self.enabled:
-            return
-        if time.monotonic() - self._q_time > self.state_timeout:
-            self.get_logger().warn("joint_states stale: not commanding", throttle_duration_sec=1.0)
-            return
+    def _pressing(self) -> bool:
         ctl = self.controller
-        if self._needs_reset:
+        st = ctl.state
+        return (self._fn_target > 0.0 or self._fn_measured > ctl.params.release_force
+                or (st is not None and st.phase in (law.Phase.APPROACH, law.Phase.CONTACT)))
+
+    def _tick(self) -> None:
+        sup, ctl = self.supervisor, self.controller
+        now = time.monotonic()
+        decision = sup.tick(now, self._pressing())
+        q = self._q
+        if q is not None and sup.joints.age(now) <= sup.params.sensor_timeout:
+            stamp = self.get_clock().now().to_msg()
+            p, r = ctl.robot.fk_matrix(q)
+            conv.pose_stamped(p, quat.from_matrix(r), self.world_frame, stamp, self._pose)
+            self.pub_pose.publish(self._pose)
+        if not decision.command or q is None:
+            self._publish_status()
+            return
+        if sup.needs_reset:
             ctl.reset(q)
-            self._needs_reset = False
-            self._reported_fault = ""
-        if self._pose_target is not None:
+            p, r = ctl.commanded_pose()
+            self._last_pose = (p, quat.from_matrix(r))
+            self._clear_targets()
+            if self._last_cmd is not None and np.abs(self._last_cmd - q).max() > 0.05:
+                self._last_cmd = None  # the arm is elsewhere (e.g. the driver restarted): start afresh
+        if decision.trip:
+            ctl.trip(decision.trip)
+        if self._pose_target is not None and not ctl.in_fault:
             try:
                 ctl.set_targets(self._pose_target[0], self._pose_target[1], self._fn_target)
-            except ValueError as exc:
-                self.get_logger().warn(f"targets refused: {exc}", throttle_duration_sec=1.0)
+            except ValueError:
+                pass  # e.g. max_force lowered below the desired force: update() retracts
         try:
-            q_set = ctl.update(q, self._wrench)
+            q_set = ctl.update(q, self._wrench, self._qd)
+            q_set = safety.limit_step(q_set, self._last_cmd, self._max_step)
         except ValueError as exc:
             self.get_logger().error(f"control step failed, not commanding: {exc}", throttle_duration_sec=1.0)
             return
-        info = ctl.last_info
-        if info is not None and info.fault and info.fault != self._reported_fault:
-            self.get_logger().error(f"FAULT: {info.fault}; stopped (call ~/enable true to restart)")
-            self._reported_fault = info.fault
+        fault_before = sup.mode == safety.Mode.FAULT
+        sup.after_step(ctl.fault)
+        if sup.mode == safety.Mode.FAULT and not fault_before:
+            self.get_logger().error(f"FAULT: {sup.fault}; retracting (clear with ~/reset_fault or ~/enable true)")
+        stamp = self.get_clock().now().to_msg()
         conv.joint_state(desc.JOINT_NAMES, q_set, stamp, msg=self._cmd)
         self.pub_cmd.publish(self._cmd)
+        self._last_cmd = q_set
+        self._publish_status()
+
+    # -- reporting --------------------------------------------------------------------------
+    def _status(self) -> dict[str, Any]:
+        sup, ctl = self.supervisor, self.controller
+        info = ctl.last_info
+        return {"state": sup.mode.value, "fault": sup.fault,
+                "phase": info.phase.name if info is not None else "",
+                "enabled": sup.enabled, "retract_done": ctl.retract_done if ctl.in_fault else False,
+                "rejected": self.rejections.reasons()}
+
+    def _publish_status(self, force: bool = False) -> None:
+        status = self._status()
+        key = (status["state"], status["fault"], status["phase"], status["enabled"], status["retract_done"],
+               tuple(status["rejected"]))
+        if key == self._status_key and not force:
+            return
+        if status["state"] != (self._status_key[0] if self._status_key else None):
+            text = f"state {status['state']}" + (f": {status['fault']}" if status["fault"] else "")
+            if status["state"] in ("running", "holding"):
+                self.get_logger().info(text)
+            else:
+                self.get_logger().warn(text)
+        self._status_key = key
+        self.pub_status.publish(String(data=json.dumps(status)))
+
+    def _publish_diagnostics(self) -> None:
+        sup = self.supervisor
+        st = self._status()
+        values = {"state": st["state"], "fault": st["fault"], "phase": st["phase"], "enabled": str(st["enabled"]),
+                  "rejected_total": str(self.rejections.total), "last_rejection": self.rejections.last,
+                  "joint_states_age_ms": f"{min(sup.joints.age(time.monotonic()), 1e9) * 1e3:.0f}",
+                  "ft_sensor_wrench_age_ms": f"{min(sup.wrench.age(time.monotonic()), 1e9) * 1e3:.0f}",
+                  "last_sensor_gap_ms": f"{sup.last_gap * 1e3:.0f}"}
+        values.update({f"events.{k}": str(n) for k, n in sup.events.items()})
+        values.update({f"rejected.{k}": str(n) for k, n in self.rejections.flat().items()})
+        status = DiagnosticStatus(level=_LEVEL[sup.mode], name=f"{self.get_name()}: safety",
+                                  message=st["state"] + (f": {st['fault']}" if st["fault"] else ""),
+                                  hardware_id="iiwa14",
+                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.pub_diag.publish(msg)
+
+
+def _velocities(msg: JointState) -> np.ndarray | None:
+    """Joint speeds (7,) rad/s from the message, in the model's joint order; None when the
+    message has none (or bad ones): the measured TCP speed limit is then not checked."""
+    vel = msg.velocity
+    if len(vel) != len(msg.position) or len(vel) == 0:
+        return None
+    arr = np.asarray(vel, float)
+    if len(msg.name):
+        index = {n: i for i, n in enumerate(msg.name)}
+        arr = arr[[index[n] for n in desc.JOINT_NAMES]]
+    return arr if arr.shape == (7,) and np.isfinite(arr).all() else None
 
 
 def main(args: Sequence[str] | None = None) -> int:

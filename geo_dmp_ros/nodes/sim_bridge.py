@@ -128,7 +128,12 @@ class SimBridge(Node):
                     start, n = time.monotonic(), 0
             with self._lock:
                 self.cell.step(self._set_point)
-                self._publish(n)
+                try:
+                    self._publish(n)
+                except Exception:
+                    if not self.context.ok():
+                        break  # shut down (Ctrl-C, SIGTERM) while publishing: stop quietly
+                    raise
             n += 1
             window_steps += 1
             now = time.monotonic()

@@ -14,7 +14,9 @@ Watchdogs (:class:`Supervisor`, one call of :meth:`Supervisor.tick` per control 
 - **Sensors** (``joint_states``, ``ft_sensor/wrench``): stale for more than
   ``sensor_timeout`` -> SENSOR_LOST: no joint commands (the arm holds its last set-point on
   the driver side). Back within ``sensor_recovery`` -> the controller carries on where it
-  was (counted as a sensor gap); lost longer -> SENSOR_FAULT, latched until a reset.
+  was (counted as a sensor gap). Lost longer while it was busy (pressing, following a
+  set-point stream, retracting) -> SENSOR_FAULT, latched until a reset; while idle (holding
+  a pose, no stream) -> it restarts from the measured joints when they return.
 - **Set-points** (``grind/desired_pose``, ``grind/desired_wrench``): a stream is watched once
   two messages arrived within ``setpoint_timeout`` of each other. Stale for more than
   ``setpoint_timeout`` while the controller presses (a force is wanted, or contact is felt)
@@ -408,6 +410,8 @@ class Supervisor:
         self._pending_trip = ""
         self._needs_reset = True
         self._fault_before_loss = ""
+        self._active_at_loss = False
+        self._activity = ""
 
     # -- inputs -----------------------------------------------------------------------------
     def on_joint_state(self, t: float) -> None:
@@ -476,22 +480,36 @@ class Supervisor:
             return Decision(False)
         if self.mode == Mode.SENSOR_LOST:
             assert self._lost_since is not None
+            gap = t - self._lost_since
+            # Only a loss while something was going on (pressing, a set-point stream, a retract)
+            # latches; an idle controller restarts from the measured joints when they return.
+            critical = self._active_at_loss or self._mode_before_loss == Mode.FAULT
             if not stale:
-                self.last_gap = t - self._lost_since
+                self.last_gap = gap
                 self.events["sensor_gaps"] += 1
-                self.mode, self.fault = self._mode_before_loss, self._fault_before_loss
                 self._lost_since = None
-            elif t - self._lost_since > p.sensor_recovery:
+                if gap <= p.sensor_recovery:
+                    self.mode, self.fault = self._mode_before_loss, self._fault_before_loss
+                else:  # idle (a critical loss latched below before the sensors came back)
+                    self.mode, self.fault = Mode.RUNNING, ""
+                    self._needs_reset = True
+                    self.pose.disarm()
+                    self.force.disarm()
+            elif gap > p.sensor_recovery and critical:
                 self.mode = Mode.SENSOR_FAULT
                 self.events["sensor_faults"] += 1
-                self.fault = (f"{self._stale_names(t)} stale for more than {p.sensor_recovery:.2f} s: "
-                              f"not commanding until ~/reset_fault or ~/enable")
+                self.fault = (f"{self._stale_names(t)} stale for more than {p.sensor_recovery:.2f} s "
+                              f"while {self._activity}: not commanding until ~/reset_fault or ~/enable")
                 return Decision(False)
             else:
                 return Decision(False)
         elif self._sensor_ticks >= p.confirm_ticks:
             self._mode_before_loss, self._fault_before_loss = self.mode, self.fault
             self._lost_since = t - max(self.joints.age(t), self.wrench.age(t))
+            streaming = self.pose.armed or self.force.armed
+            self._active_at_loss = pressing or streaming
+            self._activity = ("pressing" if pressing else "following set-points" if streaming
+                              else "retracting" if self.mode == Mode.FAULT else "idle")
             self.mode = Mode.SENSOR_LOST
             self.fault = f"{self._stale_names(t)} stale ({self._stale_age(t) * 1e3:.0f} ms): not commanding"
             return Decision(False)
@@ -532,9 +550,10 @@ class Supervisor:
     def reset(self, t: float) -> str:
         """Clear a latched fault and restart from the measured joints; '' or why not.
 
-        Refused while the sensors are stale (nothing to restart from).
+        Refused while the sensors are lost (older than ``sensor_recovery``: nothing to restart
+        from).
         """
-        if not self.sensors_fresh(t):
+        if self._stale_age(t) > self.params.sensor_recovery:
             return (f"cannot reset: {self._stale_names(t) or 'joint_states/ft_sensor/wrench'} stale "
                     f"({min(self._stale_age(t), 1e9):.2f} s)")
         self.mode, self.fault = Mode.RUNNING, ""
