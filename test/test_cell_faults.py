@@ -1,0 +1,228 @@
+"""Faults across the running cell: sim_bridge and impedance_controller as processes on their
+own ROS_DOMAIN_ID (90), a probe node injecting bad messages, stopping streams, setting bad
+parameters over SetParameters, and killing nodes with SIGKILL.
+
+Behaviour is asserted with generous time bounds (the precise "within 100 ms" figures come from
+``geo-dmp bench faults``). The controller runs with ``setpoint_timeout:=0.5`` and
+``sensor_recovery:=2.0`` so that the probe and the bridge, Python processes on a possibly
+loaded machine, do not trip the watchdogs by stalling (seen here: bridge gaps of 0.5-0.9 s at
+a load of 15 on 2 cores); the 50 ms / 0.5 s defaults are exercised in simulated time in
+test_controller_faults.py. Setting up a pressing state is retried after such a stall.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+
+from geo_dmp_ros.nodes.fault_probe import (CellProbe, Grinder, bridge_process, command_stream_ok,  # noqa: E402
+                                           controller_process)
+from geo_dmp_ros.robot.kinematics import RobotModel  # noqa: E402
+
+# This module's ROS_DOMAIN_ID (the fault tests own 90-101); another run of the suite at the same
+# time (a second checkout, a developer's run) picks another with GEO_DMP_FAULT_TEST_DOMAIN.
+DOMAIN = int(os.environ.get("GEO_DMP_FAULT_TEST_DOMAIN", "90"))
+CONTROLLER_ARGS = ["-p", "setpoint_timeout:=0.5", "-p", "sensor_recovery:=2.0"]
+ROBOT = RobotModel("disc")
+MAX_STEP = 1.5 * ROBOT.qd_max * 0.008 + 1e-6  # the controller's last gate per cycle
+
+
+@pytest.fixture(scope="module")
+def cell():
+    bridge = bridge_process(DOMAIN).start()
+    ctl = controller_process(DOMAIN, CONTROLLER_ARGS).start()
+    probe = CellProbe(DOMAIN, "cell_faults_probe")
+    diags: list[DiagnosticArray] = []
+    probe.node.create_subscription(DiagnosticArray, "diagnostics", diags.append, 10)
+    try:
+        up = probe.wait_until(lambda: bool(probe.truth) and bool(probe.cmds)
+                              and probe.state().get("state") == "running", 60.0)
+        assert up, "the cell did not come up:\n" + bridge.log_tail() + ctl.log_tail()
+        yield {"bridge": bridge, "ctl": ctl, "probe": probe, "grinder": Grinder(probe), "diags": diags}
+    finally:
+        probe.stream(None)
+        print("\n--- sim_bridge ---\n" + bridge.log_tail(2000) + "\n--- impedance_controller ---\n" + ctl.log_tail(5000))
+        probe.close()
+        ctl.close()
+        bridge.close()
+
+
+def _press(cell, attempts: int = 3) -> None:
+    probe, grinder = cell["probe"], cell["grinder"]
+    for _ in range(attempts):
+        if probe.state().get("state") not in ("running", "holding"):
+            probe.stream(None)
+            probe.spin_for(0.05)
+            res = probe.reset_fault()
+            if not res.success:
+                probe.spin_for(1.0)
+                continue
+        if grinder.press() and probe.state().get("state") == "running":
+            return
+        print(f"pressing set-up failed, retrying: fn {probe.fn_recent():.1f} N, {probe.state()}")
+    pytest.fail(f"could not press: fn {probe.fn_recent():.1f} N, {probe.state()}")
+
+
+def test_bad_messages_never_reach_a_joint_command(cell) -> None:
+    probe, grinder = cell["probe"], cell["grinder"]
+    _press(cell)
+    p, q, f = grinder.p_surface, grinder.q, grinder.fn
+    probe.stream(None)
+    bad = [
+        (np.array([np.nan, 0.05, 0.25]), q, f), (p, np.array([0.0, np.inf, 0.0, 0.0]), f),
+        (p, 1.01 * q, f),                                   # non-unit quaternion (1e-2 > 1e-3)
+        (p, q, f, "base_link"), (p, q, f, "world", "sensor"),  # wrong frames
+        (p, q, f, "world", "tool", time.time_ns() - 3_000_000_000),  # 3 s old
+        (p + np.array([0.3, 0.0, 0.0]), q, f),              # 0.3 m jump
+        (np.array([0.6, 0.05, -0.5]), q, f),               # outside the workspace box
+        (p, q, 500.0), (p, q, -20.0), (p, q, float("nan")), (p, q, 60.0),  # absurd forces
+    ]
+    n_cmd = len(probe.cmds)
+    end = time.monotonic() + 1.5
+    k = 0
+    nxt = time.monotonic()
+    while time.monotonic() < end:
+        probe.publish(p, q, f)  # the good stream goes on at 125 Hz, a bad message after each
+        probe.publish(*bad[k % len(bad)])
+        k += 1
+        nxt += 0.008
+        probe.spin_for(max(nxt - time.monotonic(), 0.0))
+    probe.stream(lambda t: (p, q, f))
+    probe.spin_for(0.5)
+    cmds = probe.cmds[n_cmd:]
+    assert len(cmds) > 50, "the controller stopped commanding"
+    ok, why = command_stream_ok(cmds, MAX_STEP)
+    assert ok, why
+    # Nothing moved the arm towards the bad targets, and it still presses with the good force.
+    p_now, _ = probe.tool()
+    assert np.linalg.norm(p_now - p) < 3e-3
+    assert abs(probe.fn_recent() - f) < 2.0
+    st = probe.state()
+    assert st["state"] == "running", st
+    expected = {"grind/desired_pose." + r for r in ("nonfinite", "quaternion", "frame", "stale_stamp", "jump",
+                                                    "workspace")}
+    expected |= {"grind/desired_wrench." + r for r in ("frame", "stale_stamp", "force_range", "nonfinite")}
+    assert expected <= set(st["rejected"]), expected - set(st["rejected"])
+    # The counters are on diagnostics (about 1 Hz).
+    n_diag = len(cell["diags"])
+    assert probe.wait_until(lambda: len(cell["diags"]) > n_diag, 5.0)
+    values = {kv.key: kv.value for kv in cell["diags"][-1].status[0].values}
+    assert values["state"] in ("running", "fault") and "events.setpoint_lost_retracts" in values
+    # (best-effort streams may drop some under load: the counts are of what arrived)
+    assert 0 < int(values["rejected.grind/desired_pose.nonfinite"]) <= 2 * (k // len(bad) + 1)
+    assert 0 < int(values["rejected.grind/desired_wrench.force_range"]) <= 3 * (k // len(bad) + 1)
+    assert int(values["rejected_total"]) >= len(expected)
+
+
+def test_out_of_range_parameters_are_refused(cell) -> None:
+    probe = cell["probe"]
+    refused = {"max_force": 500.0, "setpoint_timeout": -1.0, "confirm_ticks": 0, "sensor_timeout": 5.0,
+               "max_jump": 0.0, "rate": 250.0}
+    for name, value in refused.items():
+        [(ok, reason)] = probe.set_parameters({name: value})
+        assert not ok and reason, (name, value)
+    # Combinations the law or the supervisor refuse (the on-set-parameters callback).
+    [(ok, reason)] = probe.set_parameters({"contact_force": 0.2})
+    assert not ok and "release_force" in reason
+    [(ok, reason)] = probe.set_parameters({"workspace_min": [1.5, 0.0, 0.0]})
+    assert not ok and "workspace" in reason
+    [(ok, reason)] = probe.set_parameters({"sensor_recovery": 0.01})
+    assert not ok and "sensor_recovery" in reason
+    [(ok, reason)] = probe.set_parameters({"max_force": 50})  # an integer for a double
+    assert not ok
+    # A refused value changed nothing; a good one is taken.
+    assert probe.get_parameters(["max_force", "setpoint_timeout", "confirm_ticks", "contact_force", "rate",
+                                 "workspace_min"]) == {
+        "max_force": 60.0, "setpoint_timeout": 0.5, "confirm_ticks": 2, "contact_force": 2.0, "rate": 125.0,
+        "workspace_min": [0.2, -0.6, 0.1]}
+    assert probe.set_parameters({"max_force": 55.0}) == [(True, "")]
+    assert probe.get_parameters(["max_force"]) == {"max_force": 55.0}
+    assert probe.set_parameters({"max_force": 60.0}) == [(True, "")]
+
+
+def test_setpoint_stream_stop_while_pressing_retracts_and_reset_restores(cell) -> None:
+    probe, grinder = cell["probe"], cell["grinder"]
+    _press(cell)
+    p0, r0 = probe.tool()
+    n_status = len(probe.status)
+    t0 = time.monotonic()
+    probe.stream(None)  # the stepper dies
+    assert probe.wait_until(lambda: probe.state().get("state") == "fault", 3.0), probe.state()
+    assert "set-point stream lost" in probe.state()["fault"]
+    t_fault = next(t for t, s in probe.status[n_status:] if s["state"] == "fault")
+    assert t_fault - t0 < 1.5
+    assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 1.0)
+    probe.spin_for(0.5)
+    lifted = float((p0 - probe.tool()[0]) @ r0[:, 2])
+    assert 0.007 < lifted < 0.015, lifted
+    # Latched: set-points coming back do not move the arm until the fault is cleared.
+    grinder.hold_stream()
+    probe.spin_for(0.5)
+    assert probe.state()["state"] == "fault" and probe.fn_recent() < 1.0
+    probe.stream(None)
+    res = probe.reset_fault()
+    assert res.success and "set-point stream lost" in res.message
+    assert grinder.press()  # the cell is usable again without restarting a node
+
+
+def test_driver_hang_stops_commands_and_latches(cell) -> None:
+    probe, bridge = cell["probe"], cell["bridge"]
+    _press(cell)
+    n_status = len(probe.status)
+    bridge.signal(signal.SIGSTOP)  # joint_states and the wrench stop
+    t0 = time.monotonic()
+    probe.spin_for(2.5)
+    n_cmd = len(probe.cmds)
+    probe.spin_for(0.3)
+    assert len(probe.cmds) == n_cmd, "commands kept coming without joint_states"
+    last_cmd = max((c[0] for c in probe.cmds), default=0.0)
+    assert last_cmd - t0 < 0.5, f"commands went on for {last_cmd - t0:.2f} s without joint_states"
+    bridge.signal(signal.SIGCONT)
+    assert probe.wait_until(lambda: probe.driver_alive_since(time.monotonic() - 0.05), 10.0)
+    probe.spin_for(0.5)
+    states = [s["state"] for _, s in probe.status[n_status:]]
+    assert "sensor_lost" in states and states[-1] == "sensor_fault", states
+    n_cmd = len(probe.cmds)
+    probe.spin_for(0.3)
+    assert len(probe.cmds) == n_cmd, "commanding again before the fault was cleared"
+    assert cell["ctl"].alive() and bridge.alive()
+    assert probe.reset_fault().success
+    assert probe.wait_until(lambda: len(probe.cmds) > n_cmd + 20, 5.0)
+
+
+def test_controller_sigkill_during_motion_and_restart(cell) -> None:
+    probe, grinder, ctl, bridge = cell["probe"], cell["grinder"], cell["ctl"], cell["bridge"]
+    probe.stream(None)
+    if probe.state().get("state") not in ("running", "holding"):
+        assert probe.reset_fault().success
+    probe.spin_for(0.2)
+    p_start, _ = probe.tool()
+    up = grinder.p_surface + 0.03 * grinder.normal - p_start
+    probe.stream(lambda t: (p_start + min(t / 2.0, 1.0) * up, grinder.q, 0.0))  # lift off in the air
+    probe.spin_for(1.0)
+    t_kill = time.monotonic()
+    ctl.kill()  # SIGKILL mid-motion
+    probe.spin_for(1.5)
+    assert bridge.alive() and probe.driver_alive_since(t_kill + 1.0), "the bridge stopped with the controller"
+    # The arm holds the last set-point it got (reached it, stays there).
+    p_last, _ = ROBOT.fk(probe.cmds[-1][2])
+    p_held, _ = probe.tool()
+    assert np.linalg.norm(p_held - p_last) < 2e-3, (p_held, p_last)
+    probe.spin_for(0.5)
+    assert np.linalg.norm(probe.tool()[0] - p_held) < 5e-4
+    probe.stream(None)
+    n_cmd = len(probe.cmds)
+    ctl.start()
+    assert probe.wait_until(lambda: len(probe.cmds) > n_cmd + 10 and probe.state().get("state") == "running",
+                            60.0), ctl.log_tail()
+    p_now, _ = probe.tool()
+    target = p_now + np.array([0.0, 0.02, 0.0])
+    probe.stream(lambda t: (p_now + min(t, 1.0) * (target - p_now), grinder.q, 0.0))
+    assert probe.wait_until(lambda: np.linalg.norm(probe.tool()[0] - target) < 2e-3, 10.0), probe.tool()[0]
+    probe.stream(None)
