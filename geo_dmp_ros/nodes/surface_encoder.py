@@ -47,7 +47,8 @@ def read_demonstrations(bags: list[str], csvs: list[str], demo_dir: str = "") ->
     found = sorted(str(p.parent) for p in Path(demo_dir).glob("*/metadata.yaml")) if demo_dir else []
     if demo_dir and not Path(demo_dir).is_dir():
         raise ValueError(f"demo_dir {demo_dir!r} is not a folder")
-    demos = [read_demo_bag(b) for b in [*bags, *found] if b] + [read_demo_csv(c) for c in csvs if c]
+    # Recorded bags hold the approach and lift-off in the air too: keep the pass in contact.
+    demos = [read_demo_bag(b).contact_segment() for b in [*bags, *found] if b] + [read_demo_csv(c) for c in csvs if c]
     if not demos:
         raise ValueError("no demonstrations given (set demo_bags, demo_csvs or demo_dir)")
     return demos

@@ -1,0 +1,178 @@
+"""A ROS client for machines without the ``ros2`` CLI: plan a grind and start the stepper.
+
+Equivalent on a full Jazzy install::
+
+    ros2 service call /trajectory_generator/plan_grind nav_msgs/srv/GetPlan \
+      "{start: {header: {frame_id: world}, pose: {position: {x: 0.55, y: -0.05, z: 0.24}}},
+        goal: {header: {frame_id: world}, pose: {position: {x: 0.65, y: 0.05, z: 0.24}}}}"
+    ros2 service call /dmp_stepper/start std_srvs/srv/Trigger
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.srv import GetPlan
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+from std_msgs.msg import Float64, String
+from std_srvs.srv import Trigger
+
+from ..core import quaternion as quat
+from .conversions import pose_from_msg, pose_stamped, wrench_stamped
+
+
+@dataclass(frozen=True)
+class GrindOutcome:
+    """What a grind request came to."""
+
+    planned: bool
+    samples: int
+    started: bool
+    message: str
+    final_progress: float
+
+
+def _call(node: Node, client, request, timeout: float):
+    if not client.wait_for_service(timeout_sec=timeout):
+        raise TimeoutError(f"service {client.srv_name} not available after {timeout:.0f} s")
+    future = client.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
+    if not future.done():
+        raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:.0f} s")
+    return future.result()
+
+
+def _waypoints(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, lift: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Up to a safe height, across, down: the corners of a transit that stays clear of the part."""
+    z_safe = max(p0[2], p1[2]) + lift
+    up = np.array([p0[0], p0[1], z_safe])
+    over = np.array([p1[0], p1[1], z_safe])
+    return [(up, q0), (over, q1), (p1, q1)]
+
+
+def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float = 0.02,
+                tol: float = 0.002, timeout: float = 60.0, speed: float = 0.05, turn_rate: float = 0.5,
+                rate_hz: float = 100.0, lift: float = 0.03) -> bool:
+    """Bring the tool, in the air and with zero force, to ``clearance`` above the pass's first
+    pose (back along the tool axis), so the pass starts with a short straight approach.
+
+    The target moves from the measured pose up to a safe height, across and down at ``speed``
+    (m/s) and ``turn_rate`` (rad/s), so no set-point ever jumps (the controller refuses jumps).
+    True once the tool is within ``tol`` of the hover pose."""
+    p, q = pose_from_msg(pose.pose)
+    hover = p - clearance * quat.rotate(q, np.array([0.0, 0.0, 1.0]))
+    frame = pose.header.frame_id or "world"
+    pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
+    pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
+    measured: list[tuple[np.ndarray, np.ndarray]] = []
+    node.create_subscription(PoseStamped, "tool_pose", lambda m: measured.append(pose_from_msg(m.pose)),
+                             qos_profile_sensor_data)
+    end = time.monotonic() + timeout
+    while not measured and time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    if not measured:
+        return False
+    target_p, target_q = measured[-1]
+    legs = _waypoints(target_p, target_q, hover, q, lift)
+    dt = 1.0 / rate_hz
+    while time.monotonic() < end:
+        if legs:
+            goal_p, goal_q = legs[0]
+            step = goal_p - target_p
+            dist = float(np.linalg.norm(step))
+            ang = float(quat.distance(target_q, goal_q))
+            frac = min(1.0, max(speed * dt / dist if dist > 1e-9 else 1.0, turn_rate * dt / ang if ang > 1e-9 else 1.0))
+            target_p = target_p + frac * step
+            target_q = quat.slerp(target_q, goal_q, frac)
+            if frac >= 1.0:
+                legs.pop(0)
+        stamp = node.get_clock().now().to_msg()
+        pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
+        pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
+        rclpy.spin_once(node, timeout_sec=dt)
+        if not legs and np.linalg.norm(measured[-1][0] - hover) < tol:
+            return True
+    return False
+
+
+def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float) -> tuple[bool, str, float]:
+    """Trigger ``stepper``/start (retrying while it has not learned the latched reference yet)
+    and, with ``wait``, spin until ``grind/progress`` reaches 1. Returns (started, message,
+    final progress)."""
+    progress = [0.0]
+    node.create_subscription(Float64, "grind/progress", lambda m: progress.__setitem__(0, m.data), qos_profile_sensor_data)
+    client = node.create_client(Trigger, f"{stepper}/start")
+    deadline = time.monotonic() + timeout
+    while True:
+        res = _call(node, client, Trigger.Request(), timeout)
+        retry = any(w in res.message.lower() for w in ("no reference", "no skill", "learning"))
+        if res.success or not retry or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
+    if not res.success or not wait:
+        return res.success, res.message, progress[0]
+    t_end = time.monotonic() + done_timeout
+    while progress[0] < 1.0 - 1e-9 and time.monotonic() < t_end:
+        rclpy.spin_once(node, timeout_sec=0.1)
+    # Let the stepper publish its final zero-force set-point before the caller moves on.
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return True, res.message, progress[0]
+
+
+def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str = "world",
+                  generator: str = "/trajectory_generator", stepper: str = "/dmp_stepper",
+                  wait: bool = True, timeout: float = 30.0, done_timeout: float = 600.0,
+                  tool_frame: str = "tool_disc_tcp", hover: bool = True) -> GrindOutcome:
+    """Plan a grind from ``start`` to ``goal`` (world points on the part, m) and start it.
+
+    With ``hover``, first bring the tool above the pass's start (:func:`hover_above`). With
+    ``wait``, block until ``grind/progress`` reaches 1 (or ``done_timeout`` passes)."""
+    rclpy.init()
+    node = rclpy.create_node("geo_dmp_grind_client")
+    try:
+        req = GetPlan.Request()
+        for pose, xyz in ((req.start, start), (req.goal, goal)):
+            pose.header.frame_id = frame_id
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in xyz)
+            pose.pose.orientation.w = 1.0
+        status: list[str] = []
+        node.create_subscription(String, f"{generator}/status", lambda m: status.append(m.data), 10)
+        plan = _call(node, node.create_client(GetPlan, f"{generator}/plan_grind"), req, timeout)
+        if not plan.plan.poses:
+            t_end = time.monotonic() + 1.0
+            while not status and time.monotonic() < t_end:
+                rclpy.spin_once(node, timeout_sec=0.1)
+            return GrindOutcome(False, 0, False, status[-1] if status else "refused (see the generator's log)", 0.0)
+        n = len(plan.plan.poses)
+        if hover and not hover_above(node, plan.plan.poses[0], tool_frame):
+            return GrindOutcome(True, n, False, "the tool did not reach the hover pose above the start", 0.0)
+        started, message, progress = start_and_wait(node, stepper, wait, timeout, done_timeout)
+        return GrindOutcome(True, n, started, message, progress)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def reproduce(first_pose: PoseStamped, stepper: str = "/dmp_stepper", tool_frame: str = "tool_pen_tcp",
+              timeout: float = 30.0, done_timeout: float = 600.0) -> GrindOutcome:
+    """Run a stepper that learned from a demonstration: hover above its first pose, start, wait."""
+    rclpy.init()
+    node = rclpy.create_node("geo_dmp_reproduce_client")
+    try:
+        if not hover_above(node, first_pose, tool_frame):
+            return GrindOutcome(True, 0, False, "the tool did not reach the hover pose above the start", 0.0)
+        started, message, progress = start_and_wait(node, stepper, True, timeout, done_timeout)
+        return GrindOutcome(True, 0, started, message, progress)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+__all__ = ["GrindOutcome", "hover_above", "reproduce", "request_grind", "start_and_wait"]
