@@ -3,7 +3,7 @@ against the command, and the set-point stream's rate.
 
 An execution bag holds ``sim/tool_pose`` (ground truth from the simulator), ``ft_sensor/wrench``,
 ``grind/desired_pose`` and ``grind/desired_wrench`` (and optionally ``joint_commands``). Contact
-is where the measured normal force exceeds ``contact_n``.
+is where a force is commanded and the measured normal force exceeds ``contact_n``.
 """
 from __future__ import annotations
 
@@ -103,18 +103,31 @@ def _chamfer_errors(part: ChamferPart, p: Array, q: Array) -> tuple[Array, Array
     return dist * 1e3, err
 
 
-def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0) -> tuple[dict[str, Any], Streams]:
-    """Metrics of one executed grind (see the module doc)."""
+def grinding_mask(t: Array, s: Streams, contact_n: float, settle_s: float = 0.0) -> Array:
+    """Where the tool grinds: force commanded (> 1 N) and measured (> ``contact_n``), optionally
+    without the first ``settle_s`` seconds after the command rises (the force step's transient)."""
+    cmd = np.interp(t, s.t_des_wrench, s.fn_des, left=0.0, right=0.0) if len(s.t_des_wrench) else np.zeros_like(t)
+    mask = (cmd > 1.0) & (np.interp(t, s.t_wrench, s.fn) > contact_n)
+    if settle_s > 0 and len(s.t_des_wrench):
+        rising = s.t_des_wrench[1:][(s.fn_des[1:] > 1.0) & (s.fn_des[:-1] <= 1.0)]
+        for t_on in rising:
+            mask &= ~((t >= t_on) & (t < t_on + settle_s))
+    return mask
+
+
+def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: float = 0.5) -> tuple[dict[str, Any], Streams]:
+    """Metrics of one executed grind (see the module doc). Force tracking is reported after the
+    first ``settle_s`` seconds of each pressing phase (``force_error_n``) and over all of it
+    (``force_error_all_n``)."""
     s = read_streams(bag)
-    fn_at_pose = np.interp(s.t_pose, s.t_wrench, s.fn)
-    contact = fn_at_pose > contact_n
+    contact = grinding_mask(s.t_pose, s, contact_n)
     if part == "chamfer":
         pos_err, ori_err = _chamfer_errors(CHAMFER_PART, s.p[contact], s.q[contact])
     else:
         pos_err, ori_err = _freeform_errors(get_freeform_part(part), s.p[contact], s.q[contact])
-    in_contact_w = s.fn > contact_n
     cmd = np.interp(s.t_wrench, s.t_des_wrench, s.fn_des) if len(s.t_des_wrench) else np.zeros_like(s.fn)
-    ferr = (s.fn - cmd)[in_contact_w]
+    ferr = (s.fn - cmd)[grinding_mask(s.t_wrench, s, contact_n, settle_s)]
+    ferr_all = (s.fn - cmd)[grinding_mask(s.t_wrench, s, contact_n)]
 
     def stats(x: Array) -> dict[str, float]:
         if len(x) == 0:
@@ -129,6 +142,7 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0) -> tuple[d
         "position_error_mm": stats(pos_err),
         "orientation_error_deg": stats(ori_err),
         "force_error_n": stats(ferr),
+        "force_error_all_n": stats(ferr_all),
         "stepper": _rate_stats(s.t_des, 1000.0),
         "controller": _rate_stats(s.t_cmd, 125.0) if len(s.t_cmd) else None,
     }
@@ -171,8 +185,7 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
         ax.legend(fontsize=8)
         ax.set_title("normal force")
         ax = axes[1, 0]
-        fn_at_pose = np.interp(s.t_pose, s.t_wrench, s.fn)
-        contact = fn_at_pose > 3.0
+        contact = grinding_mask(s.t_pose, s, 3.0)
         if m["part"] == "chamfer":
             pe, oe = _chamfer_errors(CHAMFER_PART, s.p, s.q)
         else:

@@ -47,23 +47,26 @@ def _call(node: Node, client, request, timeout: float):
     return future.result()
 
 
-def _waypoints(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, lift: float) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Up to a safe height, across, down: the corners of a transit that stays clear of the part."""
+def _waypoints(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, lift: float,
+               speed: float) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Up to a safe height, across, down: the corners (and speeds) of a transit that stays
+    clear of the part."""
     z_safe = max(p0[2], p1[2]) + lift
     up = np.array([p0[0], p0[1], z_safe])
     over = np.array([p1[0], p1[1], z_safe])
-    return [(up, q0), (over, q1), (p1, q1)]
+    return [(up, q0, speed), (over, q1, speed), (p1, q1, speed)]
 
 
 def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float = 0.02,
                 tol: float = 0.002, timeout: float = 60.0, speed: float = 0.05, turn_rate: float = 0.5,
-                rate_hz: float = 100.0, lift: float = 0.03) -> bool:
-    """Bring the tool, in the air and with zero force, to ``clearance`` above the pass's first
-    pose (back along the tool axis), so the pass starts with a short straight approach.
+                rate_hz: float = 100.0, lift: float = 0.03, touch_speed: float = 0.005) -> bool:
+    """Bring the tool, with zero force, onto the pass's first pose: up to a safe height, across
+    to ``clearance`` above the start (back along the tool axis), then down to the start at
+    ``touch_speed``, so the pass begins touching the part instead of striking it (an arm sent
+    straight onto the surface hits it at the controller's speed limit).
 
-    The target moves from the measured pose up to a safe height, across and down at ``speed``
-    (m/s) and ``turn_rate`` (rad/s), so no set-point ever jumps (the controller refuses jumps).
-    True once the tool is within ``tol`` of the hover pose."""
+    The target moves at ``speed`` (m/s) and ``turn_rate`` (rad/s), so no set-point ever jumps
+    (the controller refuses jumps). True once the tool is within ``tol`` of the start."""
     p, q = pose_from_msg(pose.pose)
     hover = p - clearance * quat.rotate(q, np.array([0.0, 0.0, 1.0]))
     frame = pose.header.frame_id or "world"
@@ -78,15 +81,16 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     if not measured:
         return False
     target_p, target_q = measured[-1]
-    legs = _waypoints(target_p, target_q, hover, q, lift)
+    legs = _waypoints(target_p, target_q, hover, q, lift, speed) + [(p, q, touch_speed)]
     dt = 1.0 / rate_hz
     while time.monotonic() < end:
         if legs:
-            goal_p, goal_q = legs[0]
+            goal_p, goal_q, leg_speed = legs[0]
             step = goal_p - target_p
             dist = float(np.linalg.norm(step))
             ang = float(quat.distance(target_q, goal_q))
-            frac = min(1.0, max(speed * dt / dist if dist > 1e-9 else 1.0, turn_rate * dt / ang if ang > 1e-9 else 1.0))
+            # The step honours both limits: translation and rotation.
+            frac = min(1.0, leg_speed * dt / dist if dist > 1e-9 else 1.0, turn_rate * dt / ang if ang > 1e-9 else 1.0)
             target_p = target_p + frac * step
             target_q = quat.slerp(target_q, goal_q, frac)
             if frac >= 1.0:
@@ -95,7 +99,7 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
         pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
         pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
         rclpy.spin_once(node, timeout_sec=dt)
-        if not legs and np.linalg.norm(measured[-1][0] - hover) < tol:
+        if not legs and np.linalg.norm(measured[-1][0] - p) < tol:
             return True
     return False
 
