@@ -3,11 +3,13 @@ own ROS_DOMAIN_ID (90), a probe node injecting bad messages, stopping streams, s
 parameters over SetParameters, and killing nodes with SIGKILL.
 
 Behaviour is asserted with generous time bounds (the precise "within 100 ms" figures come from
-``geo-dmp bench faults``). The controller runs with ``setpoint_timeout:=0.5`` and
-``sensor_recovery:=2.0`` so that the probe and the bridge, Python processes on a possibly
-loaded machine, do not trip the watchdogs by stalling (seen here: bridge gaps of 0.5-0.9 s at
-a load of 15 on 2 cores); the 50 ms / 0.5 s defaults are exercised in simulated time in
-test_controller_faults.py. Setting up a pressing state is retried after such a stall.
+``geo-dmp bench faults``). The controller runs with ``setpoint_timeout:=1.0`` and
+``sensor_recovery:=5.0`` so that the probe and the bridge, Python processes on a possibly
+loaded machine, do not trip the watchdogs by stalling (seen here, 2 cores shared with other
+test runs: probe stalls of 0.7 s, bridge gaps over 2 s); the driver-hang test lowers
+sensor_recovery for its own run (parameters are live), and the 50 ms / 0.5 s defaults are
+exercised in simulated time in test_controller_faults.py. Setting up a pressing state is
+retried after such a stall.
 """
 from __future__ import annotations
 
@@ -28,7 +30,7 @@ from geo_dmp_ros.robot.kinematics import RobotModel  # noqa: E402
 # This module's ROS_DOMAIN_ID (the fault tests own 90-101); another run of the suite at the same
 # time (a second checkout, a developer's run) picks another with GEO_DMP_FAULT_TEST_DOMAIN.
 DOMAIN = int(os.environ.get("GEO_DMP_FAULT_TEST_DOMAIN", "90"))
-CONTROLLER_ARGS = ["-p", "setpoint_timeout:=0.5", "-p", "sensor_recovery:=2.0"]
+CONTROLLER_ARGS = ["-p", "setpoint_timeout:=1.0", "-p", "sensor_recovery:=5.0"]
 ROBOT = RobotModel("disc")
 MAX_STEP = 1.5 * ROBOT.qd_max * 0.008 + 1e-6  # the controller's last gate per cycle
 
@@ -53,7 +55,7 @@ def cell():
         bridge.close()
 
 
-def _press(cell, attempts: int = 3) -> None:
+def _press(cell, attempts: int = 4) -> None:
     probe, grinder = cell["probe"], cell["grinder"]
     for _ in range(attempts):
         if probe.state().get("state") not in ("running", "holding"):
@@ -83,20 +85,25 @@ def test_bad_messages_never_reach_a_joint_command(cell) -> None:
         (np.array([0.6, 0.05, -0.5]), q, f),               # outside the workspace box
         (p, q, 500.0), (p, q, -20.0), (p, q, float("nan")), (p, q, 60.0),  # absurd forces
     ]
+    expected = {"grind/desired_pose." + r for r in ("nonfinite", "quaternion", "frame", "stale_stamp", "jump",
+                                                    "workspace")}
+    expected |= {"grind/desired_wrench." + r for r in ("frame", "stale_stamp", "force_range", "nonfinite")}
     n_cmd = len(probe.cmds)
-    end = time.monotonic() + 1.5
+    t_start = time.monotonic()
     k = 0
     nxt = time.monotonic()
-    while time.monotonic() < end:
+    # At least 1.5 s; on until every kind was seen (best-effort streams drop some under load).
+    while time.monotonic() - t_start < 10.0:
+        if time.monotonic() - t_start > 1.5 and expected <= set(probe.state().get("rejected", [])):
+            break
         probe.publish(p, q, f)  # the good stream goes on at 125 Hz, a bad message after each
         probe.publish(*bad[k % len(bad)])
         k += 1
         nxt += 0.008
         probe.spin_for(max(nxt - time.monotonic(), 0.0))
     probe.stream(lambda t: (p, q, f))
-    probe.spin_for(0.5)
+    assert probe.wait_until(lambda: len(probe.cmds) > n_cmd + 50, 5.0), "the controller stopped commanding"
     cmds = probe.cmds[n_cmd:]
-    assert len(cmds) > 50, "the controller stopped commanding"
     ok, why = command_stream_ok(cmds, MAX_STEP)
     assert ok, why
     # Nothing moved the arm towards the bad targets, and it still presses with the good force.
@@ -105,9 +112,6 @@ def test_bad_messages_never_reach_a_joint_command(cell) -> None:
     assert abs(probe.fn_recent() - f) < 2.0
     st = probe.state()
     assert st["state"] == "running", st
-    expected = {"grind/desired_pose." + r for r in ("nonfinite", "quaternion", "frame", "stale_stamp", "jump",
-                                                    "workspace")}
-    expected |= {"grind/desired_wrench." + r for r in ("frame", "stale_stamp", "force_range", "nonfinite")}
     assert expected <= set(st["rejected"]), expected - set(st["rejected"])
     # The counters are on diagnostics (about 1 Hz).
     n_diag = len(cell["diags"])
@@ -139,11 +143,41 @@ def test_out_of_range_parameters_are_refused(cell) -> None:
     # A refused value changed nothing; a good one is taken.
     assert probe.get_parameters(["max_force", "setpoint_timeout", "confirm_ticks", "contact_force", "rate",
                                  "workspace_min"]) == {
-        "max_force": 60.0, "setpoint_timeout": 0.5, "confirm_ticks": 2, "contact_force": 2.0, "rate": 125.0,
+        "max_force": 60.0, "setpoint_timeout": 1.0, "confirm_ticks": 2, "contact_force": 2.0, "rate": 125.0,
         "workspace_min": [0.2, -0.6, 0.1]}
     assert probe.set_parameters({"max_force": 55.0}) == [(True, "")]
     assert probe.get_parameters(["max_force"]) == {"max_force": 55.0}
     assert probe.set_parameters({"max_force": 60.0}) == [(True, "")]
+
+
+def _retracted(probe: CellProbe, p0: np.ndarray, z: np.ndarray, what: str) -> None:
+    assert probe.wait_until(lambda: probe.state().get("state") == "fault", 4.0), probe.state()
+    assert what in probe.state()["fault"], probe.state()
+    assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 3.0), probe.fn_recent()
+    # lifted off along -z_tool (the simulation may run slower than real time under load)
+    assert probe.wait_until(lambda: float((p0 - probe.tool()[0]) @ z) > 0.007, 5.0), probe.tool()[0]
+
+
+def test_limits_trip_a_safe_retract(cell) -> None:
+    probe, grinder = cell["probe"], cell["grinder"]
+    # Over-force: the limit is lowered below the force being pressed.
+    _press(cell)
+    p0, r0 = probe.tool()
+    assert probe.set_parameters({"max_force": 12.0}) == [(True, "")]
+    _retracted(probe, p0, r0[:, 2], "above the limit 12 N")
+    assert probe.set_parameters({"max_force": 60.0}) == [(True, "")]
+    # Excessive speed: the desired pose runs away along the surface at 1 m/s.
+    _press(cell)
+    p0, r0 = probe.tool()
+    p, q, f = grinder.p_surface.copy(), grinder.q, grinder.fn
+    x = r0[:, 0]
+    n_cmd = len(probe.cmds)
+    probe.stream(lambda t: (p + min(t, 0.04) * x, q, f))
+    _retracted(probe, p0, r0[:, 2], "max_cartesian_speed")
+    probe.stream(None)
+    ok, why = command_stream_ok(probe.cmds[n_cmd:], MAX_STEP)
+    assert ok, why
+    assert abs(float((probe.tool()[0] - p0) @ x)) < 0.02  # it did not follow the runaway
 
 
 def test_setpoint_stream_stop_while_pressing_retracts_and_reset_restores(cell) -> None:
@@ -153,14 +187,15 @@ def test_setpoint_stream_stop_while_pressing_retracts_and_reset_restores(cell) -
     n_status = len(probe.status)
     t0 = time.monotonic()
     probe.stream(None)  # the stepper dies
-    assert probe.wait_until(lambda: probe.state().get("state") == "fault", 3.0), probe.state()
+    assert probe.wait_until(lambda: probe.state().get("state") == "fault", 4.0), probe.state()
     assert "set-point stream lost" in probe.state()["fault"]
     t_fault = next(t for t, s in probe.status[n_status:] if s["state"] == "fault")
-    assert t_fault - t0 < 1.5
+    assert t_fault - t0 < 2.5
     assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 1.0)
+    assert probe.wait_until(lambda: float((p0 - probe.tool()[0]) @ r0[:, 2]) > 0.008, 5.0)
     probe.spin_for(0.5)
     lifted = float((p0 - probe.tool()[0]) @ r0[:, 2])
-    assert 0.007 < lifted < 0.015, lifted
+    assert 0.008 < lifted < 0.015, lifted  # 10 mm, then held
     # Latched: set-points coming back do not move the arm until the fault is cleared.
     grinder.hold_stream()
     probe.spin_for(0.5)
@@ -168,16 +203,25 @@ def test_setpoint_stream_stop_while_pressing_retracts_and_reset_restores(cell) -
     probe.stream(None)
     res = probe.reset_fault()
     assert res.success and "set-point stream lost" in res.message
-    assert grinder.press()  # the cell is usable again without restarting a node
+    _press(cell)  # the cell is usable again without restarting a node
 
 
 def test_driver_hang_stops_commands_and_latches(cell) -> None:
     probe, bridge = cell["probe"], cell["bridge"]
     _press(cell)
+    assert probe.set_parameters({"sensor_recovery": 0.5}) == [(True, "")]
+    try:
+        _driver_hang(cell)
+    finally:
+        probe.set_parameters({"sensor_recovery": 5.0})
+
+
+def _driver_hang(cell) -> None:
+    probe, bridge = cell["probe"], cell["bridge"]
     n_status = len(probe.status)
     bridge.signal(signal.SIGSTOP)  # joint_states and the wrench stop
     t0 = time.monotonic()
-    probe.spin_for(2.5)
+    probe.spin_for(1.5)
     n_cmd = len(probe.cmds)
     probe.spin_for(0.3)
     assert len(probe.cmds) == n_cmd, "commands kept coming without joint_states"

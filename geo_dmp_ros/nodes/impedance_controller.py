@@ -222,9 +222,10 @@ class ImpedanceController(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         v = self._values()
-        for prm in params:
-            if prm.name not in _BY_NAME:
-                return SetParametersResult(successful=False, reason=f"unknown parameter {prm.name!r}")
+        ours = [prm for prm in params if prm.name in _BY_NAME]  # others (use_sim_time) are rclpy's
+        if not ours:
+            return SetParametersResult(successful=True)
+        for prm in ours:
             v[prm.name] = prm.value
         for name in ("workspace_min", "workspace_max"):
             arr = v[name]
@@ -238,7 +239,7 @@ class ImpedanceController(Node):
         self.supervisor.params = safety_params
         self.supervisor.pose.arm_gap = self.supervisor.force.arm_gap = safety_params.setpoint_timeout
         self._speed.window = safety_params.speed_window
-        self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value}" for p in params))
+        self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value}" for p in ours))
         return SetParametersResult(successful=True)
 
     # -- inputs -----------------------------------------------------------------------------
@@ -351,10 +352,15 @@ class ImpedanceController(Node):
 
     # -- cycle ------------------------------------------------------------------------------
     def _pressing(self) -> bool:
+        """Whether the controller presses or wants to: a force wanted (ignored during a
+        retract until it is done), contact felt, or the law approaching / in contact."""
         ctl = self.controller
         st = ctl.state
-        return (self._fn_target > 0.0 or self._fn_measured > ctl.params.release_force
-                or (st is not None and st.phase in (law.Phase.APPROACH, law.Phase.CONTACT)))
+        if self._fn_measured > ctl.params.release_force:
+            return True
+        if ctl.in_fault:
+            return not ctl.retract_done
+        return self._fn_target > 0.0 or (st is not None and st.phase in (law.Phase.APPROACH, law.Phase.CONTACT))
 
     def _tick(self) -> None:
         sup, ctl = self.supervisor, self.controller
