@@ -45,8 +45,10 @@ def _run(args: argparse.Namespace) -> int:
         rows, info = run_fault_bench(args.domain, log)
     except RuntimeError as exc:
         raise CliError(str(exc)) from None
-    head = ("fault", "survived", "what was lost", "detected (ms)", "safe (ms)")
-    table = [(r.fault, "yes" if r.survived else "NO", r.lost, _fmt_ms(r.detect_ms), _fmt_ms(r.safe_ms)) for r in rows]
+    head = ("fault", "survived", "what was lost", "detected (ms)", "safe (ms)", "safe after detection (ms)")
+    table = [(r.fault, "yes" if r.survived else "NO", r.lost, _fmt_ms(r.detect_ms), _fmt_ms(r.safe_ms),
+              _fmt_ms(r.safe_ms - r.detect_ms if r.safe_ms is not None and r.detect_ms is not None
+                      and r.safe_ms >= r.detect_ms else None)) for r in rows]
     widths = [max(len(head[i]), *(len(row[i]) for row in table)) for i in range(len(head))]
     widths[2] = min(widths[2], 70)
     line = "  ".join(f"{{:<{w}}}" for w in widths)
@@ -54,8 +56,9 @@ def _run(args: argparse.Namespace) -> int:
     print(line.format(*("-" * w for w in widths)))
     for row in table:
         print(line.format(*row))
-    print("detected: the controller's ~/status reports the fault; safe: normal force < 1 N and the tool "
-          "moving away (retracts), or the controller silent (sensor loss); times from the injection")
+    print("detected: the controller's ~/status reports it; safe: normal force < 1 N and the tool moving away "
+          "(retracts), or the last joint command (driver hung); times from the injection, as the probe sees them. "
+          "Injections run with the default watchdogs; the scenes are set up with relaxed ones.")
     out = {"machine": {"cpus": os.cpu_count(), "load": os.getloadavg()}, "seconds": time.monotonic() - t0,
            "domain_id": args.domain, "rows": rows_as_dicts(rows),
            "logs": {"impedance_controller": info.get("controller_log", ""), "sim_bridge": info.get("bridge_log", "")}}

@@ -454,6 +454,12 @@ def inject_while_holding(probe: CellProbe, good: Setpoint, bad: Sequence[tuple],
     return k
 
 
+#: Watchdog parameters while the bench sets a scene up, and (the controller's defaults) while
+#: it injects a fault.
+SETUP_WATCHDOGS = {"setpoint_timeout": 0.3, "sensor_recovery": 2.0}
+DEFAULT_WATCHDOGS = {"setpoint_timeout": 0.05, "sensor_recovery": 0.5}
+
+
 def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple[list[FaultResult], dict]:
     """Start a bridge and a controller on ``domain_id``, inject each fault, return the rows
     and run information. Every node started here is stopped before returning."""
@@ -471,9 +477,16 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
         return probe.wait_until(lambda: bool(probe.truth) and bool(probe.cmds)
                                 and probe.state().get("state") == "running", timeout)
 
+    def watchdogs(values: dict[str, float]) -> None:
+        res = probe.set_parameters(values)
+        if not all(ok for ok, _ in res):
+            raise RuntimeError(f"could not set the watchdog parameters {values}: {res}")
+
     def pressing(label: str, attempts: int = 3) -> bool:
-        # A fresh pressing state (the probe is a Python process on a possibly loaded machine:
-        # if its own stream stalls past the watchdog, the controller rightly retracts; retry).
+        # A fresh pressing state. The probe and the bridge are Python processes on a possibly
+        # loaded machine: the set-up runs with relaxed watchdogs (SETUP_WATCHDOGS) so that their
+        # own stalls do not trip them; every injection runs with the defaults (DEFAULT_WATCHDOGS).
+        watchdogs(SETUP_WATCHDOGS)
         for k in range(attempts):
             if probe.state().get("state") != "running" or k > 0:
                 probe.stream(None)
@@ -493,6 +506,7 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
             rows.append(FaultResult(name, False, "could not set up the pressing state"))
             return
         p0, r0 = probe.tool()
+        watchdogs(DEFAULT_WATCHDOGS)
         n_status = len(probe.status)
         t0 = inject()
         safe = time_to_safe(probe, t0, r0[:, 2], p0)
@@ -525,6 +539,7 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
             bad = [(np.array([np.nan, 0.0, 0.0]), q, f), (p, np.array([np.inf, 0.0, 0.0, 0.0]), f),
                    (p, 1.1 * q, f), (p, q, f, "base_link"), (p, q, f, "world", "tool", time.time_ns() - 5_000_000_000),
                    (p + np.array([0.2, 0.0, 0.0]), q, f), (np.array([0.6, 0.05, -0.3]), q, f)]
+            watchdogs(DEFAULT_WATCHDOGS)
             k = inject_while_holding(probe, (p, q, f), bad, 1.0)
             probe.stream(lambda t: (p, q, f))
             probe.spin_for(0.3)
@@ -579,6 +594,7 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
         if pressing(name):
             n_cmd, n_status = len(probe.cmds), len(probe.status)
             t0 = time.monotonic()
+            watchdogs(DEFAULT_WATCHDOGS)
             bridge.signal(signal.SIGSTOP)
             probe.spin_for(1.0)
             last_seen = max((t for t, _ in probe.fn if t <= t0 + 1.0), default=t0)
@@ -603,6 +619,7 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
         probe.stream(None)
         probe.reset_fault()
         probe.spin_for(0.2)
+        watchdogs(DEFAULT_WATCHDOGS)
         p_start, _ = probe.tool()
         seg = grinder.p_surface + 0.03 * grinder.normal - p_start
         probe.stream(lambda t: (p_start + min(t / 2.0, 1.0) * seg, grinder.q, 0.0))
@@ -636,6 +653,7 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
 
         # 8. sim_bridge SIGKILL while pressing (if the set-up succeeds) + restart.
         pressed = pressing("sim_bridge SIGKILL", attempts=5)
+        watchdogs(DEFAULT_WATCHDOGS)
         n_status = len(probe.status)
         t_kill = time.monotonic()
         bridge.kill()
