@@ -8,16 +8,17 @@
 #   3. the chamfer cell: one demonstration of the edge, reproduced with geo and with quat
 #                                                                        -> OUT/chamfer_cell/
 #   4. the report: markdown + JSON + PNGs                                -> OUT/report/
-# Usage: scripts/demo.sh [OUT] [--passes N] [--skip-offline]
+# Usage: scripts/demo.sh [OUT] [--passes N] [--skip-offline] [--skip-surface]
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
 source "$root/scripts/env.sh"
-out="$root/out/demo" passes=5 offline=1
+out="$root/out/demo" passes=5 offline=1 surface=1
 while [ $# -gt 0 ]; do
   case $1 in
     --passes) passes=$2; shift 2 ;;
     --skip-offline) offline=0; shift ;;
+    --skip-surface) surface=0; shift ;;
     -*) echo "demo: unknown option $1" >&2; exit 2 ;;
     *) out=$1; shift ;;
   esac
@@ -39,6 +40,7 @@ if [ "$offline" = 1 ]; then
   geo-dmp experiment chamfer --out "$out/chamfer" > "$out/chamfer.log"
 fi
 
+if [ "$surface" = 1 ]; then
 say "2/4 free-form cell: curved part, disc tool"
 cell="$out/surface_cell"
 rm -rf "$cell"
@@ -77,6 +79,7 @@ while read -r name x0 y0 z0 x1 y1 z1; do
   fi
 done < "$cell/pairs.txt"
 "$s/cell_down.sh" "$cell"
+fi
 
 say "3/4 chamfer cell: C-shaped part, pen tool"
 ccell="$out/chamfer_cell"
@@ -86,30 +89,35 @@ cells+=("$ccell")
   --demo-param pattern:=chamfer
 say "   demonstrating the edge"
 demo_bag=$("$s/record_demos.sh" "$ccell" --passes 1 --retries 2)
+"$s/cell_down.sh" "$ccell"
 mkdir -p "$ccell/grinds"
 for method in geo quat; do
+  # A fresh cell for each run: the pass winds the arm 270 degrees about the tool axis, and
+  # the way back to the start would take the short way round into joint 7's limit.
+  run="$ccell/$method"
+  cells+=("$run")
   say "   reproducing with $method"
-  "$s/start_node.sh" "$ccell" dmp_stepper --name "stepper_$method" -p "method:=$method" \
-    -p "demo_bag:=$demo_bag" -p tool_frame:=tool_pen_tcp
-  ( source "$ccell/env.sh"
+  "$s/cell_up.sh" "$run" --part chamfer --tool pen --domain "$domain" --record-topics "$topics"
+  "$s/start_node.sh" "$run" dmp_stepper -p "method:=$method" -p "demo_bag:=$demo_bag" -p tool_frame:=tool_pen_tcp
+  ( source "$run/env.sh"
     call() { python -m geo_dmp_ros.tools.call_trigger "$@"; }
-    python -m geo_dmp_ros.tools.wait_for --quiet --timeout 60 --services "/stepper_$method/start"
+    python -m geo_dmp_ros.tools.wait_for --quiet --timeout 60 --services /dmp_stepper/start
     bag=$(call /demo_recorder/start --timeout 10)
     ok=1
-    python -m geo_dmp_ros.tools.reproduce_in_cell --demo-bag "$demo_bag" --stepper "/stepper_$method" \
+    python -m geo_dmp_ros.tools.reproduce_in_cell --demo-bag "$demo_bag" --stepper /dmp_stepper \
       --tool-frame tool_pen_tcp >&2 || { ok=0; say "   $method did not complete the pass"; }
     call /demo_recorder/stop --timeout 10 > /dev/null
     [ "$ok" = 0 ] || mv "$bag" "$ccell/grinds/$method" )
-  kill -INT "$(cat "$ccell/pids/stepper_$method.pid")"
-  sleep 1
+  "$s/cell_down.sh" "$run"
 done
-"$s/cell_down.sh" "$ccell"
 
 say "4/4 report -> $out/report"
 chamfer_bags=()
 for m in geo quat; do [ ! -d "$ccell/grinds/$m" ] || chamfer_bags+=("$ccell/grinds/$m"); done
+surface_bags=()
+[ "$surface" = 0 ] || surface_bags=("$cell"/grinds/*)
 geo-dmp report --out "$out/report" \
-  --grinds "$cell"/grinds/* --part curved \
+  --grinds "${surface_bags[@]}" --part curved \
   --chamfer "${chamfer_bags[@]}" \
   --chamfer-experiment "$out/chamfer/results.json"
 say "done: $out/report/report.md"

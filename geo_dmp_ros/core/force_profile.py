@@ -41,6 +41,7 @@ class ForceProfile:
         return cls(basis, w)
 
     def __call__(self, u_normalized: ArrayLike) -> Array:
-        """Force at u/U, shape (K,)."""
+        """Force at u/U, shape (K,), never negative: a pressing force is >= 0, and the
+        regression's ripple where the demonstration lifts off must not command a pull."""
         x = self.basis.phase(np.clip(np.atleast_1d(np.asarray(u_normalized, float)), 0.0, 1.0))
-        return (self.basis.design(x) @ self.weights)[:, 0]
+        return np.maximum((self.basis.design(x) @ self.weights)[:, 0], 0.0)

@@ -98,7 +98,10 @@ def _chamfer_errors(part: ChamferPart, p: Array, q: Array) -> tuple[Array, Array
     phi = phi + 2 * np.pi * np.round((part.phi_start - phi[0]) / (2 * np.pi)) if len(phi) else phi
     dist = np.linalg.norm(p - part.edge_point(phi), axis=1)
     axis = quat.rotate(q, np.array([0.0, 0.0, 1.0]))
-    design_axis = quat.rotate(part.design_orientation(phi), np.array([0.0, 0.0, 1.0]))
+    # The cell's pen leans CHAMFER_TILT_DEG about the feed from the chamfer normal (for reach).
+    from ..sim.craftsman import CHAMFER_TILT_DEG
+
+    design_axis = quat.rotate(part.design_orientation(phi, tilt_deg=CHAMFER_TILT_DEG), np.array([0.0, 0.0, 1.0]))
     err = np.degrees(np.arccos(np.clip(np.sum(axis * design_axis, axis=1), -1, 1)))
     return dist * 1e3, err
 
@@ -158,13 +161,15 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    lines = ["| grind | contact (s) | pos err max / RMS (mm) | ori err max / RMS (deg) | force err RMS / max (N) | stepper (Hz, p99 dev us, max gap ms) |",
+    lines = ["| grind | contact (s) | pos err max / RMS (mm) | ori err max / RMS (deg) | force err RMS / max (N) | set-points in the bag (Hz, p99 dev us, max gap ms) |",
              "|---|---|---|---|---|---|"]
     for name, m, _ in results:
         pe, oe, fe, st = m["position_error_mm"], m["orientation_error_deg"], m["force_error_n"], m["stepper"]
         lines.append(f"| {name} | {m['contact_s']:.1f} | {pe['max']:.2f} / {pe['rms']:.2f} | {oe['max']:.2f} / {oe['rms']:.2f} | "
                      f"{fe['rms']:.2f} / {fe['max']:.2f} | {st['mean_hz']:.1f}, {st['p99_dev_us']:.0f}, {st['max_gap_ms']:.1f} |")
-    md = "# Executed grinds in the simulated cell\n\n" + "\n".join(lines) + "\n"
+    md = ("# Executed grinds in the simulated cell\n\n" + "\n".join(lines) + "\n\n"
+          "Set-point rates are as the recorder received them (best effort: a loaded machine drops some); "
+          "the stepper's own rate is on its ~/status and in `geo-dmp bench nodes`.\n")
     if extra:
         md += "\n" + "\n".join(f"- {k}: {v}" for k, v in extra.items()) + "\n"
     (out / "report.md").write_text(md)

@@ -18,7 +18,7 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.srv import GetPlan
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
@@ -109,7 +109,11 @@ def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_ti
     and, with ``wait``, spin until ``grind/progress`` reaches 1. Returns (started, message,
     final progress)."""
     progress = [0.0]
+    status: list[str] = []
     node.create_subscription(Float64, "grind/progress", lambda m: progress.__setitem__(0, m.data), qos_profile_sensor_data)
+    node.create_subscription(String, f"{stepper}/status", lambda m: status.append(m.data),
+                             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
     client = node.create_client(Trigger, f"{stepper}/start")
     deadline = time.monotonic() + timeout
     while True:
@@ -121,8 +125,16 @@ def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_ti
     if not res.success or not wait:
         return res.success, res.message, progress[0]
     t_end = time.monotonic() + done_timeout
+    running_at: int | None = None
     while progress[0] < 1.0 - 1e-9 and time.monotonic() < t_end:
         rclpy.spin_once(node, timeout_sec=0.1)
+        # A pass that ends any other way (fault, stop) ends the wait too, with its reason;
+        # only what follows the latest "running" counts (the latched history comes first).
+        runs = [i for i, m in enumerate(status) if m.startswith("running")]
+        running_at = runs[-1] if runs else running_at
+        ended = [m for m in status[running_at + 1:] if m.startswith(("fault", "done", "idle"))] if running_at is not None else []
+        if ended:
+            return not ended[-1].startswith("fault"), ended[-1], progress[0]
     # Let the stepper publish its final zero-force set-point before the caller moves on.
     end = time.monotonic() + 0.3
     while time.monotonic() < end:

@@ -29,7 +29,7 @@ def main(argv: list[str] | None = None) -> int:
     first.header.frame_id = "world"
     pose_to_msg(demo.p[0], demo.q[0], first.pose)
     out = reproduce(first, args.stepper, args.tool_frame, done_timeout=args.timeout)
-    if not (out.started and out.final_progress >= 1.0 - 1e-9):
+    if not (out.started and (out.final_progress >= 0.999 or out.message.startswith("done"))):
         print(f"reproduce_in_cell: {out.message} (progress {out.final_progress:.3f})", file=sys.stderr)
         return 1
     print(f"reproduced: {out.message}")
