@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -28,6 +27,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .processes import stop_process
 from .main import CliError, Command
 
 #: Targets of issue 5 for the stepper on this machine (the rate target scales with ``--rate``).
@@ -140,15 +140,6 @@ def _add_bench_nodes(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="bench_nodes.json", help="JSON file for the results")
 
 
-def _stop(proc: subprocess.Popen) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
-    return int(proc.returncode)
 
 
 def _run_bench_nodes(args: argparse.Namespace) -> int:
@@ -198,7 +189,7 @@ def _run_bench_nodes(args: argparse.Namespace) -> int:
         finally:
             if monitor is not None:
                 monitor.close()
-            code = _stop(proc)
+            code = stop_process(proc)
             stepper_log = log.read_text(errors="replace")
     if len(rec.recv_ns) < 2:
         raise CliError(f"no stream recorded; stepper log: {stepper_log[-1500:]}")

@@ -6,7 +6,6 @@ import argparse
 import json
 import os
 import re
-import signal
 import subprocess
 import sys
 import time
@@ -15,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from .processes import stop_process
 from .main import CliError, Command
 
 #: Targets of issue 4: the bridge holds real time at 1 kHz with both streams published; a
@@ -194,13 +194,7 @@ def _bench_ros(seconds: float) -> dict[str, Any]:
                 rtfs.append(float(match.group(1)))
     finally:
         for proc in (ctl, bridge):
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGTERM)
-                try:
-                    proc.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait(timeout=5)
+            stop_process(proc)
     if not rtfs:
         raise CliError("sim_bridge reported no real-time factor: " + " | ".join(lines[-5:]))
     steady = rtfs[1:] if len(rtfs) > 1 else rtfs  # the first window includes start-up

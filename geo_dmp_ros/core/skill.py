@@ -167,7 +167,6 @@ class SynchronizedSkill:
             (rad): second derivatives in length amplify what noise the smoothing left.
         """
         ref = build_reference(demo, rho=rho, spacing=spacing, smooth_s=smooth_s)
-        n = len(ref.lam)
         position = None
         if ref.s[-1] > _MIN_ARC:
             keep = np.concatenate([[True], np.diff(ref.s) > 1e-12])
@@ -188,7 +187,6 @@ class SynchronizedSkill:
             else:
                 raise ValueError(f"geo_form must be 'error' or 's3', got {geo_form!r}")
         force = ForceProfile.fit(ref.lam / ref.length, ref.fn, n_basis=n_basis)
-        del n
         return cls(ref, position, orientation, force)
 
     # ------------------------------------------------------------------ execution
