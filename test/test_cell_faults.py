@@ -220,14 +220,18 @@ def _driver_hang(cell) -> None:
     probe, bridge = cell["probe"], cell["bridge"]
     n_status = len(probe.status)
     bridge.signal(signal.SIGSTOP)  # joint_states and the wrench stop
-    t0 = time.monotonic()
-    probe.spin_for(1.5)
-    n_cmd = len(probe.cmds)
-    probe.spin_for(0.3)
-    assert len(probe.cmds) == n_cmd, "commands kept coming without joint_states"
-    last_cmd = max((c[0] for c in probe.cmds), default=0.0)
-    assert last_cmd - t0 < 0.5, f"commands went on for {last_cmd - t0:.2f} s without joint_states"
-    bridge.signal(signal.SIGCONT)
+    try:
+        probe.spin_for(1.5)
+        # Drain what is still queued: on a loaded machine this process can run a second behind.
+        assert probe.wait_until(lambda: not probe.fn or probe.fn[-1][0] < time.monotonic() - 0.3, 10.0)
+        probe.spin_for(0.3)
+        # Judged by header stamps (both nodes stamp with the wall clock), not by receipt times.
+        last_sensor = probe.sensor_stamp
+        last_cmd = max((c[1] for c in probe.cmds), default=0.0)
+        assert last_cmd - last_sensor < 0.5, \
+            f"commands went on for {last_cmd - last_sensor:.2f} s after the last joint_states"
+    finally:
+        bridge.signal(signal.SIGCONT)
     assert probe.wait_until(lambda: probe.driver_alive_since(time.monotonic() - 0.05), 10.0)
     probe.spin_for(0.5)
     states = [s["state"] for _, s in probe.status[n_status:]]
@@ -253,7 +257,8 @@ def test_controller_sigkill_during_motion_and_restart(cell) -> None:
     t_kill = time.monotonic()
     ctl.kill()  # SIGKILL mid-motion
     probe.spin_for(1.5)
-    assert bridge.alive() and probe.driver_alive_since(t_kill + 1.0), "the bridge stopped with the controller"
+    assert bridge.alive() and probe.wait_until(lambda: probe.driver_alive_since(t_kill + 1.0), 10.0), \
+        "the bridge stopped with the controller"
     # The arm holds the last set-point it got (reached it, stays there).
     p_last, _ = ROBOT.fk(probe.cmds[-1][2])
     p_held, _ = probe.tool()

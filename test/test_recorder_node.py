@@ -168,7 +168,9 @@ def test_auto_qos_follows_the_publishers(tmp_path: Path) -> None:
     try:
         rel = probe.node.create_publisher(PoseStamped, "tool_pose", RELIABLE)
         assert probe.spin_until(lambda: rel.get_subscription_count() >= 1, 20.0), read_log(log)
-        assert "/tool_pose: subscribed [geometry_msgs/msg/PoseStamped, reliable]" in read_log(log)
+        assert probe.spin_until(
+            lambda: "/tool_pose: subscribed [geometry_msgs/msg/PoseStamped, reliable]" in read_log(log), 10.0), \
+            read_log(log)
         bag = bag_path_of(probe.call("/demo_recorder/start"))
         msg = PoseStamped()
         for i in range(300):

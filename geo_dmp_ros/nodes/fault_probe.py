@@ -158,7 +158,9 @@ class CellProbe:
 
     Recorded (receipt time ``time.monotonic()`` first):
     ``cmds`` (t, stamp s, q (7,)), ``fn`` (t, normal force N), ``truth`` (t, p (3,), rot (3, 3))
-    from ``sim/tool_pose``, ``status`` (t, dict) from the controller's ``~/status``.
+    from ``sim/tool_pose``, ``status`` (t, dict) from the controller's ``~/status``;
+    ``sensor_stamp``: the header stamp (s) of the newest ``ft_sensor/wrench``. Stamps, unlike
+    receipt times, do not move when this process falls behind its queues on a loaded machine.
     """
 
     def __init__(self, domain_id: int, name: str = "fault_probe") -> None:
@@ -170,6 +172,7 @@ class CellProbe:
         self.lock = threading.Lock()
         self.cmds: list[tuple[float, float, np.ndarray]] = []
         self.fn: list[tuple[float, float]] = []
+        self.sensor_stamp = 0.0
         self.truth: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.status: list[tuple[float, dict]] = []
         self.rtf: list[float] = []
@@ -178,8 +181,7 @@ class CellProbe:
         n = self.node
         n.create_subscription(JointState, "joint_commands", self._on_cmd, qos)
         # The driver's 1 kHz F/T stream doubles as its liveness (joint_states come with it).
-        n.create_subscription(WrenchStamped, "ft_sensor/wrench",
-                              lambda m: self.fn.append((time.monotonic(), conv.measured_normal_force(m.wrench))), qos)
+        n.create_subscription(WrenchStamped, "ft_sensor/wrench", self._on_wrench, qos)
         n.create_subscription(PoseStamped, "sim/tool_pose", self._on_truth, qos)
         n.create_subscription(Float64, "sim/real_time_factor", lambda m: self.rtf.append(m.data), 10)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -196,6 +198,10 @@ class CellProbe:
     # -- recording --------------------------------------------------------------------------
     def _on_cmd(self, m: JointState) -> None:
         self.cmds.append((time.monotonic(), conv.stamp_to_sec(m.header.stamp), np.asarray(m.position, float)))
+
+    def _on_wrench(self, m: WrenchStamped) -> None:
+        self.fn.append((time.monotonic(), conv.measured_normal_force(m.wrench)))
+        self.sensor_stamp = max(self.sensor_stamp, conv.stamp_to_sec(m.header.stamp))
 
     def _on_truth(self, m: PoseStamped) -> None:
         p, q = conv.pose_from_msg(m.pose)

@@ -58,7 +58,7 @@ def _waypoints(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, l
 
 
 def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float = 0.02,
-                tol: float = 0.002, timeout: float = 60.0, speed: float = 0.05, turn_rate: float = 0.5,
+                tol: float = 0.002, timeout: float = 60.0, speed: float = 0.08, turn_rate: float = 0.5,
                 rate_hz: float = 100.0, lift: float = 0.03, touch_speed: float = 0.005) -> bool:
     """Bring the tool, with zero force, onto the pass's first pose: up to a safe height, across
     to ``clearance`` above the start (back along the tool axis), then down to the start at
@@ -66,7 +66,9 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     straight onto the surface hits it at the controller's speed limit).
 
     The target moves at ``speed`` (m/s) and ``turn_rate`` (rad/s), so no set-point ever jumps
-    (the controller refuses jumps). True once the tool is within ``tol`` of the start."""
+    (the controller refuses jumps). True once the tool is within ``tol`` of the start; False when
+    it is not there after ``timeout`` (s) or twice the legs' planned time plus 10 s, whichever
+    is longer."""
     p, q = pose_from_msg(pose.pose)
     hover = p - clearance * quat.rotate(q, np.array([0.0, 0.0, 1.0]))
     frame = pose.header.frame_id or "world"
@@ -82,15 +84,32 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
         return False
     target_p, target_q = measured[-1]
     legs = _waypoints(target_p, target_q, hover, q, lift, speed) + [(p, q, touch_speed)]
+    # The time the legs take at their speeds: a long transit is not cut off by ``timeout``.
+    planned, at_p, at_q = 0.0, target_p, target_q
+    for goal_p, goal_q, leg_speed in legs:
+        planned += max(float(np.linalg.norm(goal_p - at_p)) / leg_speed, float(quat.distance(at_q, goal_q)) / turn_rate)
+        at_p, at_q = goal_p, goal_q
+    end = max(end, time.monotonic() + 2.0 * planned + 10.0)
     dt = 1.0 / rate_hz
+    last = time.monotonic()
+    next_publish = last
     while time.monotonic() < end:
+        now = time.monotonic()
+        if now < next_publish:  # spin_once returns early on every message: pace by the clock
+            rclpy.spin_once(node, timeout_sec=next_publish - now)
+            continue
+        next_publish = now + dt
+        # Advance by the time that passed, but never more than 0.1 s of it at once: after a stall
+        # of this process the target still moves smoothly.
+        elapsed, last = min(now - last, 0.1), now
         if legs:
             goal_p, goal_q, leg_speed = legs[0]
             step = goal_p - target_p
             dist = float(np.linalg.norm(step))
             ang = float(quat.distance(target_q, goal_q))
             # The step honours both limits: translation and rotation.
-            frac = min(1.0, leg_speed * dt / dist if dist > 1e-9 else 1.0, turn_rate * dt / ang if ang > 1e-9 else 1.0)
+            frac = min(1.0, leg_speed * elapsed / dist if dist > 1e-9 else 1.0,
+                       turn_rate * elapsed / ang if ang > 1e-9 else 1.0)
             target_p = target_p + frac * step
             target_q = quat.slerp(target_q, goal_q, frac)
             if frac >= 1.0:
@@ -98,7 +117,6 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
         stamp = node.get_clock().now().to_msg()
         pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
         pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
-        rclpy.spin_once(node, timeout_sec=dt)
         if not legs and np.linalg.norm(measured[-1][0] - p) < tol:
             return True
     return False
