@@ -6,6 +6,9 @@
   ros__parameters:
     tool: disc                 # must match the mounted tool: disc | pen (read-only)
     rate: 125.0                # Hz (read-only)
+    tick_source: joint_states  # joint_states: a cycle each time their stamps advanced by 1/rate
+                               # (keeps step with the driver's clock, e.g. a slowed simulation);
+                               # timer: the wall clock (read-only)
     world_frame: world         # frame_id required on grind/desired_pose (read-only)
     tool_frame: ""             # frame_id accepted on grind/desired_wrench besides "tool";
                                # "" = the mounted tool's TCP frame (tool_disc_tcp / tool_pen_tcp)

@@ -15,3 +15,4 @@
     start_where: [0.6, 0.0]   # start above world (x, y) of a surface, or [phi_rad] on the chamfer
     start_clearance: 0.02     # m above the part along its normal
     world_frame: world
+    command_timeout: 0.5      # s without joint_commands -> hold the measured joints (0: keep the last set-point)

@@ -28,7 +28,7 @@ out="$(cd "$out" && pwd)"
 s="$root/scripts"
 t0=$(date +%s)
 say() { echo "[demo $(( $(date +%s) - t0 ))s] $*" >&2; }
-topics="joint_states,ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands"
+topics="joint_states,ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
 domain=$(( $$ % 90 + 5 ))
 cells=()
 cleanup() { for c in "${cells[@]}"; do "$s/cell_down.sh" "$c" 2>/dev/null || true; done; }

@@ -102,7 +102,7 @@ def test_bad_messages_never_reach_a_joint_command(cell) -> None:
         nxt += 0.008
         probe.spin_for(max(nxt - time.monotonic(), 0.0))
     probe.stream(lambda t: (p, q, f))
-    assert probe.wait_until(lambda: len(probe.cmds) > n_cmd + 50, 5.0), "the controller stopped commanding"
+    assert probe.wait_until(lambda: len(probe.cmds) > n_cmd + 50, 15.0), "the controller stopped commanding"
     cmds = probe.cmds[n_cmd:]
     ok, why = command_stream_ok(cmds, MAX_STEP)
     assert ok, why
@@ -115,7 +115,7 @@ def test_bad_messages_never_reach_a_joint_command(cell) -> None:
     assert expected <= set(st["rejected"]), expected - set(st["rejected"])
     # The counters are on diagnostics (about 1 Hz).
     n_diag = len(cell["diags"])
-    assert probe.wait_until(lambda: len(cell["diags"]) > n_diag, 5.0)
+    assert probe.wait_until(lambda: len(cell["diags"]) > n_diag, 15.0)
     values = {kv.key: kv.value for kv in cell["diags"][-1].status[0].values}
     assert values["state"] in ("running", "fault") and "events.setpoint_lost_retracts" in values
     # (best-effort streams may drop some under load: the counts are of what arrived)
@@ -151,11 +151,11 @@ def test_out_of_range_parameters_are_refused(cell) -> None:
 
 
 def _retracted(probe: CellProbe, p0: np.ndarray, z: np.ndarray, what: str) -> None:
-    assert probe.wait_until(lambda: probe.state().get("state") == "fault", 4.0), probe.state()
+    assert probe.wait_until(lambda: probe.state().get("state") == "fault", 15.0), probe.state()
     assert what in probe.state()["fault"], probe.state()
-    assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 3.0), probe.fn_recent()
+    assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 15.0), probe.fn_recent()
     # lifted off along -z_tool (the simulation may run slower than real time under load)
-    assert probe.wait_until(lambda: float((p0 - probe.tool()[0]) @ z) > 0.007, 5.0), probe.tool()[0]
+    assert probe.wait_until(lambda: float((p0 - probe.tool()[0]) @ z) > 0.007, 15.0), probe.tool()[0]
 
 
 def test_limits_trip_a_safe_retract(cell) -> None:
@@ -187,12 +187,12 @@ def test_setpoint_stream_stop_while_pressing_retracts_and_reset_restores(cell) -
     n_status = len(probe.status)
     t0 = time.monotonic()
     probe.stream(None)  # the stepper dies
-    assert probe.wait_until(lambda: probe.state().get("state") == "fault", 4.0), probe.state()
+    assert probe.wait_until(lambda: probe.state().get("state") == "fault", 15.0), probe.state()
     assert "set-point stream lost" in probe.state()["fault"]
     t_fault = next(t for t, s in probe.status[n_status:] if s["state"] == "fault")
-    assert t_fault - t0 < 2.5
-    assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 1.0)
-    assert probe.wait_until(lambda: float((p0 - probe.tool()[0]) @ r0[:, 2]) > 0.008, 5.0)
+    assert t_fault - t0 < 5.0  # the 1 s watchdog, with room for a loaded machine
+    assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 15.0)
+    assert probe.wait_until(lambda: float((p0 - probe.tool()[0]) @ r0[:, 2]) > 0.008, 15.0)
     probe.spin_for(0.5)
     lifted = float((p0 - probe.tool()[0]) @ r0[:, 2])
     assert 0.008 < lifted < 0.015, lifted  # 10 mm, then held
@@ -241,37 +241,33 @@ def _driver_hang(cell) -> None:
     assert len(probe.cmds) == n_cmd, "commanding again before the fault was cleared"
     assert cell["ctl"].alive() and bridge.alive()
     assert probe.reset_fault().success
-    assert probe.wait_until(lambda: len(probe.cmds) > n_cmd + 20, 5.0)
+    assert probe.wait_until(lambda: len(probe.cmds) > n_cmd + 20, 15.0)
 
 
-def test_controller_sigkill_during_motion_and_restart(cell) -> None:
+def test_controller_sigkill_while_pressing_and_restart(cell) -> None:
     probe, grinder, ctl, bridge = cell["probe"], cell["grinder"], cell["ctl"], cell["bridge"]
-    probe.stream(None)
-    if probe.state().get("state") not in ("running", "holding"):
-        assert probe.reset_fault().success
-    probe.spin_for(0.2)
-    p_start, _ = probe.tool()
-    up = grinder.p_surface + 0.03 * grinder.normal - p_start
-    probe.stream(lambda t: (p_start + min(t / 2.0, 1.0) * up, grinder.q, 0.0))  # lift off in the air
-    probe.spin_for(1.0)
+    _press(cell)
+    p_pressed, _ = probe.tool()
+    assert probe.fn_recent() > 0.5 * grinder.fn
     t_kill = time.monotonic()
-    ctl.kill()  # SIGKILL mid-motion
-    probe.spin_for(1.5)
+    ctl.kill()  # SIGKILL while pressing
+    probe.spin_for(1.0)
     assert bridge.alive() and probe.wait_until(lambda: probe.driver_alive_since(t_kill + 1.0), 10.0), \
         "the bridge stopped with the controller"
-    # The arm holds the last set-point it got (reached it, stays there).
-    p_last, _ = ROBOT.fk(probe.cmds[-1][2])
+    # The drive's command watchdog holds the measured joints: the spring's pre-load, and with it
+    # the pressing force, goes; the arm stays where it was.
+    assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 10.0), probe.fn_recent(0.05)
     p_held, _ = probe.tool()
-    assert np.linalg.norm(p_held - p_last) < 2e-3, (p_held, p_last)
+    assert np.linalg.norm(p_held - p_pressed) < 3e-3, (p_held, p_pressed)
     probe.spin_for(0.5)
-    assert np.linalg.norm(probe.tool()[0] - p_held) < 5e-4
+    assert np.linalg.norm(probe.tool()[0] - p_held) < 5e-4 and probe.fn_recent(0.05) < 1.0
     probe.stream(None)
     n_cmd = len(probe.cmds)
     ctl.start()
     assert probe.wait_until(lambda: len(probe.cmds) > n_cmd + 10 and probe.state().get("state") == "running",
                             60.0), ctl.log_tail()
     p_now, _ = probe.tool()
-    target = p_now + np.array([0.0, 0.02, 0.0])
+    target = p_now + 0.02 * grinder.normal  # up off the part
     probe.stream(lambda t: (p_now + min(t, 1.0) * (target - p_now), grinder.q, 0.0))
     assert probe.wait_until(lambda: np.linalg.norm(probe.tool()[0] - target) < 2e-3, 10.0), probe.tool()[0]
     probe.stream(None)

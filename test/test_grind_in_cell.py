@@ -16,7 +16,7 @@ from geo_dmp_ros.experiments.cell_report import grind_metrics
 ROOT = Path(__file__).resolve().parents[1]
 DOMAIN = 86
 BAGS = ROOT / "bags" / "curved_raster"
-TOPICS = "ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands"
+TOPICS = "ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
 
 
 def sh(*args, timeout=180):
@@ -52,6 +52,7 @@ def test_plan_and_execute_a_short_grind_in_the_cell(tmp_path):
         bag = Path(g.stdout.strip().splitlines()[-1])
         m, _ = grind_metrics(bag, "curved")
         assert m["contact_s"] > 1.5
+        assert m["settle_clock"] == "simulation", m  # the clock was recorded
         assert m["force_error_n"]["rms"] < 2.0, m
         assert m["position_error_mm"]["max"] < 1.5, m
         # (Stream rates depend on the machine's load: measured by geo-dmp bench nodes, not here.)

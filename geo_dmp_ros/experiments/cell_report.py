@@ -8,7 +8,7 @@ is where a force is commanded and the measured normal force exceeds ``contact_n`
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +38,29 @@ class Streams:
     t_des_wrench: Array
     fn_des: Array
     t_cmd: Array
+    #: Recorded ``clock`` (the simulation's time): bag times (s) and the simulated times (s) at
+    #: them; empty when the bag has no clock.
+    t_clock: Array = field(default_factory=lambda: np.zeros(0))
+    sim_clock: Array = field(default_factory=lambda: np.zeros(0))
+
+    def sim_time(self, t: Array) -> Array:
+        """Bag times (s) -> the simulation's times (s); the bag's own times without a clock."""
+        t = np.asarray(t, float)
+        if len(self.t_clock) < 2:
+            return t
+        # Linear beyond the ends at the clock's mean rate (a message may precede the first tick).
+        rate = (self.sim_clock[-1] - self.sim_clock[0]) / max(self.t_clock[-1] - self.t_clock[0], 1e-9)
+        inside = np.interp(t, self.t_clock, self.sim_clock)
+        before = self.sim_clock[0] + (t - self.t_clock[0]) * rate
+        after = self.sim_clock[-1] + (t - self.t_clock[-1]) * rate
+        return np.where(t < self.t_clock[0], before, np.where(t > self.t_clock[-1], after, inside))
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per bag second over the recording (nan without a clock)."""
+        if len(self.t_clock) < 2 or self.t_clock[-1] <= self.t_clock[0]:
+            return float("nan")
+        return float((self.sim_clock[-1] - self.sim_clock[0]) / (self.t_clock[-1] - self.t_clock[0]))
 
 
 def _stamp_s(raw: Any, t0: int) -> float:
@@ -48,7 +71,8 @@ def read_streams(bag: str | Path) -> Streams:
     """Read the execution topics of ``bag`` into arrays (ValueError if one is missing)."""
     info = open_bag(bag)
     have = set(info.topics)
-    wanted = list(TOPICS) + (["joint_commands"] if any(t.endswith("joint_commands") for t in have) else [])
+    optional = [name for name in ("joint_commands", "clock") if any(t.strip("/") == name for t in have)]
+    wanted = list(TOPICS) + optional
     data = read_topics(info, wanted)
     t0 = min(raw.log_time_ns for msgs in data.values() for raw, _ in msgs[:1])
 
@@ -69,7 +93,10 @@ def read_streams(bag: str | Path) -> Streams:
     t_w, fn = forces("ft_sensor/wrench", -1.0)  # environment on tool: fn = -force.z
     t_dw, fn_des = forces("grind/desired_wrench", 1.0)
     t_cmd = np.array([_stamp_s(r, t0) for r, _ in data.get("joint_commands", [])])
-    return Streams(t_pose, p, q, t_w, fn, t_des, p_des, t_dw, fn_des, t_cmd)
+    clock = data.get("clock", [])
+    t_clock = np.array([_stamp_s(r, t0) for r, _ in clock])
+    sim_clock = np.array([m.clock.sec + 1e-9 * m.clock.nanosec for _, m in clock])
+    return Streams(t_pose, p, q, t_w, fn, t_des, p_des, t_dw, fn_des, t_cmd, t_clock, sim_clock)
 
 
 def _rate_stats(t: Array, nominal_hz: float) -> dict[str, float]:
@@ -108,13 +135,16 @@ def _chamfer_errors(part: ChamferPart, p: Array, q: Array) -> tuple[Array, Array
 
 def grinding_mask(t: Array, s: Streams, contact_n: float, settle_s: float = 0.0) -> Array:
     """Where the tool grinds: force commanded (> 1 N) and measured (> ``contact_n``), optionally
-    without the first ``settle_s`` seconds after the command rises (the force step's transient)."""
+    without the first ``settle_s`` seconds after the command rises (the force step's transient),
+    counted in the simulation's time when the bag has its clock (the cell's dynamics run on it:
+    on a loaded machine the same transient lasts longer in wall time)."""
     cmd = np.interp(t, s.t_des_wrench, s.fn_des, left=0.0, right=0.0) if len(s.t_des_wrench) else np.zeros_like(t)
     mask = (cmd > 1.0) & (np.interp(t, s.t_wrench, s.fn) > contact_n)
     if settle_s > 0 and len(s.t_des_wrench):
-        rising = s.t_des_wrench[1:][(s.fn_des[1:] > 1.0) & (s.fn_des[:-1] <= 1.0)]
+        rising = s.sim_time(s.t_des_wrench[1:][(s.fn_des[1:] > 1.0) & (s.fn_des[:-1] <= 1.0)])
+        t_sim = s.sim_time(t)
         for t_on in rising:
-            mask &= ~((t >= t_on) & (t < t_on + settle_s))
+            mask &= ~((t_sim >= t_on) & (t_sim < t_on + settle_s))
     return mask
 
 
@@ -148,6 +178,8 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: 
         "force_error_all_n": stats(ferr_all),
         "stepper": _rate_stats(s.t_des, 1000.0),
         "controller": _rate_stats(s.t_cmd, 125.0) if len(s.t_cmd) else None,
+        "settle_clock": "simulation" if len(s.t_clock) >= 2 else "bag",
+        "real_time_factor": s.real_time_factor,
     }
     return out, s
 
@@ -161,15 +193,18 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    lines = ["| grind | contact (s) | pos err max / RMS (mm) | ori err max / RMS (deg) | force err RMS / max (N) | set-points in the bag (Hz, p99 dev us, max gap ms) |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| grind | contact (s) | pos err max / RMS (mm) | ori err max / RMS (deg) | force err RMS / max (N) | set-points in the bag (Hz, p99 dev us, max gap ms) | sim real-time factor |",
+             "|---|---|---|---|---|---|---|"]
     for name, m, _ in results:
         pe, oe, fe, st = m["position_error_mm"], m["orientation_error_deg"], m["force_error_n"], m["stepper"]
         lines.append(f"| {name} | {m['contact_s']:.1f} | {pe['max']:.2f} / {pe['rms']:.2f} | {oe['max']:.2f} / {oe['rms']:.2f} | "
-                     f"{fe['rms']:.2f} / {fe['max']:.2f} | {st['mean_hz']:.1f}, {st['p99_dev_us']:.0f}, {st['max_gap_ms']:.1f} |")
+                     f"{fe['rms']:.2f} / {fe['max']:.2f} | {st['mean_hz']:.1f}, {st['p99_dev_us']:.0f}, {st['max_gap_ms']:.1f} | "
+                     f"{m.get('real_time_factor', float('nan')):.2f} |")
     md = ("# Executed grinds in the simulated cell\n\n" + "\n".join(lines) + "\n\n"
           "Set-point rates are as the recorder received them (best effort: a loaded machine drops some); "
-          "the stepper's own rate is on its ~/status and in `geo-dmp bench nodes`.\n")
+          "the stepper's own rate is on its ~/status and in `geo-dmp bench nodes`. Force errors leave out "
+          "the first 0.5 s of each pressing phase, counted in simulated time (the recorded `clock`); the "
+          "real-time factor is simulated seconds per wall second over the bag.\n")
     if extra:
         md += "\n" + "\n".join(f"- {k}: {v}" for k, v in extra.items()) + "\n"
     (out / "report.md").write_text(md)

@@ -621,22 +621,17 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
         else:
             rows.append(FaultResult(name, False, "could not set up the pressing state"))
 
-        # 7. Controller SIGKILL during motion, restart.
-        probe.stream(None)
-        probe.reset_fault()
-        probe.spin_for(0.2)
+        # 7. Controller SIGKILL while pressing, restart: the drive's command watchdog takes the
+        # pressing force off (holds the measured joints) and the arm stays where it was.
+        pressed = pressing("impedance_controller SIGKILL", attempts=5)
         watchdogs(DEFAULT_WATCHDOGS)
-        p_start, _ = probe.tool()
-        seg = grinder.p_surface + 0.03 * grinder.normal - p_start
-        probe.stream(lambda t: (p_start + min(t / 2.0, 1.0) * seg, grinder.q, 0.0))
-        probe.spin_for(1.0)
+        p_pressed, _ = probe.tool()
         t_kill = time.monotonic()
         ctl.kill()
-        probe.spin_for(1.5)
-        # Held: the arm stays at (converges to) the last set-point it received.
-        p_held, _ = probe.tool()
-        p_last, _ = RobotModel("disc").fk(probe.cmds[-1][2])
-        drift = float(np.linalg.norm(p_held - p_last))
+        unloaded = probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 10.0)
+        t_safe = time.monotonic() - t_kill if unloaded else None
+        probe.spin_for(0.5)
+        drift = float(np.linalg.norm(probe.tool()[0] - p_pressed))
         bridge_ok = bridge.alive() and probe.driver_alive_since(t_kill + 0.5)
         probe.stream(None)
         t_restart = time.monotonic()
@@ -645,17 +640,21 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
         up = probe.wait_until(lambda: len(probe.cmds) > n_cmd and probe.state().get("state") == "running", 60.0)
         t_up = time.monotonic() - t_restart
         p_now, _ = probe.tool()
-        target = p_now + np.array([0.0, 0.02, 0.0])
+        target = p_now + 0.02 * grinder.normal  # up off the part
         probe.stream(lambda t: (p_now + min(t / 1.0, 1.0) * (target - p_now), grinder.q, 0.0))
         probe.spin_for(2.5)
         moved = float(np.linalg.norm(probe.tool()[0] - p_now))
         probe.stream(None)
-        rows.append(FaultResult("impedance_controller SIGKILL during motion + restart",
-                                bridge_ok and drift < 2e-3 and up and moved > 0.015,
-                                f"the motion and the controller's state (faults, counters); the arm held its last "
-                                f"set-point (within {drift * 1e3:.2f} mm); commanding again {t_up:.1f} s after the restart",
-                                None, None, {"drift_mm": drift * 1e3, "restart_s": t_up, "moved_mm": moved * 1e3}))
-        log(f"  controller kill: held (drift {drift * 1e3:.2f} mm), back after {t_up:.1f} s, moved {moved * 1e3:.1f} mm")
+        rows.append(FaultResult("impedance_controller SIGKILL " + ("while pressing " if pressed else "") + "+ restart",
+                                bridge_ok and unloaded and drift < 3e-3 and up and moved > 0.015,
+                                f"the grind and the controller's state (faults, counters); the drive held the "
+                                f"measured joints (force off, arm within {drift * 1e3:.2f} mm); commanding again "
+                                f"{t_up:.1f} s after the restart",
+                                None, None if t_safe is None else t_safe * 1e3,
+                                {"drift_mm": drift * 1e3, "restart_s": t_up, "moved_mm": moved * 1e3,
+                                 "pressing_at_kill": pressed}))
+        log(f"  controller kill: force off after {_ms(t_safe)} ms (drift {drift * 1e3:.2f} mm), "
+            f"back after {t_up:.1f} s, moved {moved * 1e3:.1f} mm")
 
         # 8. sim_bridge SIGKILL while pressing (if the set-up succeeds) + restart.
         pressed = pressing("sim_bridge SIGKILL", attempts=5)

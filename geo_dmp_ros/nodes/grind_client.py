@@ -24,6 +24,7 @@ from std_srvs.srv import Trigger
 
 from ..core import quaternion as quat
 from .conversions import pose_from_msg, pose_stamped, wrench_stamped
+from .realtime import promote_threads, restore_threads
 
 
 @dataclass(frozen=True)
@@ -59,18 +60,26 @@ def _waypoints(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, l
 
 def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float = 0.02,
                 tol: float = 0.002, timeout: float = 60.0, speed: float = 0.08, turn_rate: float = 0.5,
-                rate_hz: float = 100.0, lift: float = 0.03, touch_speed: float = 0.005) -> bool:
-    """Bring the tool, with zero force, onto the pass's first pose: up to a safe height, across
-    to ``clearance`` above the start (back along the tool axis), then down to the start at
-    ``touch_speed``, so the pass begins touching the part instead of striking it (an arm sent
-    straight onto the surface hits it at the controller's speed limit).
+                rate_hz: float = 100.0, lift: float = 0.03, touch_speed: float = 0.005,
+                standoff: float = 0.001, priority: int = 40) -> bool:
+    """Bring the tool, with zero force, just above the pass's first pose: up to a safe height,
+    across to ``clearance`` above the start (back along the tool axis), then down at
+    ``touch_speed`` to ``standoff`` (m) above it, so the pass begins with the controller's
+    force-controlled approach over that last millimetre instead of striking the part (an arm
+    sent straight onto the surface hits it at the controller's speed limit). Stopping short of
+    contact also means this client never presses: a stall of this process (a gap in its
+    set-points) then only holds the arm instead of tripping the controller's retract. While it
+    streams, the process asks for SCHED_FIFO ``priority`` (0: never), as the stepper does, so
+    that other work on the machine does not open gaps in the stream.
 
     The target moves at ``speed`` (m/s) and ``turn_rate`` (rad/s), so no set-point ever jumps
-    (the controller refuses jumps). True once the tool is within ``tol`` of the start; False when
+    (the controller refuses jumps). True once the tool is within ``tol`` of that point; False when
     it is not there after ``timeout`` (s) or twice the legs' planned time plus 10 s, whichever
     is longer."""
     p, q = pose_from_msg(pose.pose)
-    hover = p - clearance * quat.rotate(q, np.array([0.0, 0.0, 1.0]))
+    z_tool = quat.rotate(q, np.array([0.0, 0.0, 1.0]))
+    hover = p - clearance * z_tool
+    touch = p - standoff * z_tool
     frame = pose.header.frame_id or "world"
     pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
     pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
@@ -83,14 +92,25 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     if not measured:
         return False
     target_p, target_q = measured[-1]
-    legs = _waypoints(target_p, target_q, hover, q, lift, speed) + [(p, q, touch_speed)]
+    legs = _waypoints(target_p, target_q, hover, q, lift, speed) + [(touch, q, touch_speed)]
     # The time the legs take at their speeds: a long transit is not cut off by ``timeout``.
     planned, at_p, at_q = 0.0, target_p, target_q
     for goal_p, goal_q, leg_speed in legs:
         planned += max(float(np.linalg.norm(goal_p - at_p)) / leg_speed, float(quat.distance(at_q, goal_q)) / turn_rate)
         at_p, at_q = goal_p, goal_q
     end = max(end, time.monotonic() + 2.0 * planned + 10.0)
-    dt = 1.0 / rate_hz
+    promotion = promote_threads(priority)
+    try:
+        return _stream_legs(node, legs, target_p, target_q, measured, touch, frame, tool_frame, pub_pose, pub_wrench,
+                            end, 1.0 / rate_hz, turn_rate, tol)
+    finally:
+        restore_threads(promotion)
+
+
+def _stream_legs(node: Node, legs: list, target_p: np.ndarray, target_q: np.ndarray,
+                 measured: list[tuple[np.ndarray, np.ndarray]], touch: np.ndarray, frame: str, tool_frame: str,
+                 pub_pose, pub_wrench, end: float, dt: float, turn_rate: float, tol: float) -> bool:
+    """Stream the legs' set-points every ``dt`` until the tool is within ``tol`` of ``touch``."""
     last = time.monotonic()
     next_publish = last
     while time.monotonic() < end:
@@ -117,7 +137,7 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
         stamp = node.get_clock().now().to_msg()
         pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
         pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
-        if not legs and np.linalg.norm(measured[-1][0] - p) < tol:
+        if not legs and np.linalg.norm(measured[-1][0] - touch) < tol:
             return True
     return False
 

@@ -24,6 +24,12 @@ change nothing), the watchdogs and limits run each cycle (:class:`~geo_dmp_ros.r
 Supervisor`, :mod:`geo_dmp_ros.robot.control_law`), and the last gate before a joint command
 keeps it finite, inside the joint limits and within ``1.5 qd_max / rate`` of the previous one.
 
+The cycle runs at ``rate`` in the driver's time: each time the ``joint_states`` stamps have
+advanced by 1/rate (``tick_source`` joint_states; the simulated cell stamps with its simulated
+time), so the law's fixed period holds when the simulation runs slower than real time or a
+message is dropped; a wall-clock timer keeps the watchdogs and ``~/status`` going when
+joint_states stop. ``tick_source`` timer paces it by the wall clock alone.
+
 Parameters: see ``config/impedance_controller.yaml``; every number has a range-checked
 descriptor and combinations are checked on set (a bad value is refused with its reason).
 High-rate streams use sensor-data QoS.
@@ -33,6 +39,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections import deque
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -71,6 +78,10 @@ class _Param:
 PARAMETERS: tuple[_Param, ...] = (
     _Param("tool", "disc", None, None, "mounted tool: disc | pen", True),
     _Param("rate", 125.0, 10.0, 1000.0, "control rate, Hz", True),
+    _Param("tick_source", "joint_states", None, None, "what paces the control cycle: joint_states "
+           "(a cycle each time their header stamps have advanced by 1/rate: the cycle keeps step "
+           "with the driver's clock, e.g. a simulation running slower than real time, and a dropped "
+           "message does not slow it) | timer (the wall clock)", True),
     _Param("world_frame", "world", None, None, "frame_id required on grind/desired_pose", True),
     _Param("tool_frame", "", None, None, "frame_id accepted on grind/desired_wrench besides 'tool' "
            "('' = the mounted tool's TCP frame, tool_<tool>_tcp)", True),
@@ -184,7 +195,10 @@ class ImpedanceController(Node):
         self._q: np.ndarray | None = None
         self._qd: np.ndarray | None = None
         self._wrench = np.zeros(6)
-        self._fn_measured = 0.0
+        # Normal force over the last 20 readings (20 ms at 1 kHz), for deciding whether the tool
+        # presses: a moving arm's F/T reading carries the tool's inertia, a few newtons of
+        # zero-mean ripple that is not contact (the law's limits use each raw reading).
+        self._fn_recent: deque[float] = deque(maxlen=20)
         self._pose_target: tuple[np.ndarray, np.ndarray] | None = None
         self._fn_target = 0.0
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None  # jump reference
@@ -207,7 +221,15 @@ class ImpedanceController(Node):
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self._cmd = JointState()
         self._pose = PoseStamped()
-        self.create_timer(1.0 / self.rate, self._tick)
+        # The cycle: on the driver's messages (its clock), with a wall-clock timer behind it that
+        # runs the watchdogs when they stop; or on the timer alone.
+        self.tick_source = str(v["tick_source"])
+        if self.tick_source not in ("joint_states", "timer"):
+            raise ValueError(f"impedance_controller: tick_source must be joint_states or timer, "
+                             f"got {self.tick_source!r}")
+        self._tick_stamp_ns: int | None = None  # joint_states stamp at the last cycle
+        self._last_tick = -math.inf
+        self.create_timer(1.0 / self.rate, self._on_timer)
         self.create_timer(float(v["diagnostics_period"]), self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._publish_status(force=True)
@@ -269,6 +291,24 @@ class ImpedanceController(Node):
             return
         self._q, self._qd = q, _velocities(msg)
         self.supervisor.on_joint_state(t)
+        if self.tick_source == "joint_states":
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            last = self._tick_stamp_ns
+            # Half a driver period early is on time (1 kHz stamps for a 125 Hz cycle); a stamp
+            # going back means the driver restarted.
+            if last is None or stamp < last or stamp - last >= 1e9 / self.rate - 5e5:
+                self._tick_stamp_ns = stamp
+                self._tick()
+
+    def _on_timer(self) -> None:
+        if self.tick_source == "timer":
+            self._tick()
+            return
+        # Paced by joint_states: while they come, they tick; when they stop (driver hung or dead,
+        # or all rejected) this keeps the watchdogs and ~/status going at the wall-clock rate.
+        now = time.monotonic()
+        if now - self._last_tick > 2.5 / self.rate and self.supervisor.joints.age(now) > self.supervisor.params.sensor_timeout:
+            self._tick()
 
     def _on_wrench(self, msg: WrenchStamped) -> None:
         t = time.monotonic()
@@ -280,7 +320,7 @@ class ImpedanceController(Node):
             self._reject("ft_sensor/wrench", rej)
             return
         self._wrench = w
-        self._fn_measured = float(-w[2])
+        self._fn_recent.append(float(-w[2]))
         self.supervisor.on_wrench(t)
 
     def _on_desired_pose(self, msg: PoseStamped) -> None:
@@ -356,7 +396,7 @@ class ImpedanceController(Node):
         retract until it is done), contact felt, or the law approaching / in contact."""
         ctl = self.controller
         st = ctl.state
-        if self._fn_measured > ctl.params.release_force:
+        if self._fn_recent and sum(self._fn_recent) / len(self._fn_recent) > ctl.params.release_force:
             return True
         if ctl.in_fault:
             return not ctl.retract_done
@@ -365,6 +405,7 @@ class ImpedanceController(Node):
     def _tick(self) -> None:
         sup, ctl = self.supervisor, self.controller
         now = time.monotonic()
+        self._last_tick = now
         decision = sup.tick(now, self._pressing())
         q = self._q
         if q is not None and sup.joints.age(now) <= sup.params.sensor_timeout:

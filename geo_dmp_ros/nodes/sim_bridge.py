@@ -1,7 +1,11 @@
 """sim_bridge: the MuJoCo cell as a ROS 2 robot driver.
 
 Physics runs at ``rate`` (1 kHz) in a dedicated thread sleeping to absolute deadlines (paced to
-wall time unless ``pace_to_wall_time`` is false); every step publishes ``joint_states`` and
+wall time unless ``pace_to_wall_time`` is false; when it falls more than 50 ms behind it
+resynchronizes instead of racing, so on a loaded machine the simulation runs slower than real
+time). Header stamps advance with the simulated time and are re-anchored to the wall clock at
+each resynchronization (never more than 50 ms behind it): the time between two stamps is the
+simulated time between them. Every step publishes ``joint_states`` and
 ``ft_sensor/wrench``, every ``tool_pose_divider`` steps the ground truth ``sim/tool_pose``, and
 every ``rtf_report_period`` seconds the real-time factor on ``sim/real_time_factor`` (and the
 log).
@@ -12,7 +16,16 @@ Topics (relative names: namespaces and remaps work)
 - pub ``ft_sensor/wrench`` (geometry_msgs/WrenchStamped: environment on tool, frame ``ft_sensor``)
 - pub ``sim/tool_pose`` (geometry_msgs/PoseStamped, TCP in ``world``)
 - pub ``sim/real_time_factor`` (std_msgs/Float64)
+- pub ``clock`` (rosgraph_msgs/Clock, the simulated time, with ``sim/tool_pose``): recorded
+  with a grind, it lets the report measure transients in the cell's own time; nodes started
+  with ``use_sim_time:=true`` run on it (none here needs to: the controller keeps step with
+  ``joint_states``).
 - srv ``~/reset`` (std_srvs/Trigger): back to the start configuration, set-point = start.
+
+Command watchdog (what a real drive does when its controller goes silent): once commands have
+come, a gap longer than ``command_timeout`` makes the drive hold the joints where they are
+measured, which takes the impedance spring's pre-load off: a tool pressing on the part stops
+pressing instead of pushing on with the last set-point. The next command is followed again.
 
 Parameters: see ``config/sim_bridge.yaml``.
 """
@@ -27,6 +40,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
@@ -58,8 +72,11 @@ class SimBridge(Node):
         initial_value = p("initial_joints", Parameter.Type.DOUBLE_ARRAY).value
         initial = [] if initial_value is None else [float(v) for v in initial_value]
         self.world_frame = str(p("world_frame", "world").value)
+        self.command_timeout = float(p("command_timeout", 0.5).value)
         if self.rate <= 0 or 1.0 / self.rate > 0.005:
             raise ValueError(f"rate must be >= 200 Hz, got {self.rate}")
+        if not 0.0 <= self.command_timeout <= 10.0:
+            raise ValueError(f"command_timeout must be in [0, 10] s, got {self.command_timeout}")
 
         self.cell = Cell(part, tool, stiffness, damping_ratio, ft_noise=noise, seed=seed,
                          timestep=1.0 / self.rate)
@@ -71,12 +88,15 @@ class SimBridge(Node):
         self.cell.reset(self.q_start)
         self._set_point = self.q_start.copy()
         self._lock = threading.Lock()
+        self._last_command = float("nan")  # monotonic time of the last accepted command; nan: none yet
+        self._holding = False
 
         sensor_qos = qos_profile_sensor_data
         self.pub_js = self.create_publisher(JointState, "joint_states", sensor_qos)
         self.pub_w = self.create_publisher(WrenchStamped, "ft_sensor/wrench", sensor_qos)
         self.pub_pose = self.create_publisher(PoseStamped, "sim/tool_pose", sensor_qos)
         self.pub_rtf = self.create_publisher(Float64, "sim/real_time_factor", 10)
+        self.pub_clock = self.create_publisher(Clock, "clock", 10)
         self.create_subscription(JointState, "joint_commands", self._on_command, sensor_qos)
         self.create_service(Trigger, "~/reset", self._on_reset)
 
@@ -84,6 +104,7 @@ class SimBridge(Node):
         self._js.name = list(desc.JOINT_NAMES)
         self._w = WrenchStamped()
         self._pose = PoseStamped()
+        self._clock = Clock()
         self.real_time_factor = float("nan")
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._physics_loop, name="physics", daemon=True)
@@ -104,11 +125,17 @@ class SimBridge(Node):
             return
         with self._lock:
             self._set_point = q
+            self._last_command = time.monotonic()
+            resumed, self._holding = self._holding, False
+        if resumed:
+            self.get_logger().info("joint_commands back: following them again")
 
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._lock:
             self.cell.reset(self.q_start)
             self._set_point = self.q_start.copy()
+            self._last_command, self._holding = float("nan"), False
+            self._anchor_stamps()  # the simulated time restarted
         resp.success, resp.message = True, "cell reset to the start configuration"
         return resp
 
@@ -118,6 +145,7 @@ class SimBridge(Node):
         start = time.monotonic()
         n = 0
         window_wall, window_steps = start, 0
+        self._anchor_stamps()
         while not self._stop.is_set():
             if self.pace:
                 target = start + n * dt
@@ -126,7 +154,9 @@ class SimBridge(Node):
                     time.sleep(delay)
                 elif delay < -0.05:  # far behind (a stall): resynchronize, do not race
                     start, n = time.monotonic(), 0
+                    self._anchor_stamps()
             with self._lock:
+                self._watch_commands()
                 self.cell.step(self._set_point)
                 try:
                     self._publish(n)
@@ -144,8 +174,33 @@ class SimBridge(Node):
                                        f"({window_steps / (now - window_wall):.1f} steps/s)")
                 window_wall, window_steps = now, 0
 
+    def _anchor_stamps(self) -> None:
+        """Stamps advance with the simulated time from here, starting at the wall clock's now.
+
+        Paced, the simulation lags the wall clock by at most 50 ms before the loop resynchronizes
+        and this re-anchors, so stamps stay within 50 ms of the wall clock (stale-stamp checks
+        hold) while their differences are the simulated time between the messages: what the
+        controller's cycle keeps step with."""
+        self._stamp_origin_ns = time.time_ns() - int(round(self.cell.t * 1e9))
+
+    def _stamp_ns(self) -> int:
+        if not self.pace:  # faster than real time: the wall clock (stamps must not run ahead)
+            return time.time_ns()
+        return self._stamp_origin_ns + int(round(self.cell.t * 1e9))
+
+    def _watch_commands(self) -> None:
+        """Hold the measured joints once commands stopped for ``command_timeout`` (lock held)."""
+        if self._holding or self.command_timeout <= 0.0 or self._last_command != self._last_command:
+            return
+        silent = time.monotonic() - self._last_command
+        if silent > self.command_timeout:
+            self._set_point = self.cell.state.q.copy()
+            self._holding = True
+            self.get_logger().warn(f"no joint_commands for {silent * 1e3:.0f} ms (command_timeout "
+                                   f"{self.command_timeout:g} s): holding the measured joints")
+
     def _publish(self, n: int) -> None:
-        stamp = conv.stamp_from_ns(time.time_ns())
+        stamp = conv.stamp_from_ns(self._stamp_ns())
         cell = self.cell
         st = cell.state
         conv.joint_state(desc.JOINT_NAMES, st.q, stamp, st.qd, st.tau, self._js)
@@ -156,6 +211,8 @@ class SimBridge(Node):
             p, q = cell.tool_pose()
             conv.pose_stamped(p, q, self.world_frame, stamp, self._pose)
             self.pub_pose.publish(self._pose)
+            self._clock.clock = conv.stamp_from_ns(int(round(cell.t * 1e9)))
+            self.pub_clock.publish(self._clock)
 
     def destroy_node(self) -> None:
         self._stop.set()
