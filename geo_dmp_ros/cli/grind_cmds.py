@@ -27,7 +27,7 @@ def _run(args: argparse.Namespace) -> int:
     if not out.planned:
         raise CliError(f"plan refused: {out.message}")
     if not out.started:
-        raise CliError(f"stepper refused: {out.message}")
+        raise CliError(f"the grind did not run to its end: {out.message}")
     print(f"planned {out.samples} samples; {out.message}; progress {out.final_progress:.3f}")
     return 0
 

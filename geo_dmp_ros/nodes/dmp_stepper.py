@@ -56,6 +56,9 @@ Topics (relative names)
     - pub ``~/status`` (std_msgs/String, reliable + transient local, depth 10), on every change:
       ``"<state>: <reason>"`` with state one of ``idle``, ``learning``, ``running``, ``done``,
       ``refused`` (a request or parameter refused; the state before it is kept), ``fault``.
+      A pass's ``running`` and how it ended (``done``, ``fault``, ``idle`` when stopped) say
+      ``pass N:`` first, N as in the ``~/start`` answer ("started pass N: ..."), so a client
+      can tell its pass from the latched history.
 
 Services (std_srvs/Trigger)
     - ``~/start``: refused (success false, reason) with no skill, while learning, or while a
@@ -244,6 +247,7 @@ class _Run:
     missed: int = 0
     max_late_ns: int = 0
     outcome: str = ""
+    number: int = 0  # the pass's number since the node started (in ~/status and the ~/start answer)
 
 
 def _range(lo: float, hi: float, text: str) -> ParameterDescriptor:
@@ -285,6 +289,7 @@ class DmpStepper(Node):
         self._learning: _Job | None = None
         self._demo: tuple[Demonstration, str] | None = None
         self._run: _Run | None = None
+        self._passes = 0
         self._thread: threading.Thread | None = None
         self._streaming = False  # from ~/start until the stream's final status (under _cv)
         self._closing = False
@@ -518,6 +523,8 @@ class DmpStepper(Node):
                     neg_tol=float(gp("negative_force_tolerance").value),
                     start_from_measured=bool(gp("start_from_measured").value),
                     priority=int(gp("thread_priority").value), stop=threading.Event())
+                self._passes += 1
+                run.number = self._passes
                 self._run = run
                 self._thread = threading.Thread(target=self._stream, args=(run,), name="dmp_stream", daemon=True)
                 self._streaming = True
@@ -526,8 +533,8 @@ class DmpStepper(Node):
             resp.success, resp.message = False, self._refuse("start: " + reason)
         else:
             resp.success = True
-            resp.message = (f"started the {run.method} pass from {run.source}: speed {run.speed:g}, "
-                            f"{1e9 / run.period_ns:g} Hz")
+            resp.message = (f"started pass {run.number}: the {run.method} pass from {run.source}: "
+                            f"speed {run.speed:g}, {1e9 / run.period_ns:g} Hz")
         return resp
 
     def _on_stop(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
@@ -558,7 +565,7 @@ class DmpStepper(Node):
         gc.unfreeze()
         with self._cv:
             self._streaming = False
-            self._set_status(state, reason)
+            self._set_status(state, f"pass {run.number}: {reason}")
             self._cv.notify_all()
 
     def _stream_body(self, run: _Run) -> tuple[str, str]:
@@ -628,8 +635,8 @@ class DmpStepper(Node):
         mono, wall, sleep = time.monotonic_ns, time.time_ns, time.sleep
         progress, done, periods, k, late_max = 0.0, False, 1, 0, 0
         outcome = ""
-        self._set_status("running", f"{run.method} pass from {run.source}: speed {run.speed:g}, "
-                                    f"{1e9 / period_ns:g} Hz")
+        self._set_status("running", f"pass {run.number}: {run.method} pass from {run.source}: "
+                                    f"speed {run.speed:g}, {1e9 / period_ns:g} Hz")
         gc.collect()
         gc.freeze()  # the long-lived objects leave the collector's view: short gen-2 pauses
         t0 = mono()

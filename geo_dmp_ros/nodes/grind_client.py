@@ -9,6 +9,7 @@ Equivalent on a full Jazzy install::
 """
 from __future__ import annotations
 
+import re
 import time
 from dataclasses import dataclass
 from typing import Sequence
@@ -142,13 +143,20 @@ def _stream_legs(node: Node, legs: list, target_p: np.ndarray, target_q: np.ndar
     return False
 
 
-def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float) -> tuple[bool, str, float]:
+def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float,
+                   silence_timeout: float = 5.0) -> tuple[bool, str, float]:
     """Trigger ``stepper``/start (retrying while it has not learned the latched reference yet)
-    and, with ``wait``, spin until ``grind/progress`` reaches 1. Returns (started, message,
-    final progress)."""
+    and, with ``wait``, spin until ``grind/progress`` reaches 1. Returns (ok, message, final
+    progress); not ok when the pass faulted, ``done_timeout`` (s) passed, or the stepper went
+    silent (no ``grind/progress`` for ``silence_timeout`` s: killed or hung)."""
     progress = [0.0]
+    heard = [time.monotonic()]
     status: list[str] = []
-    node.create_subscription(Float64, "grind/progress", lambda m: progress.__setitem__(0, m.data), qos_profile_sensor_data)
+
+    def on_progress(m: Float64) -> None:
+        progress[0], heard[0] = m.data, time.monotonic()
+
+    node.create_subscription(Float64, "grind/progress", on_progress, qos_profile_sensor_data)
     node.create_subscription(String, f"{stepper}/status", lambda m: status.append(m.data),
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                         durability=DurabilityPolicy.TRANSIENT_LOCAL))
@@ -163,14 +171,20 @@ def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_ti
     if not res.success or not wait:
         return res.success, res.message, progress[0]
     t_end = time.monotonic() + done_timeout
-    running_at: int | None = None
-    while progress[0] < 1.0 - 1e-9 and time.monotonic() < t_end:
+    heard[0] = time.monotonic()
+    # Only this pass's status counts (the latched history of earlier passes comes in too).
+    number = re.match(r"started pass (\d+)", res.message)
+    mine = f"pass {number.group(1)}:" if number else None
+    while progress[0] < 1.0 - 1e-9:
+        if time.monotonic() > t_end:
+            return False, f"the pass did not end within {done_timeout:.0f} s", progress[0]
+        if time.monotonic() - heard[0] > silence_timeout:
+            return False, (f"the stepper went silent: no grind/progress for {silence_timeout:.0f} s "
+                           f"(killed or hung?)"), progress[0]
         rclpy.spin_once(node, timeout_sec=0.1)
-        # A pass that ends any other way (fault, stop) ends the wait too, with its reason;
-        # only what follows the latest "running" counts (the latched history comes first).
-        runs = [i for i, m in enumerate(status) if m.startswith("running")]
-        running_at = runs[-1] if runs else running_at
-        ended = [m for m in status[running_at + 1:] if m.startswith(("fault", "done", "idle"))] if running_at is not None else []
+        # A pass that ends any other way (fault, stop) ends the wait too, with its reason.
+        ended = [m for m in status if m.startswith(("fault", "done", "idle")) and mine is not None
+                 and m.split(": ", 1)[-1].startswith(mine)]
         if ended:
             return not ended[-1].startswith("fault"), ended[-1], progress[0]
     # Let the stepper publish its final zero-force set-point before the caller moves on.

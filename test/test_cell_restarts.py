@@ -1,0 +1,177 @@
+"""Killing any one node with SIGKILL during a grind leaves the others running and safe, and
+starting it again brings the cell back (the controller's and the driver's own kills are in
+test_cell_faults.py).
+
+One cell (scripts/cell_up.sh plus the encoder, the generator and the stepper, each its own
+process), three grinds across the curved part, one kill in each:
+
+- the generator and the encoder: the running grind does not need them and ends normally; started
+  again, they encode and plan again;
+- the stepper: the controller's set-point watchdog retracts (force off), the grind client says
+  the stepper went silent; started again (and the fault cleared), the next grind runs;
+- the recorder while it records the grind: the grind ends normally, the killed bag recovers.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from geo_dmp_ros.core.parts import get_freeform_part
+from geo_dmp_ros.io.bag_reader import open_bag
+from geo_dmp_ros.nodes.fault_probe import CellProbe
+
+ROOT = Path(__file__).resolve().parents[1]
+DOMAIN = 87
+BAGS = ROOT / "bags" / "curved_raster"
+TOPICS = "ft_sensor/wrench,tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands"
+NODES = ("sim_bridge", "impedance_controller", "demo_recorder", "surface_encoder", "trajectory_generator",
+         "dmp_stepper")
+SERVICES = {"surface_encoder": "/surface_encoder/encode", "trajectory_generator": "/trajectory_generator/plan_grind",
+            "dmp_stepper": "/dmp_stepper/start"}
+
+
+def _env() -> dict[str, str]:
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(DOMAIN),
+                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
+def sh(*args, timeout: float = 180) -> subprocess.CompletedProcess:
+    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=_env())
+
+
+def _pid(run: Path, node: str) -> int:
+    return int((run / "pids" / f"{node}.pid").read_text())
+
+
+def _alive(run: Path, node: str) -> bool:
+    try:
+        os.kill(_pid(run, node), 0)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def _kill(run: Path, node: str) -> None:
+    pid = _pid(run, node)
+    os.kill(pid, signal.SIGKILL)
+    end = time.monotonic() + 10.0
+    while _alive(run, node) and time.monotonic() < end:
+        time.sleep(0.05)
+    assert not _alive(run, node), f"{node} survived SIGKILL"
+    (run / "pids" / f"{node}.pid").unlink()
+
+
+def _start(run: Path, node: str, *params: str) -> None:
+    args = [ROOT / "scripts/start_node.sh", run, node]
+    for p in params:
+        args += ["-p", p]
+    r = sh(*args)
+    assert r.returncode == 0, r.stderr
+    w = sh(sys.executable, "-m", "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",
+           SERVICES[node], timeout=120)
+    assert w.returncode == 0, w.stderr + (run / "logs" / f"{node}.log").read_text()[-2000:]
+
+
+def _encode(run: Path) -> None:
+    enc = sh(sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/surface_encoder/encode", "--timeout", "300",
+             timeout=320)
+    assert enc.returncode == 0, enc.stderr
+
+
+def _start_encoder(run: Path) -> None:
+    _start(run, "surface_encoder", f"demo_dir:={BAGS}", f"model_path:={run}/model.npz")
+
+
+def _grind(start, goal, *, record_in: Path | None = None) -> subprocess.Popen:
+    """A grind in the background: ``geo-dmp grind``, or scripts/grind.sh recording it."""
+    if record_in is not None:
+        cmd = [ROOT / "scripts/grind.sh", record_in, *start, *goal, "--tool-frame", "tool_disc_tcp"]
+    else:
+        cmd = ["geo-dmp", "grind", "--start", *start, "--goal", *goal, "--tool-frame", "tool_disc_tcp"]
+    return subprocess.Popen([str(c) for c in cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=_env())
+
+
+def _wait_pressing(probe: CellProbe, grind: subprocess.Popen) -> None:
+    """Until the tool presses (> 5 N) on a running pass."""
+    ok = probe.wait_until(lambda: grind.poll() is not None or probe.fn_recent(0.05) > 5.0, 120.0)
+    assert ok and grind.poll() is None, f"the grind never pressed: {grind.poll()} {grind.stderr.read() if grind.poll() is not None else ''}"
+    probe.spin_for(0.5)
+
+
+def _others_alive(run: Path, killed: tuple[str, ...]) -> None:
+    dead = [n for n in NODES if n not in killed and not _alive(run, n)]
+    assert not dead, f"{dead} died with {killed}"
+
+
+@pytest.mark.skipif(not BAGS.is_dir(), reason="bags/curved_raster not shipped")
+def test_sigkill_of_any_node_during_a_grind_leaves_the_cell_safe_and_restartable(tmp_path):
+    run = tmp_path / "cell"
+    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", DOMAIN,
+            "--record-topics", TOPICS, timeout=240)
+    probe = None
+    try:
+        assert up.returncode == 0, up.stderr
+        _start_encoder(run)
+        _start(run, "trajectory_generator")
+        _start(run, "dmp_stepper", "tool_frame:=tool_disc_tcp")
+        _encode(run)
+        probe = CellProbe(DOMAIN, "restart_probe")
+        part = get_freeform_part("curved")
+        a, b = part.point(0.63, -0.05), part.point(0.63, 0.05)
+
+        # 1. The generator and the encoder, mid-grind: the pass does not need them.
+        g = _grind(a, b)
+        _wait_pressing(probe, g)
+        n_status = len(probe.status)
+        _kill(run, "trajectory_generator")
+        _kill(run, "surface_encoder")
+        out, err = g.communicate(timeout=180)
+        assert g.returncode == 0, err
+        states = {s["state"] for _, s in probe.status[n_status:]}
+        assert "fault" not in states, probe.status[n_status:]
+        _others_alive(run, ("trajectory_generator", "surface_encoder"))
+        _start_encoder(run)
+        _start(run, "trajectory_generator")
+        _encode(run)
+
+        # 2. The stepper, mid-grind: the controller's set-point watchdog retracts the tool.
+        g = _grind(b, a)
+        _wait_pressing(probe, g)
+        n_status = len(probe.status)
+        _kill(run, "dmp_stepper")
+        assert probe.wait_until(lambda: probe.state().get("state") == "fault", 10.0), probe.state()
+        assert "set-point stream lost" in probe.state()["fault"]
+        assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 10.0), probe.fn_recent(0.05)
+        out, err = g.communicate(timeout=60)
+        assert g.returncode != 0 and "the stepper went silent" in err, (out, err)
+        _others_alive(run, ("dmp_stepper",))
+        _start(run, "dmp_stepper", "tool_frame:=tool_disc_tcp")
+        assert probe.reset_fault().success
+
+        # 3. The recorder, while it records the grind: the pass ends; the killed bag recovers.
+        g = _grind(a, b, record_in=run)
+        _wait_pressing(probe, g)
+        _kill(run, "demo_recorder")
+        out, err = g.communicate(timeout=180)
+        assert g.returncode == 0, err
+        _others_alive(run, ("demo_recorder",))
+        bag = Path(out.strip().splitlines()[-1])
+        rec = sh("geo-dmp", "bag", "recover", bag, timeout=120)
+        assert rec.returncode == 0, rec.stderr
+        recovered = open_bag(bag.parent / f"{bag.name}_recovered")
+        assert {"ft_sensor/wrench", "grind/desired_pose"} <= {t.strip("/") for t in recovered.topics}, recovered.topics
+        assert recovered.message_count > 1000  # seconds of 1 kHz streams up to the kill
+    finally:
+        if probe is not None:
+            probe.close()
+        down = sh(ROOT / "scripts/cell_down.sh", run, timeout=60)
+        print(down.stdout, down.stderr)
+    assert down.returncode == 0, down.stderr
+    assert not list((run / "pids").glob("*.pid"))
