@@ -75,7 +75,8 @@ while read -r name x0 y0 z0 x1 y1 z1; do
   if bag=$("$s/grind.sh" "$cell" "$x0" "$y0" "$z0" "$x1" "$y1" "$z1" --tool-frame tool_disc_tcp < /dev/null); then
     mv "$bag" "$cell/grinds/$name"
   else
-    say "   grind $name did not complete (see $cell/logs/); going on"
+    say "   grind $name did not complete (see $cell/logs/); clearing any controller fault and going on"
+    ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /impedance_controller/reset_fault >&2 ) || true
   fi
 done < "$cell/pairs.txt"
 "$s/cell_down.sh" "$cell"

@@ -9,6 +9,7 @@ Equivalent on a full Jazzy install::
 """
 from __future__ import annotations
 
+import json
 import re
 import time
 from dataclasses import dataclass
@@ -62,7 +63,8 @@ def _waypoints(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, l
 def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float = 0.02,
                 tol: float = 0.002, timeout: float = 60.0, speed: float = 0.08, turn_rate: float = 0.5,
                 rate_hz: float = 100.0, lift: float = 0.03, touch_speed: float = 0.005,
-                standoff: float = 0.001, priority: int = 40) -> bool:
+                standoff: float = 0.001, priority: int = 40,
+                controller: str = "/impedance_controller") -> str:
     """Bring the tool, with zero force, just above the pass's first pose: up to a safe height,
     across to ``clearance`` above the start (back along the tool axis), then down at
     ``touch_speed`` to ``standoff`` (m) above it, so the pass begins with the controller's
@@ -74,9 +76,9 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     that other work on the machine does not open gaps in the stream.
 
     The target moves at ``speed`` (m/s) and ``turn_rate`` (rad/s), so no set-point ever jumps
-    (the controller refuses jumps). True once the tool is within ``tol`` of that point; False when
-    it is not there after ``timeout`` (s) or twice the legs' planned time plus 10 s, whichever
-    is longer."""
+    (the controller refuses jumps). Returns "" once the tool is within ``tol`` of that point,
+    else why not: the controller is in (or went into) a fault, or the tool is not there after
+    ``timeout`` (s) or twice the legs' planned time plus 10 s, whichever is longer."""
     p, q = pose_from_msg(pose.pose)
     z_tool = quat.rotate(q, np.array([0.0, 0.0, 1.0]))
     hover = p - clearance * z_tool
@@ -87,11 +89,28 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     measured: list[tuple[np.ndarray, np.ndarray]] = []
     node.create_subscription(PoseStamped, "tool_pose", lambda m: measured.append(pose_from_msg(m.pose)),
                              qos_profile_sensor_data)
+    faults: list[str] = []
+
+    def on_status(m: String) -> None:
+        try:
+            st = json.loads(m.data)
+        except ValueError:
+            return
+        if str(st.get("state", "")) in ("fault", "sensor_fault"):
+            faults.append(f"{st.get('state')}: {st.get('fault', '')}")
+        else:
+            faults.clear()
+
+    node.create_subscription(String, f"{controller}/status", on_status,
+                             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
     end = time.monotonic() + timeout
     while not measured and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
     if not measured:
-        return False
+        return f"no tool_pose within {timeout:.0f} s (is the controller up?)"
+    if faults:
+        return f"the controller is in a fault ({faults[-1]}): clear it with {controller}/reset_fault first"
     target_p, target_q = measured[-1]
     legs = _waypoints(target_p, target_q, hover, q, lift, speed) + [(touch, q, touch_speed)]
     # The time the legs take at their speeds: a long transit is not cut off by ``timeout``.
@@ -103,15 +122,17 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     promotion = promote_threads(priority)
     try:
         return _stream_legs(node, legs, target_p, target_q, measured, touch, frame, tool_frame, pub_pose, pub_wrench,
-                            end, 1.0 / rate_hz, turn_rate, tol)
+                            end, 1.0 / rate_hz, turn_rate, tol, faults)
     finally:
         restore_threads(promotion)
 
 
 def _stream_legs(node: Node, legs: list, target_p: np.ndarray, target_q: np.ndarray,
                  measured: list[tuple[np.ndarray, np.ndarray]], touch: np.ndarray, frame: str, tool_frame: str,
-                 pub_pose, pub_wrench, end: float, dt: float, turn_rate: float, tol: float) -> bool:
-    """Stream the legs' set-points every ``dt`` until the tool is within ``tol`` of ``touch``."""
+                 pub_pose, pub_wrench, end: float, dt: float, turn_rate: float, tol: float,
+                 faults: list[str]) -> str:
+    """Stream the legs' set-points every ``dt`` until the tool is within ``tol`` of ``touch``
+    ("" then), the controller reports a fault, or ``end`` passes (the reason then)."""
     last = time.monotonic()
     next_publish = last
     while time.monotonic() < end:
@@ -138,9 +159,12 @@ def _stream_legs(node: Node, legs: list, target_p: np.ndarray, target_q: np.ndar
         stamp = node.get_clock().now().to_msg()
         pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
         pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
+        if faults:
+            return f"the controller went into a fault during the approach ({faults[-1]})"
         if not legs and np.linalg.norm(measured[-1][0] - touch) < tol:
-            return True
-    return False
+            return ""
+    return (f"the tool did not reach the hover pose above the start in time "
+            f"({np.linalg.norm(measured[-1][0] - touch) * 1e3:.1f} mm away)")
 
 
 def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float,
@@ -219,8 +243,9 @@ def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str =
                 rclpy.spin_once(node, timeout_sec=0.1)
             return GrindOutcome(False, 0, False, status[-1] if status else "refused (see the generator's log)", 0.0)
         n = len(plan.plan.poses)
-        if hover and not hover_above(node, plan.plan.poses[0], tool_frame):
-            return GrindOutcome(True, n, False, "the tool did not reach the hover pose above the start", 0.0)
+        why = hover_above(node, plan.plan.poses[0], tool_frame) if hover else ""
+        if why:
+            return GrindOutcome(True, n, False, why, 0.0)
         started, message, progress = start_and_wait(node, stepper, wait, timeout, done_timeout)
         return GrindOutcome(True, n, started, message, progress)
     finally:
@@ -234,8 +259,9 @@ def reproduce(first_pose: PoseStamped, stepper: str = "/dmp_stepper", tool_frame
     rclpy.init()
     node = rclpy.create_node("geo_dmp_reproduce_client")
     try:
-        if not hover_above(node, first_pose, tool_frame):
-            return GrindOutcome(True, 0, False, "the tool did not reach the hover pose above the start", 0.0)
+        why = hover_above(node, first_pose, tool_frame)
+        if why:
+            return GrindOutcome(True, 0, False, why, 0.0)
         started, message, progress = start_and_wait(node, stepper, True, timeout, done_timeout)
         return GrindOutcome(True, 0, started, message, progress)
     finally:

@@ -396,7 +396,10 @@ class ImpedanceController(Node):
         retract until it is done), contact felt, or the law approaching / in contact."""
         ctl = self.controller
         st = ctl.state
-        if self._fn_recent and sum(self._fn_recent) / len(self._fn_recent) > ctl.params.release_force:
+        # Contact felt: the 20 ms mean above the contact threshold (an arm accelerating in the air
+        # reads its tool's inertia, over a newton at the start of a fast move; a touch below the
+        # threshold with no force wanted is safe to hold).
+        if self._fn_recent and sum(self._fn_recent) / len(self._fn_recent) > ctl.params.contact_force:
             return True
         if ctl.in_fault:
             return not ctl.retract_done
