@@ -22,6 +22,8 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from geo_dmp_ros.nodes.spinning import spin_until
+
 VENV_BIN = Path(sys.executable).parent
 
 
@@ -93,12 +95,7 @@ class Probe:
             self.node.destroy_client(client)
 
     def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if cond():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return cond()
+        return spin_until(self.executor, cond, timeout, step=0.02)
 
     def close(self) -> None:
         self.executor.shutdown(timeout_sec=1.0)

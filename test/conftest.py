@@ -1,5 +1,4 @@
 """Shared fixtures: short demonstrations so the skill tests stay fast."""
-import numpy as np
 import pytest
 
 from geo_dmp_ros.experiments.chamfer import make_chamfer_demo

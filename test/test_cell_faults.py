@@ -207,7 +207,7 @@ def test_setpoint_stream_stop_while_pressing_retracts_and_reset_restores(cell) -
 
 
 def test_driver_hang_stops_commands_and_latches(cell) -> None:
-    probe, bridge = cell["probe"], cell["bridge"]
+    probe = cell["probe"]
     _press(cell)
     assert probe.set_parameters({"sensor_recovery": 0.5}) == [(True, "")]
     try:

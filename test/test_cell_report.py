@@ -13,7 +13,7 @@ def _streams(rtf: float | None) -> Streams:
     fn = np.where(t >= 2.0, 19.0, 0.0)
     t_clock = np.arange(0.0, 10.0, 0.008) if rtf is not None else np.zeros(0)
     sim = 100.0 + rtf * t_clock if rtf is not None else np.zeros(0)
-    empty3, empty4 = np.zeros((0, 3)), np.zeros((0, 4))
+    empty3 = np.zeros((0, 3))
     return Streams(t, np.zeros((len(t), 3)), np.tile([1.0, 0, 0, 0], (len(t), 1)), t, fn, t, empty3, t, fn_des,
                    np.zeros(0), t_clock, sim)
 

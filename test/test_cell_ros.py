@@ -20,6 +20,7 @@ from std_srvs.srv import SetBool, Trigger  # noqa: E402
 
 from geo_dmp_ros.core.parts import FREEFORM_PARTS  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
+from geo_dmp_ros.nodes.spinning import spin_for  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
@@ -101,9 +102,7 @@ def test_arm_reaches_the_desired_pose_and_force(cell_processes) -> None:
             w.header.stamp, w.header.frame_id = stamp, "tool"
             conv.desired_wrench(fn_des, w.wrench)
             pub_wrench.publish(w)
-            t_end = time.monotonic() + 0.02
-            while time.monotonic() < t_end:
-                executor.spin_once(timeout_sec=0.005)
+            spin_for(executor, 0.02, step=0.005)
             if len(got["fn"]) > 600 and len(got["pose"]) > 60:
                 fn_recent = np.mean(got["fn"][-500:])
                 p_now, q_now = got["pose"][-1]
@@ -122,9 +121,7 @@ def test_arm_reaches_the_desired_pose_and_force(cell_processes) -> None:
         executor.spin_until_future_complete(fut, timeout_sec=10.0)
         assert fut.result() is not None and fut.result().success
         t_off = time.monotonic()
-        end = t_off + 0.6
-        while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.02)
+        spin_for(executor, 0.6, step=0.02)
         assert not [t for t in got["cmd"] if t > t_off + 0.2], "commands kept coming after disable"
         reset = node.create_client(Trigger, "sim_bridge/reset")
         assert reset.wait_for_service(timeout_sec=10.0)

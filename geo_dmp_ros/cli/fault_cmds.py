@@ -10,11 +10,10 @@ JSON. It needs rclpy (the probe is a ROS node); the other ``geo-dmp`` commands d
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import time
-from pathlib import Path
 
+from .bench_output import write_json
 from .main import CliError, Command
 
 BENCH_DOMAIN_ID = 101  # the fault bench's own ROS_DOMAIN_ID (the fault tests use 90-95)
@@ -62,8 +61,7 @@ def _run(args: argparse.Namespace) -> int:
     out = {"machine": {"cpus": os.cpu_count(), "load": os.getloadavg()}, "seconds": time.monotonic() - t0,
            "domain_id": args.domain, "rows": rows_as_dicts(rows),
            "logs": {"impedance_controller": info.get("controller_log", ""), "sim_bridge": info.get("bridge_log", "")}}
-    Path(args.out).write_text(json.dumps(out, indent=2, default=float))
-    print(f"wrote {args.out}")
+    write_json(out, args.out)
     return 0 if all(r.survived for r in rows) else 1
 
 

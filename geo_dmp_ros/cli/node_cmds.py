@@ -16,7 +16,6 @@ published), the stepper's own count of missed periods, and CPU per process in % 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import subprocess
 import sys
@@ -28,6 +27,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .processes import stop_process
+from .bench_output import print_rows, write_json
 from .main import CliError, Command
 
 #: Targets of issue 5 for the stepper on this machine (the rate target scales with ``--rate``).
@@ -259,11 +259,8 @@ def _run_bench_nodes(args: argparse.Namespace) -> int:
              f"{baseline['deviation_us']['max']:.0f}", ""),
             ("  largest gap (ms), host steal (ms)", f"{baseline['max_gap_ms']:.2f}, {baseline['host_steal_ms']:.0f}", ""),
         ]
-    width = max(len(r[0]) for r in rows)
-    for name, value, check in rows:
-        print(f"{name:<{width}}  {value:<36} {check}")
-    Path(args.out).write_text(json.dumps(results, indent=2))
-    print(f"wrote {args.out}")
+    print_rows(rows, 36)
+    write_json(results, args.out)
     return 0
 
 

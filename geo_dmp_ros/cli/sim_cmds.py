@@ -3,7 +3,6 @@ controller costs, real-time factor of the ROS bridge)."""
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import subprocess
@@ -15,6 +14,7 @@ from typing import Any
 import numpy as np
 
 from .processes import stop_process
+from .bench_output import print_rows, write_json
 from .main import CliError, Command
 
 #: Targets of issue 4: the bridge holds real time at 1 kHz with both streams published; a
@@ -229,11 +229,8 @@ def _run_bench(args: argparse.Namespace) -> int:
                  f"p99 < {CYCLE_P99_TARGET_US:.0f}: {'ok' if checks['controller_cycle_p99_below_1ms'] else 'MISSED'}"))
     ik = results["ik_solve_us"]
     rows.append(("full IK solve, warm (us)", f"{ik['p50']:.0f} p50 / {ik['p99']:.0f} p99", ""))
-    width = max(len(r[0]) for r in rows)
-    for name, value, verdict in rows:
-        print(f"{name:<{width}}  {value:<40} {verdict}")
-    Path(args.out).write_text(json.dumps(results, indent=2))
-    print(f"wrote {args.out}")
+    print_rows(rows, 40)
+    write_json(results, args.out)
     return 0
 
 

@@ -222,7 +222,6 @@ class SynchronizedSkill:
         ref = self.reference
         lam = ref.lam
         ds_dlam = np.gradient(ref.s, lam)
-        dl_dlam = np.gradient(ref.l, lam)
         if self.position is not None:
             dmp = self.position.with_endpoints(p0, goal_p)
             s_grid, y, yd = dmp.rollout(n=max(len(lam), 16))

@@ -167,8 +167,6 @@ class _PeerSkill:
     def reproduce(self, dt: float = 0.001, speed: float = 1.0, hold: tuple[float, float] | None = None,
                   goal: Array | None = None) -> tuple[Array, Array, Array, Array]:
         """Closed-loop rollout at period dt; returns t, p, q, fn of the set-points."""
-        from movement_primitives.dmp import CartesianDMP  # noqa: F401  (import checked in __init__)
-
         dmp = self.dmp
         dmp.execution_time_ = self.duration / speed
         dmp.dt_ = dt

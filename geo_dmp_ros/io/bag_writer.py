@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -32,6 +31,8 @@ from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
+
+from .atomic_file import write_text_atomic
 
 #: rosbag2 metadata format version written here (Jazzy).
 BAG_VERSION = 9
@@ -66,29 +67,6 @@ def qos_to_yaml(profiles: Sequence[Qos]) -> str:
     if not profiles:
         return ""
     return yaml.safe_dump(dump_qos_v9(list(profiles)), default_flow_style=False, sort_keys=False).strip()
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that a reader sees either the old file or the whole new one.
-
-    The data is fsynced before the rename and the directory after it, so a crash (even a power
-    loss) never leaves a half-written file under the final name.
-    """
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    dir_fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
 
 
 @dataclass
@@ -388,7 +366,6 @@ class BagWriter:
     def _metadata(self) -> dict[str, Any]:
         start = self._start_ns or 0
         duration = max(0, self._end_ns - start)
-        count = sum(t.count for t in self._topics.values())
         return build_metadata(
             [self.mcap_path.name],
             [(t.name, t.msgtype, t.serialization_format, t.qos, t.rihs01, t.count) for t in self._topics.values()],

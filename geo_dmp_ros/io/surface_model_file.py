@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from ..core.surface_model import SurfaceModel
+from .atomic_file import write_atomic
 
 FORMAT = "geo_dmp_ros.surface_model"
 VERSION = 1
@@ -41,16 +41,7 @@ def save_surface_model(path: str | os.PathLike[str], model: SurfaceModel) -> Pat
     meta, arrays = model.to_state()
     header = {"format": FORMAT, "version": VERSION, "model": meta}
     blob = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **{_META: blob}, **arrays)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda fh: np.savez(fh, **{_META: blob}, **arrays))
     return path
 
 

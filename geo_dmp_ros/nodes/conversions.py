@@ -35,6 +35,11 @@ def stamp_to_sec(stamp: Time) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
+def stamp_to_ns(stamp: Time) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time (exact, unlike :func:`stamp_to_sec`)."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
 # -- poses ------------------------------------------------------------------------------------
 def pose_to_msg(p: ArrayLike, q_wxyz: ArrayLike, msg: Pose | None = None) -> Pose:
     """geometry_msgs/Pose from position (3,) m and quaternion (4,) wxyz."""

@@ -38,6 +38,7 @@ from std_srvs.srv import SetBool, Trigger
 from ..core import quaternion as quat
 from ..robot import model as desc
 from . import conversions as conv
+from .spinning import spin_for, spin_until
 
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
@@ -211,17 +212,10 @@ class CellProbe:
         self.status.append((time.monotonic(), json.loads(m.data)))
 
     def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=min(0.01, max(end - time.monotonic(), 0.0)))
+        spin_for(self.executor, seconds)
 
     def wait_until(self, pred: Callable[[], bool], timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if pred():
-                return True
-            self.executor.spin_once(timeout_sec=0.01)
-        return pred()
+        return spin_until(self.executor, pred, timeout)
 
     def state(self) -> dict:
         """The controller's latest status ({} before the first)."""
@@ -537,39 +531,32 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
         retract_row("set-point stream stops (pressing 15 N)", stop_stream,
                     "the grind: retracted 10 mm, fault latched until ~/reset_fault")
 
-        # 2. Bad desired poses while pressing: none may reach a joint command.
+        # 2-3. Bad desired poses, then absurd desired forces, while pressing: none may reach a
+        # joint command, and the cell presses on with the good stream.
+        def injection_row(name: str, label: str, good: Setpoint, bad: list, with_rejected: bool) -> None:
+            n_cmd = len(probe.cmds)
+            k = inject_while_holding(probe, good, bad, 1.0)
+            probe.stream(lambda t: good)
+            probe.spin_for(0.3)
+            ok, why = command_stream_ok(probe.cmds[n_cmd:], max_step)
+            f_after = probe.fn_recent()
+            survived = ok and probe.state().get("state") == "running" and abs(f_after - good[2]) < 2.0
+            extra = {"rejected": probe.state().get("rejected")} if with_rejected else {}
+            rows.append(FaultResult(name, survived, f"nothing: {k} rejected and counted", None, None,
+                                    {"commands": why, "fn_after": f_after, **extra, "state": probe.state()}))
+            log(f"  {label}: survived {survived}; {why}; fn {f_after:.1f} N")
+
         name = "bad desired poses (NaN, inf, |q| 1.1, frame, stale, 0.2 m jump, outside box)"
         if pressing(name):
-            n_cmd, n_rej = len(probe.cmds), len(probe.state().get("rejected", []))
             p, q, f = grinder.p_surface, grinder.q, grinder.fn
             bad = [(np.array([np.nan, 0.0, 0.0]), q, f), (p, np.array([np.inf, 0.0, 0.0, 0.0]), f),
                    (p, 1.1 * q, f), (p, q, f, "base_link"), (p, q, f, "world", "tool", time.time_ns() - 5_000_000_000),
                    (p + np.array([0.2, 0.0, 0.0]), q, f), (np.array([0.6, 0.05, -0.3]), q, f)]
             watchdogs(DEFAULT_WATCHDOGS)
-            k = inject_while_holding(probe, (p, q, f), bad, 1.0)
-            probe.stream(lambda t: (p, q, f))
-            probe.spin_for(0.3)
-            ok, why = command_stream_ok(probe.cmds[n_cmd:], max_step)
-            f_after = probe.fn_recent()
-            survived = ok and probe.state().get("state") == "running" and abs(f_after - f) < 2.0
-            rows.append(FaultResult(name, survived, f"nothing: {k} rejected and counted", None, None,
-                                    {"commands": why, "fn_after": f_after, "rejected": probe.state().get("rejected"),
-                                     "state": probe.state()}))
-            log(f"  bad poses: survived {survived}; {why}; fn {f_after:.1f} N")
-
-            # 3. Absurd desired forces.
+            injection_row(name, "bad poses", (p, q, f), bad, with_rejected=True)
             name = "absurd desired forces (500, -10, NaN, inf, 60 N)"
-            n_cmd = len(probe.cmds)
-            bad = [(p, q, v) for v in (500.0, -10.0, float("nan"), float("inf"), 60.0)]
-            k = inject_while_holding(probe, (p, q, f), bad, 1.0)
-            probe.stream(lambda t: (p, q, f))
-            probe.spin_for(0.3)
-            ok, why = command_stream_ok(probe.cmds[n_cmd:], max_step)
-            f_after = probe.fn_recent()
-            survived = ok and probe.state().get("state") == "running" and abs(f_after - f) < 2.0
-            rows.append(FaultResult(name, survived, f"nothing: {k} rejected and counted", None, None,
-                                    {"commands": why, "fn_after": f_after, "state": probe.state()}))
-            log(f"  absurd forces: survived {survived}; {why}; fn {f_after:.1f} N")
+            forces = [(p, q, v) for v in (500.0, -10.0, float("nan"), float("inf"), 60.0)]
+            injection_row(name, "absurd forces", (p, q, f), forces, with_rejected=False)
         else:
             rows.append(FaultResult(name, False, "could not set up the pressing state"))
 

@@ -119,52 +119,43 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
         planned += max(float(np.linalg.norm(goal_p - at_p)) / leg_speed, float(quat.distance(at_q, goal_q)) / turn_rate)
         at_p, at_q = goal_p, goal_q
     end = max(end, time.monotonic() + 2.0 * planned + 10.0)
+    dt = 1.0 / rate_hz
     promotion = promote_threads(priority)
     try:
-        return _stream_legs(node, legs, target_p, target_q, measured, touch, frame, tool_frame, pub_pose, pub_wrench,
-                            end, 1.0 / rate_hz, turn_rate, tol, faults)
+        last = time.monotonic()
+        next_publish = last
+        while time.monotonic() < end:
+            now = time.monotonic()
+            if now < next_publish:  # spin_once returns early on every message: pace by the clock
+                rclpy.spin_once(node, timeout_sec=next_publish - now)
+                continue
+            next_publish = now + dt
+            # Advance by the time that passed, but never more than 0.1 s of it at once: after a stall
+            # of this process the target still moves smoothly.
+            elapsed, last = min(now - last, 0.1), now
+            if legs:
+                goal_p, goal_q, leg_speed = legs[0]
+                step = goal_p - target_p
+                dist = float(np.linalg.norm(step))
+                ang = float(quat.distance(target_q, goal_q))
+                # The step honours both limits: translation and rotation.
+                frac = min(1.0, leg_speed * elapsed / dist if dist > 1e-9 else 1.0,
+                           turn_rate * elapsed / ang if ang > 1e-9 else 1.0)
+                target_p = target_p + frac * step
+                target_q = quat.slerp(target_q, goal_q, frac)
+                if frac >= 1.0:
+                    legs.pop(0)
+            stamp = node.get_clock().now().to_msg()
+            pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
+            pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
+            if faults:
+                return f"the controller went into a fault during the approach ({faults[-1]})"
+            if not legs and np.linalg.norm(measured[-1][0] - touch) < tol:
+                return ""
+        return (f"the tool did not reach the hover pose above the start in time "
+                f"({np.linalg.norm(measured[-1][0] - touch) * 1e3:.1f} mm away)")
     finally:
         restore_threads(promotion)
-
-
-def _stream_legs(node: Node, legs: list, target_p: np.ndarray, target_q: np.ndarray,
-                 measured: list[tuple[np.ndarray, np.ndarray]], touch: np.ndarray, frame: str, tool_frame: str,
-                 pub_pose, pub_wrench, end: float, dt: float, turn_rate: float, tol: float,
-                 faults: list[str]) -> str:
-    """Stream the legs' set-points every ``dt`` until the tool is within ``tol`` of ``touch``
-    ("" then), the controller reports a fault, or ``end`` passes (the reason then)."""
-    last = time.monotonic()
-    next_publish = last
-    while time.monotonic() < end:
-        now = time.monotonic()
-        if now < next_publish:  # spin_once returns early on every message: pace by the clock
-            rclpy.spin_once(node, timeout_sec=next_publish - now)
-            continue
-        next_publish = now + dt
-        # Advance by the time that passed, but never more than 0.1 s of it at once: after a stall
-        # of this process the target still moves smoothly.
-        elapsed, last = min(now - last, 0.1), now
-        if legs:
-            goal_p, goal_q, leg_speed = legs[0]
-            step = goal_p - target_p
-            dist = float(np.linalg.norm(step))
-            ang = float(quat.distance(target_q, goal_q))
-            # The step honours both limits: translation and rotation.
-            frac = min(1.0, leg_speed * elapsed / dist if dist > 1e-9 else 1.0,
-                       turn_rate * elapsed / ang if ang > 1e-9 else 1.0)
-            target_p = target_p + frac * step
-            target_q = quat.slerp(target_q, goal_q, frac)
-            if frac >= 1.0:
-                legs.pop(0)
-        stamp = node.get_clock().now().to_msg()
-        pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
-        pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
-        if faults:
-            return f"the controller went into a fault during the approach ({faults[-1]})"
-        if not legs and np.linalg.norm(measured[-1][0] - touch) < tol:
-            return ""
-    return (f"the tool did not reach the hover pose above the start in time "
-            f"({np.linalg.norm(measured[-1][0] - touch) * 1e3:.1f} mm away)")
 
 
 def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float,

@@ -292,7 +292,7 @@ class ImpedanceController(Node):
         self._q, self._qd = q, _velocities(msg)
         self.supervisor.on_joint_state(t)
         if self.tick_source == "joint_states":
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp = conv.stamp_to_ns(msg.header.stamp)
             last = self._tick_stamp_ns
             # Half a driver period early is on time (1 kHz stamps for a 125 Hz cycle); a stamp
             # going back means the driver restarted.

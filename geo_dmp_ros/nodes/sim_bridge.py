@@ -35,7 +35,6 @@ import threading
 import time
 from typing import Sequence
 
-import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter

@@ -22,8 +22,10 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from .conversions import stamp_to_ns
 from .dmp_stepper import STATUS_QOS
 from .realtime import promote_threads, restore_threads
+from .spinning import spin_for, spin_until
 
 #: Deep best-effort queue: a briefly descheduled monitor still receives what was sent.
 MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -89,25 +91,17 @@ class StreamMonitor:
         if not self.first_pose_ns:
             self.first_pose_ns = now
         if self._recording:
-            st = msg.header.stamp
             self.record.recv_ns.append(now)
-            self.record.stamp_ns.append(st.sec * 1_000_000_000 + st.nanosec)
+            self.record.stamp_ns.append(stamp_to_ns(msg.header.stamp))
         self._count += 1
         if self._echo_every and self._count % self._echo_every == 0:
             self._pub.publish(msg)
 
     def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if cond():
-                return True
-            self.executor.spin_once(timeout_sec=0.02)
-        return cond()
+        return spin_until(self.executor, cond, timeout, step=0.02)
 
     def spin_for(self, seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=0.01)
+        spin_for(self.executor, seconds)
 
     def call(self, service: str, timeout: float = 15.0) -> Trigger.Response:
         client = self.node.create_client(Trigger, f"{self.stepper}/{service}")

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 from nav_msgs.msg import Path as PathMsg
 from nav_msgs.srv import GetPlan
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
