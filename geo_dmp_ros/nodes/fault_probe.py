@@ -492,8 +492,9 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
                 probe.stream(None)
                 probe.spin_for(0.05)
                 res = probe.reset_fault()
-                if not res.success:
+                if not res.success:  # e.g. a restarted driver not yet discovered: give it time
                     log(f"  {label}: reset_fault refused: {res.message}")
+                    probe.spin_for(1.0)
                     continue
             if grinder.press() and probe.state().get("state") == "running":
                 return True
