@@ -24,9 +24,11 @@ from typing import Literal, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from . import quat_tuple as qt
 from . import quaternion as quat
 from .demonstration import Demonstration
 from .dmp.euclidean import EuclideanDMP
+from .dmp.fed_back import FedBackComponents, FedBackEuclidean, FedBackQuat, FedBackRiemannian
 from .dmp.orientation import OrientationDMP
 from .dmp.riemannian import RiemannianDMP
 from .force_profile import ForceProfile
@@ -82,12 +84,6 @@ class Skill(Protocol):
               dt: float = 0.001) -> SetPoint: ...
 
     def step(self, p_meas: ArrayLike, q_meas: ArrayLike, dt: float) -> SetPoint: ...
-
-
-def _quat_angle(a: tuple[float, ...], b: tuple[float, ...]) -> float:
-    """Rotation angle between two unit quaternions given as 4-tuples (rad)."""
-    d = abs(a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3])
-    return 2.0 * math.acos(d if d < 1.0 else 1.0)
 
 
 @dataclass
@@ -381,90 +377,11 @@ class SynchronizedSkill:
         tracking error is large (phase stopping) and stopped when the set-point leads the
         measured progress by more than :attr:`max_lead`."""
         dx, dy, dz = p[0] - last[0], p[1] - last[1], p[2] - last[2]
-        err = math.sqrt(dx * dx + dy * dy + dz * dz) + self._rho * _quat_angle(q, last[3:7])
+        err = math.sqrt(dx * dx + dy * dy + dz * dz) + self._rho * qt.angle(q, last[3:7])
         if self._lam - self._lam_meas_idx * self._h > self.max_lead:
             return 0.0
         e = err / self.stop_error
         return self._speed * last[14] / (1.0 + e * e)
-
-
-class _FedBackEuclidean:
-    """A time-based Euclidean DMP stepped from the measured state (value and velocity)."""
-
-    def __init__(self, dmp: EuclideanDMP, du: float, n_steps: int) -> None:
-        self.dmp = dmp
-        self.y = dmp.y0.copy()
-        self.z = np.zeros_like(self.y)
-        self.du = du
-        # The clock does not depend on feedback: tabulate the forcing at every step's u.
-        self.forcing = dmp.forcing(np.arange(n_steps + 1) * du)
-        self._prev: Array | None = None
-
-    def step(self, y_meas: Array, k: int) -> Array:
-        du = self.du
-        if self._prev is not None:
-            # Measured velocity in DMP units: z = U dy/du.
-            self.z = (y_meas - self._prev) / du * self.dmp.length
-        self._prev = y_meas
-        f = self.forcing[min(k, len(self.forcing) - 1)]
-        self.y, self.z = self.dmp.step(y_meas, self.z, k * du, du, f)
-        return self.y
-
-
-class _FedBackQuat:
-    """Quat-DMP stepped from the measured orientation and rotation rate."""
-
-    def __init__(self, dmp: OrientationDMP, du: float, n_steps: int) -> None:
-        self.dmp = dmp
-        self.q = dmp.q0.copy()
-        self.eta = np.zeros(3)
-        self.r = dmp.initial_branch(self.q)
-        self.du = du
-        self.forcing = dmp.forcing(np.arange(n_steps + 1) * du)
-        self._prev: Array | None = None
-
-    def step(self, q_meas: Array, k: int) -> Array:
-        du = self.du
-        if self._prev is not None:
-            self.eta = 2.0 * quat.log_shortest(quat.multiply(q_meas, quat.conjugate(self._prev))) / du * self.dmp.length
-        self._prev = q_meas
-        f = self.forcing[min(k, len(self.forcing) - 1)]
-        self.q, self.eta, self.r = self.dmp.step(q_meas, self.eta, self.r, k * du, du, f)
-        return self.q
-
-
-class _FedBackRiemannian:
-    """Riemannian DMP stepped from the measured orientation (through its goal error)."""
-
-    def __init__(self, dmp: RiemannianDMP, du: float, n_steps: int) -> None:
-        self.dmp = dmp
-        self.r: Array | None = None
-        self.inner = _FedBackEuclidean(dmp.error_dmp, du, n_steps)
-
-    @property
-    def q(self) -> Array:
-        return quat.canonical(self.dmp.orientation_of(self.inner.y))
-
-    def step(self, q_meas: Array, k: int) -> Array:
-        e_meas, self.r = self.dmp.error_of(q_meas, self.r)
-        self.inner.step(e_meas, k)
-        return self.q
-
-
-class _FedBackComponents:
-    """The naive 'classical' orientation: a Euclidean DMP on the four quaternion components."""
-
-    def __init__(self, dmp: EuclideanDMP, du: float, n_steps: int) -> None:
-        self.inner = _FedBackEuclidean(dmp, du, n_steps)
-
-    @property
-    def q(self) -> Array:
-        return self.inner.y / np.linalg.norm(self.inner.y)
-
-    def step(self, q_meas: Array, k: int) -> Array:
-        qm = -q_meas if float(np.dot(q_meas, self.inner.y)) < 0 else q_meas
-        self.inner.step(qm, k)
-        return self.q
 
 
 @dataclass
@@ -493,8 +410,10 @@ class TimeIndexedSkill:
     _t: float = 0.0
     _k: int = 0
     _dt: float = 0.001
-    _pos: _FedBackEuclidean | None = None
-    _ori: _FedBackQuat | _FedBackRiemannian | _FedBackComponents | None = None
+    _pos: FedBackEuclidean | None = None
+    _ori: FedBackQuat | FedBackRiemannian | FedBackComponents | None = None
+    _force_tab: list[float] = field(default_factory=list)
+    _row: tuple[float, ...] = ()
 
     @classmethod
     def fit(cls, demo: Demonstration, method: str = "quat", n_basis: int | None = None,
@@ -526,7 +445,7 @@ class TimeIndexedSkill:
               goal_p: ArrayLike | None = None, goal_q: ArrayLike | None = None, speed: float = 1.0,
               dt: float = 0.001) -> SetPoint:
         """Reset the clock; ``speed`` K runs K times faster (tau / K); ``dt`` is the period
-        :meth:`step` will be called with (the forcing is tabulated for it)."""
+        :meth:`step` will be called with (the forcing and the force are tabulated for it)."""
         if not speed > 0 or not math.isfinite(speed):
             raise ValueError(f"speed must be a finite number > 0, got {speed}")
         if not dt > 0:
@@ -538,40 +457,74 @@ class TimeIndexedSkill:
         # Every DMP here is fitted over u = demonstration time, U = duration: du = K dt.
         du = dt * speed
         n = int(math.ceil(self._tau / dt)) + 1
-        self._pos = _FedBackEuclidean(self.position.with_endpoints(p0, goal_p), du, n)
+        self._pos = FedBackEuclidean(self.position.with_endpoints(p0, goal_p), du, n)
         ori = self.orientation
         if isinstance(ori, EuclideanDMP):
-            self._ori = _FedBackComponents(ori.with_endpoints(
+            self._ori = FedBackComponents(ori.with_endpoints(
                 None if q0 is None else quat.as_quaternions(q0, "start orientation"),
                 None if goal_q is None else quat.as_quaternions(goal_q, "goal orientation")), du, n)
         elif isinstance(ori, RiemannianDMP):
-            self._ori = _FedBackRiemannian(ori.with_endpoints(q0, goal_q), du, n)
+            self._ori = FedBackRiemannian(ori.with_endpoints(q0, goal_q), du, n)
         else:
-            self._ori = _FedBackQuat(ori.with_endpoints(q0, goal_q), du, n)
-        return self._setpoint(np.zeros(3), np.zeros(3))
+            self._ori = FedBackQuat(ori.with_endpoints(q0, goal_q), du, n)
+        self._force_tab = self.force(np.minimum(np.arange(n + 1) * dt / self._tau, 1.0)).tolist()
+        self._row = self._current_row()
+        return self._setpoint(self._row, np.zeros(3), np.zeros(3))
 
-    def _setpoint(self, v: Array, omega: Array) -> SetPoint:
+    @property
+    def progress(self) -> float:
+        """Phase of the clock, t / tau in [0, 1]."""
+        return min(self._t / self._tau, 1.0)
+
+    @property
+    def done(self) -> bool:
+        """True once the clock has reached tau."""
+        return self._t >= self._tau
+
+    def _current_row(self) -> tuple[float, ...]:
         assert self._pos is not None and self._ori is not None
-        prog = min(self._t / self._tau, 1.0)
-        return SetPoint(self._pos.y.copy(), quat.canonical(self._ori.q), float(self.force(prog)[0]),
-                        v, omega, prog, self._t >= self._tau)
+        f = self._force_tab[min(self._k, len(self._force_tab) - 1)]
+        return (*self._pos.y, *qt.canonical(self._ori.q), float(f))
 
-    def step(self, p_meas: ArrayLike, q_meas: ArrayLike, dt: float) -> SetPoint:
-        """One control period: take the measured pose (and its finite-difference velocity) as
-        the DMP state, advance the clock by dt, return the next set-point."""
+    def _setpoint(self, row: tuple[float, ...], v: Array, omega: Array) -> SetPoint:
+        return SetPoint(np.array(row[0:3]), np.array(row[3:7]), row[7], v, omega, self.progress, self.done)
+
+    def fast_step(self, p_meas: tuple[float, float, float], q_meas: tuple[float, float, float, float],
+                  dt: float) -> tuple[float, ...]:
+        """:meth:`step` without arrays, for the control loop: takes the measured position (m)
+        and unit quaternion (wxyz) as float tuples, returns the row (px, py, pz, qw, qx, qy,
+        qz, fn) of the next set-point; :attr:`progress` and :attr:`done` follow the clock."""
         if self._pos is None or self._ori is None:
             raise RuntimeError("start() the skill before stepping it")
         if abs(dt - self._dt) > 1e-9:
             raise ValueError(f"step dt {dt} differs from the dt given to start() ({self._dt})")
-        pm = np.asarray(p_meas, float)
-        qm = quat.as_quaternions(q_meas, "measured orientation", tol=1e-2)
-        p_next = self._pos.step(pm, self._k)
-        q_next = self._ori.step(qm, self._k)
+        self._pos.step(p_meas, self._k)
+        self._ori.step(q_meas, self._k)
         self._k += 1
         self._t += dt
-        v = (p_next - pm) / dt
-        omega = 2.0 * quat.log_shortest(quat.multiply(q_next, quat.conjugate(qm))) / dt
-        return self._setpoint(v, omega)
+        self._row = self._current_row()
+        return self._row
+
+    def step(self, p_meas: ArrayLike, q_meas: ArrayLike, dt: float) -> SetPoint:
+        """One control period: take the measured pose (and its finite-difference velocity) as
+        the DMP state, advance the clock by dt, return the next set-point.
+
+        Parameters
+        ----------
+        p_meas : array_like, shape (3,)
+            Measured tool position, m.
+        q_meas : array_like, shape (4,)
+            Measured tool orientation, wxyz (renormalized; refused if its norm is off by > 1e-2).
+        dt : float
+            Control period, s: the ``dt`` given to :meth:`start`.
+        """
+        pm = np.asarray(p_meas, float)
+        qm = quat.as_quaternions(q_meas, "measured orientation", tol=1e-2)
+        row = self.fast_step((float(pm[0]), float(pm[1]), float(pm[2])),
+                             (float(qm[0]), float(qm[1]), float(qm[2]), float(qm[3])), dt)
+        v = (np.array(row[0:3]) - pm) / dt
+        omega = 2.0 * quat.log_shortest(quat.multiply(np.array(row[3:7]), quat.conjugate(qm))) / dt
+        return self._setpoint(row, v, omega)
 
 
 def fit_skill(demo: Demonstration, method: str = "geo", n_basis: int | None = None) -> "SynchronizedSkill | TimeIndexedSkill":

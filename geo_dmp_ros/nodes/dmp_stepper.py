@@ -11,9 +11,10 @@ dedicated thread sleeping to *absolute* deadlines streams ``grind/desired_pose``
   position, orientation and force, advanced only while the robot keeps up (phase stopping). If
   the robot is held back the set-point waits for it.
 - ``quat`` / ``riemannian`` (:class:`~geo_dmp_ros.core.skill.TimeIndexedSkill`, the paper's
-  time-based baselines): their clock keeps running. Their step costs a few hundred
-  microseconds, so they are stepped at ``baseline_step_hz`` (dt = 1/baseline_step_hz) and the
-  stream interpolates between consecutive steps (one baseline step of delay).
+  time-based baselines): their clock keeps running. They are stepped (``fast_step``, ~20 us of
+  float maths) at ``baseline_step_hz`` (dt = 1/baseline_step_hz, default 250 Hz, the rate the
+  offline experiment integrates them at) and the stream interpolates between consecutive steps
+  (one baseline step of delay).
 
 Timing: the period is ``1/rate_hz``; deadline k is ``t0 + k * period`` (``time.monotonic_ns``).
 A late tick publishes at once; if whole periods were missed they are skipped (counted, and the
@@ -87,7 +88,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Sequence
 
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
@@ -155,29 +156,25 @@ class _TimeSource:
         self.skill = skill
         self.dt_sub = dt * sub
         self.sub = sub
-        self.first = self.a = self.b = self._row(sp)
+        self.first = self.a = self.b = (*(float(v) for v in sp.p), *(float(v) for v in sp.q), float(sp.fn))
         self.pa = self.pb = float(sp.progress)
         self.done_b = bool(sp.done)
         self.j = sub
 
-    @staticmethod
-    def _row(sp: Any) -> Row:
-        return (*(float(v) for v in sp.p), *(float(v) for v in sp.q), float(sp.fn))
-
     def advance(self, p: P3, q: Q4, periods: int) -> tuple[Row, float, bool]:
         self.j += periods
         sub = self.sub
+        skill = self.skill
         while self.j > sub:
             if self.done_b:
                 self.j = sub
                 break
-            sp = self.skill.step(p, q, self.dt_sub)
+            b = skill.fast_step(p, q, self.dt_sub)
             self.a, self.pa = self.b, self.pb
-            b = self._row(sp)
             a = self.a
             if a[3] * b[3] + a[4] * b[4] + a[5] * b[5] + a[6] * b[6] < 0.0:  # same rotation, other sign
                 b = (b[0], b[1], b[2], -b[3], -b[4], -b[5], -b[6], b[7])
-            self.b, self.pb, self.done_b = b, float(sp.progress), bool(sp.done)
+            self.b, self.pb, self.done_b = b, skill.progress, skill.done
             self.j -= sub
         f = self.j / sub
         g = 1.0 - f
