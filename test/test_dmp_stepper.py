@@ -29,7 +29,8 @@ from geo_dmp_ros.core.demonstration import Demonstration  # noqa: E402
 from geo_dmp_ros.experiments.chamfer import make_chamfer_demo  # noqa: E402
 from geo_dmp_ros.io.csv_io import write_demo_csv  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
-from geo_dmp_ros.nodes.dmp_stepper import STATUS_QOS, _check_row  # noqa: E402
+from geo_dmp_ros.core.skill import fit_skill  # noqa: E402
+from geo_dmp_ros.nodes.dmp_stepper import STATUS_QOS, _check_row, _TimeSource  # noqa: E402
 from geo_dmp_ros.nodes.realtime import promote_threads, restore_threads  # noqa: E402
 from geo_dmp_ros.nodes.stream_monitor import make_light_executor  # noqa: E402
 from geo_dmp_ros.nodes.reference_msgs import REFERENCE_FIELDS, REFERENCE_QOS, cloud_to_reference, reference_to_cloud  # noqa: E402
@@ -362,6 +363,30 @@ def test_a_refused_set_point_stops_the_stream_and_is_never_published(stepper) ->
     assert len(probe.poses) == n, "streaming went on after the fault"
     assert probe.call(f"{STEPPER}/start").success  # a fault ends the pass, not the node
     assert probe.call(f"{STEPPER}/stop").success
+
+
+@pytest.mark.parametrize("method", ["quat", "riemannian"])
+def test_time_based_baselines_run_on_their_own_state_unless_fed_back(chamfer, method) -> None:
+    """Without baseline_feedback the stream is the open-loop DMP whatever the measurement says
+    (every 4th period lands on a DMP step, those between are interpolated); with it, a held
+    measurement changes the set-points."""
+    demo = chamfer[0]
+    skill = fit_skill(demo, method)
+    sp = skill.start(dt=0.004)
+    open_loop = []
+    for _ in range(300):
+        sp = skill.step(sp.p, sp.q, 0.004)
+        open_loop.append(np.r_[sp.p, sp.q])
+    held_p, held_q = tuple(demo.p[0]), tuple(demo.q[0])
+    rows = {}
+    for feedback in (False, True):
+        src = _TimeSource(fit_skill(demo, method), 1.0, None, None, 0.001, 4, feedback)
+        rows[feedback] = np.array([src.advance(held_p, held_q, 1)[0][:7] for _ in range(1200)])
+    landed = rows[False][3::4]
+    signs = np.sign(np.sum(landed[:, 3:7] * np.array(open_loop)[:, 3:7], axis=1))
+    np.testing.assert_allclose(landed[:, :3], np.array(open_loop)[:, :3], atol=1e-12)
+    np.testing.assert_allclose(landed[:, 3:7] * signs[:, None], np.array(open_loop)[:, 3:7], atol=1e-12)
+    assert np.linalg.norm(rows[True][:, :3] - rows[False][:, :3], axis=1).max() > 1e-3
 
 
 def test_bench_stream_statistics() -> None:

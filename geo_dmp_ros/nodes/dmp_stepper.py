@@ -14,7 +14,13 @@ dedicated thread sleeping to *absolute* deadlines streams ``grind/desired_pose``
   time-based baselines): their clock keeps running. They are stepped (``fast_step``, ~20 us of
   float maths) at ``baseline_step_hz`` (dt = 1/baseline_step_hz, default 250 Hz, the rate the
   offline experiment integrates them at) and the stream interpolates between consecutive steps
-  (one baseline step of delay).
+  (one baseline step of delay). By default they run on their own state (``baseline_feedback``
+  false: each step is fed the previous set-point, which is the open-loop DMP exactly), as a
+  time-indexed DMP runs on a robot. With ``baseline_feedback`` true the measured pose and its
+  finite-difference velocity replace the DMP state, as the offline experiment's hold scenario
+  does; in this cell that loop runs away (the controller follows a set-point that leads the
+  measured pose by the measured velocity: a quat chamfer pass accelerated to 0.2 m/s off the
+  part in 2 s), so it is for study only.
 
 Timing: the period is ``1/rate_hz``; deadline k is ``t0 + k * period`` (``time.monotonic_ns``).
 A late tick publishes at once; if whole periods were missed they are skipped (counted, and the
@@ -74,7 +80,8 @@ Parameters (doubles need a decimal point on the command line: ``-p rate_hz:=500.
     ``max_force`` (N, default 60), ``max_jump`` (m, default 0.01), ``negative_force_tolerance``
     (N, default 0.5), ``progress_rate_hz`` (default 50), ``baseline_step_hz`` (default 250),
     ``start_from_measured`` (bool, default false: start the DMPs from the measured pose
-    instead of the reference's start), ``thread_priority`` (int 0-99, default 50: the stream
+    instead of the reference's start), ``baseline_feedback`` (bool, default false: see quat /
+    riemannian above), ``thread_priority`` (int 0-99, default 50: the stream
     thread asks for SCHED_FIFO at this priority, as ros2_control does for its loop, and falls
     back to normal scheduling with a warning where that is not permitted; 0 = do not ask).
 """
@@ -151,9 +158,10 @@ class _TimeSource:
     """A time-indexed baseline stepped every ``sub`` periods, interpolated in between."""
 
     def __init__(self, skill: TimeIndexedSkill, speed: float, p0: P3 | None, q0: Q4 | None, dt: float,
-                 sub: int) -> None:
+                 sub: int, feedback: bool) -> None:
         sp = skill.start(p0=p0, q0=q0, speed=speed, dt=dt * sub)
         self.skill = skill
+        self.feedback = feedback
         self.dt_sub = dt * sub
         self.sub = sub
         self.first = self.a = self.b = (*(float(v) for v in sp.p), *(float(v) for v in sp.q), float(sp.fn))
@@ -169,6 +177,9 @@ class _TimeSource:
             if self.done_b:
                 self.j = sub
                 break
+            if not self.feedback:  # the DMP's own state: its last set-point
+                last = self.b
+                p, q = (last[0], last[1], last[2]), (last[3], last[4], last[5], last[6])
             b = skill.fast_step(p, q, self.dt_sub)
             self.a, self.pa = self.b, self.pb
             a = self.a
@@ -236,6 +247,7 @@ class _Run:
     max_jump: float
     neg_tol: float
     start_from_measured: bool
+    baseline_feedback: bool
     priority: int
     stop: threading.Event
     stopped_by: str = "~/stop"
@@ -273,6 +285,8 @@ class DmpStepper(Node):
         dp("progress_rate_hz", 50.0, _range(1.0, 1000.0, "grind/progress rate, Hz"))
         dp("baseline_step_hz", 250.0, _range(10.0, 2000.0, "step rate of the time-based baselines, Hz"))
         dp("start_from_measured", False, ParameterDescriptor(description="start the DMPs at the measured pose"))
+        dp("baseline_feedback", False, ParameterDescriptor(
+            description="quat/riemannian: measured pose and velocity as the DMP state (runs away in the cell)"))
         dp("thread_priority", 50, ParameterDescriptor(
             description="SCHED_FIFO priority of the stream thread (0 = normal scheduling)",
             integer_range=[IntegerRange(from_value=0, to_value=99)]))
@@ -519,6 +533,7 @@ class DmpStepper(Node):
                     max_force=float(gp("max_force").value), max_jump=float(gp("max_jump").value),
                     neg_tol=float(gp("negative_force_tolerance").value),
                     start_from_measured=bool(gp("start_from_measured").value),
+                    baseline_feedback=bool(gp("baseline_feedback").value),
                     priority=int(gp("thread_priority").value), stop=threading.Event())
                 self._passes += 1
                 run.number = self._passes
@@ -600,7 +615,7 @@ class DmpStepper(Node):
             if isinstance(run.skill, SynchronizedSkill):
                 src: _GeoSource | _TimeSource = _GeoSource(run.skill, run.speed, p0, q0, dt)
             else:
-                src = _TimeSource(run.skill, run.speed, p0, q0, dt, run.sub)
+                src = _TimeSource(run.skill, run.speed, p0, q0, dt, run.sub, run.baseline_feedback)
         except ValueError as exc:
             return "fault", f"the {run.method} skill cannot start: {exc}"
         if run.stop.is_set():
