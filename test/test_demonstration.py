@@ -1,4 +1,4 @@
-"""The Demonstration record: the contact segment of a recorded pass."""
+"""The Demonstration record: merging recorded streams, the contact segments of a recording."""
 import numpy as np
 import pytest
 
@@ -16,3 +16,38 @@ def test_contact_segment_drops_approach_and_lift_off():
     assert np.all(seg.fn > 2.0)
     with pytest.raises(ValueError, match="no contact"):
         d.contact_segment(fn_min=20.0)
+
+
+def test_contact_segments_cut_a_recording_into_its_passes():
+    t = np.linspace(0, 20, 2001)
+    pressed = ((t > 1) & (t < 5)) | ((t > 8) & (t < 8.3)) | ((t > 11) & (t < 16))
+    fn = np.where(pressed, 12.0, 0.3)
+    fn[(t > 12) & (t < 12.2)] = 1.5  # a dip in a light touch does not end the pass
+    d = Demonstration.from_arrays(t, np.column_stack([t, 0 * t, 0 * t]), np.tile([1.0, 0, 0, 0], (len(t), 1)), fn)
+    passes = d.contact_segments(fn_min=2.0, min_duration=0.5, bridge=0.3)
+    # The 0.3 s touch at 8 s is not a pass.
+    assert [(round(s.t[0], 2), round(s.t[-1], 2)) for s in passes] == [(1.01, 4.99), (11.01, 15.99)]
+    assert len(d.contact_segments(fn_min=2.0, bridge=0.0)) == 3
+    assert d.contact_segments(fn_min=20.0) == []
+
+
+def test_from_streams_merges_pose_and_force_at_their_own_times():
+    # Poses at 100 Hz, out of order and with a repeated stamp; force at 1 kHz over a shorter span.
+    tp = np.arange(0, 2_000_000_000, 10_000_000)
+    p = np.column_stack([tp * 1e-9, 0 * tp, 0 * tp])
+    q = np.tile([1.0, 0, 0, 0], (len(tp), 1))
+    order = np.r_[np.arange(50, len(tp)), np.arange(50), [60]]
+    tw = np.arange(200_000_000, 1_800_000_000, 1_000_000)
+    fn = 5.0 + tw * 1e-9
+    d = Demonstration.from_streams(tp[order] + 10**18, p[order], q[order], tw + 10**18, fn)
+    # Kept: poses within 50 ms of the force span, sorted, one per stamp; t from the first kept.
+    assert d.t[0] == 0.0 and d.p[0, 0] == pytest.approx(0.15)
+    assert d.p[-1, 0] == pytest.approx(1.84) and np.all(np.diff(d.t) > 0)
+    within = (d.p[:, 0] > 0.2) & (d.p[:, 0] < 1.799)
+    np.testing.assert_allclose(d.fn[within], 5.0 + d.p[within, 0], atol=1e-9)
+    # Outside the force span: its end values.
+    assert d.fn[0] == pytest.approx(5.2) and d.fn[-1] == pytest.approx(6.799)
+    with pytest.raises(ValueError, match="hardly overlap"):
+        Demonstration.from_streams(tp, p, q, tw + 10**10, fn)
+    with pytest.raises(ValueError, match="force samples"):
+        Demonstration.from_streams(tp, p, q, tw[:1], fn[:1])

@@ -42,23 +42,24 @@ def _add_encode(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-merge-repeats", action="store_true", help="pool repeated passes as they are (no DTW mean)")
 
 
-def read_demonstration(path: str):
-    """A demonstration from a CSV file, or from a bag folder / .mcap (read lazily)."""
+def read_demonstrations(path: str) -> list:
+    """The demonstration in a CSV file, or the passes in a bag folder / .mcap (the samples in
+    contact, as the encoder node cuts them; read lazily)."""
     from ..io.csv_io import read_demo_csv
 
     pth = Path(path)
     if pth.is_dir() or pth.suffix == ".mcap":
-        from ..io.bag_demo import read_demo_bag
+        from ..io.bag_demo import read_demo_passes
 
-        return read_demo_bag(pth)
-    return read_demo_csv(pth)
+        return read_demo_passes(pth)
+    return [read_demo_csv(pth)]
 
 
 def _run_encode(args: argparse.Namespace) -> int:
     from ..core.surface_model import encode
     from ..io.surface_model_file import save_surface_model
 
-    demos = [read_demonstration(d) for d in args.demos]
+    demos = [demo for d in args.demos for demo in read_demonstrations(d)]
     t0 = time.perf_counter()
     model = encode(
         demos, surface_method=args.method, force_method=args.method, orientation_method=args.orientation,

@@ -16,6 +16,28 @@ Array = NDArray[np.float64]
 
 #: Allowed deviation of a quaternion norm from 1 before a demonstration is refused.
 QUAT_NORM_TOL = 1e-2
+#: A pass of a recording presses with more than PASS_FORCE newtons for at least PASS_MIN_S
+#: seconds; dips below it shorter than PASS_BRIDGE_S seconds (a light touch, force ripple) do not
+#: end it. The air between passes (lift, move, touch down) lasts longer.
+PASS_FORCE = 2.0
+PASS_MIN_S = 0.5
+PASS_BRIDGE_S = 0.3
+#: Pose samples further than this outside the force samples' time span are dropped, seconds.
+MAX_FORCE_EXTRAPOLATION = 0.05
+
+
+def stamps_usable(stamps_ns: ArrayLike) -> bool:
+    """Header stamps can time a recording when every one is set (> 0) and none goes backwards."""
+    st = np.asarray(stamps_ns, dtype=np.int64)
+    return bool(np.all(st > 0) and np.all(np.diff(st) >= 0))
+
+
+def _sorted_unique(t: NDArray[np.int64]) -> NDArray[np.intp]:
+    """Indices that sort ``t`` and keep the first sample of each repeated stamp."""
+    order = np.argsort(t, kind="stable")
+    keep = np.ones(len(order), dtype=bool)
+    keep[1:] = np.diff(t[order]) > 0
+    return order[keep]
 
 
 @dataclass(frozen=True)
@@ -76,6 +98,64 @@ class Demonstration:
         q_unit = quat.as_quaternions(q_arr, name="orientations", tol=QUAT_NORM_TOL)
         return cls(t_arr, p_arr, quat.make_continuous(q_unit), f_arr)
 
+    @classmethod
+    def from_streams(
+        cls, t_pose_ns: ArrayLike, p: ArrayLike, q: ArrayLike, t_force_ns: ArrayLike, fn: ArrayLike,
+        max_extrapolation: float = MAX_FORCE_EXTRAPOLATION,
+    ) -> "Demonstration":
+        """Merge a pose stream and a force stream sampled at their own times (a recording).
+
+        Parameters
+        ----------
+        t_pose_ns : array_like of int, shape (N,)
+            Pose sample times, nanoseconds (any epoch; in any order, repeats allowed).
+        p : array_like, shape (N, 3)
+            Tool positions, m.
+        q : array_like, shape (N, 4)
+            Tool orientations (w, x, y, z).
+        t_force_ns : array_like of int, shape (M,)
+            Force sample times, nanoseconds, same epoch.
+        fn : array_like, shape (M,)
+            Normal force, N.
+        max_extrapolation : float
+            Pose samples further than this (s) outside the force's time span are dropped (the
+            force there is unknown); those within it take the nearest end value.
+
+        Returns
+        -------
+        Demonstration
+            ``t`` in seconds from the first kept pose sample; the force linearly interpolated
+            onto the pose times. Samples are sorted by time and a repeated stamp keeps its
+            first sample.
+
+        Raises
+        ------
+        ValueError
+            If there are fewer than 3 poses or 2 forces, the streams hardly overlap in time,
+            or the samples are invalid (see :meth:`from_arrays`).
+        """
+        tp = np.asarray(t_pose_ns, dtype=np.int64).reshape(-1)
+        tw = np.asarray(t_force_ns, dtype=np.int64).reshape(-1)
+        if len(tp) < 3:
+            raise ValueError(f"{len(tp)} pose samples (at least 3 needed)")
+        if len(tw) < 2:
+            raise ValueError(f"{len(tw)} force samples (at least 2 needed)")
+        ip, iw = _sorted_unique(tp), _sorted_unique(tw)
+        tp, tw = tp[ip], tw[iw]
+        p_arr = np.asarray(p, dtype=float)[ip]
+        q_arr = np.asarray(q, dtype=float)[ip]
+        f_arr = np.asarray(fn, dtype=float).reshape(-1)[iw]
+        tol = int(max_extrapolation * 1e9)
+        inside = (tp >= tw[0] - tol) & (tp <= tw[-1] + tol)
+        if inside.sum() < 3:
+            raise ValueError(f"the pose and force samples hardly overlap in time "
+                             f"({int(inside.sum())} pose samples within the force's span)")
+        tp, p_arr, q_arr = tp[inside], p_arr[inside], q_arr[inside]
+        t0 = tp[0]
+        # Interpolate in seconds relative to t0: epoch nanoseconds do not fit a float exactly.
+        t = (tp - t0) * 1e-9
+        return cls.from_arrays(t, p_arr, q_arr, np.interp(t, (tw - t0) * 1e-9, f_arr))
+
     def __len__(self) -> int:
         return len(self.t)
 
@@ -96,6 +176,12 @@ class Demonstration:
         """Samples [start, stop) as a new demonstration (no copy of validation)."""
         return Demonstration(self.t[start:stop], self.p[start:stop], self.q[start:stop], self.fn[start:stop])
 
+    def _pressing_runs(self, fn_min: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+        """(starts, stops) of the runs of samples pressing with more than fn_min newtons."""
+        pressing = np.concatenate([[False], self.fn > fn_min, [False]])
+        edges = np.flatnonzero(np.diff(pressing.astype(np.int8)))
+        return edges[::2], edges[1::2]
+
     def contact_segment(self, fn_min: float = 2.0, min_samples: int = 10) -> "Demonstration":
         """The longest run of samples pressing with more than ``fn_min`` newtons: the pass
         itself, without the approach and lift-off in the air a recorded demonstration has.
@@ -105,11 +191,25 @@ class Demonstration:
         ValueError
             If no run of at least ``min_samples`` samples presses that hard.
         """
-        pressing = np.concatenate([[False], self.fn > fn_min, [False]])
-        edges = np.flatnonzero(np.diff(pressing.astype(np.int8)))
-        starts, stops = edges[::2], edges[1::2]
+        starts, stops = self._pressing_runs(fn_min)
         if len(starts) == 0 or int(np.max(stops - starts)) < min_samples:
             raise ValueError(f"no contact: the tool never pressed with more than {fn_min} N for {min_samples} samples")
         k = int(np.argmax(stops - starts))
         return self.slice(int(starts[k]), int(stops[k]))
+
+    def contact_segments(self, fn_min: float = PASS_FORCE, min_duration: float = PASS_MIN_S,
+                         bridge: float = PASS_BRIDGE_S, min_samples: int = 10) -> list["Demonstration"]:
+        """Every pass in the recording, in time order: each run pressing with more than
+        ``fn_min`` newtons, runs less than ``bridge`` seconds apart joined into one, kept when
+        it lasts ``min_duration`` seconds and ``min_samples`` samples (shorter touches are left
+        out). Empty when there is none."""
+        starts, stops = self._pressing_runs(fn_min)
+        runs: list[list[int]] = []
+        for a, b in zip(starts.tolist(), stops.tolist()):
+            if runs and self.t[a] - self.t[runs[-1][1] - 1] < bridge:
+                runs[-1][1] = b
+            else:
+                runs.append([a, b])
+        return [self.slice(a, b) for a, b in runs
+                if b - a >= min_samples and self.t[b - 1] - self.t[a] >= min_duration]
 

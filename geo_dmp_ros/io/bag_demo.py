@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.demonstration import Demonstration
+from ..core.demonstration import PASS_FORCE, PASS_MIN_S, Demonstration, stamps_usable
 from .bag_reader import BagInfo, open_bag, read_topics
 from .bag_writer import BagSummary, BagWriter, default_typestore
 
@@ -26,8 +26,6 @@ POSE_TYPE = "geometry_msgs/msg/PoseStamped"
 WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
 #: Epoch of synthetic bags written by :func:`write_demo_bag` (2024-01-01T00:00:00Z), ns.
 DEFAULT_START_NS = 1_704_067_200 * 10**9
-#: Pose samples further than this outside the wrench's time span are dropped, seconds.
-MAX_FORCE_EXTRAPOLATION = 0.05
 
 
 def _stamp_ns(header: Any) -> int:
@@ -42,16 +40,7 @@ def _times(raws: list[Any], msgs: list[Any], source: str) -> np.ndarray:
 
 def _header_usable(msgs: list[Any]) -> bool:
     """Header stamps are usable when all are set and they never go backwards."""
-    st = np.array([_stamp_ns(m.header) for m in msgs], dtype=np.int64)
-    return bool(np.all(st > 0) and np.all(np.diff(st) >= 0))
-
-
-def _sorted_unique(t: np.ndarray) -> np.ndarray:
-    """Indices that sort ``t`` and keep the first sample of each repeated stamp."""
-    order = np.argsort(t, kind="stable")
-    keep = np.ones(len(order), dtype=bool)
-    keep[1:] = np.diff(t[order]) > 0
-    return order[keep]
+    return stamps_usable([_stamp_ns(m.header) for m in msgs])
 
 
 def read_demo_bag(
@@ -81,8 +70,9 @@ def read_demo_bag(
         ``q`` (N, 4) unit quaternions (w, x, y, z), ``fn`` (N,) newtons: ``-force.z``
         linearly interpolated onto the pose times. Pose samples are sorted by time and
         repeated stamps keep their first sample; pose samples more than
-        :data:`MAX_FORCE_EXTRAPOLATION` outside the wrench's time span are dropped (the
-        force there is unknown), those within it take the nearest end value.
+        :data:`~geo_dmp_ros.core.demonstration.MAX_FORCE_EXTRAPOLATION` outside the wrench's time span are dropped (the
+        force there is unknown), those within it take the nearest end value
+        (:meth:`Demonstration.from_streams`).
 
     Raises
     ------
@@ -117,35 +107,32 @@ def read_demo_bag(
     source = time_source
     if source == "auto":
         source = "header" if _header_usable(pose) and _header_usable(wr) else "receive"
-    tp = _times(pose_raw, pose, source)
-    tw = _times(wr_raw, wr, source)
-    ip = _sorted_unique(tp)
-    iw = _sorted_unique(tw)
-    tp, tw = tp[ip], tw[iw]
-    p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in pose], dtype=float)[ip]
+    p = [[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in pose]
     # ROS (x, y, z, w) -> core (w, x, y, z)
-    q = np.array(
-        [[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z] for m in pose],
-        dtype=float,
-    )[ip]
-    fn_w = -np.array([m.wrench.force.z for m in wr], dtype=float)[iw]
-
-    tol = int(MAX_FORCE_EXTRAPOLATION * 1e9)
-    inside = (tp >= tw[0] - tol) & (tp <= tw[-1] + tol)
-    if inside.sum() < 3:
-        raise ValueError(
-            f"{info.path}: {names['pose']} and {names['wrench']} hardly overlap in time "
-            f"({int(inside.sum())} pose samples within the wrench's span, {source} times)"
-        )
-    tp, p, q = tp[inside], p[inside], q[inside]
-    t0 = tp[0]
-    # Interpolate in seconds relative to t0: epoch nanoseconds do not fit a float exactly.
-    t = (tp - t0) * 1e-9
-    fn = np.interp(t, (tw - t0) * 1e-9, fn_w)
+    q = [[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z] for m in pose]
+    fn = [-m.wrench.force.z for m in wr]
     try:
-        return Demonstration.from_arrays(t, p, q, fn)
+        return Demonstration.from_streams(_times(pose_raw, pose, source), p, q, _times(wr_raw, wr, source), fn)
     except ValueError as exc:
-        raise ValueError(f"{info.path}: {exc}") from None
+        raise ValueError(f"{info.path}: {names['pose']} and {names['wrench']} ({source} times): {exc}") from None
+
+
+def read_demo_passes(path: str | os.PathLike[str] | BagInfo, **kwargs: Any) -> list[Demonstration]:
+    """The passes of a recorded bag: :func:`read_demo_bag` (``kwargs`` go to it) cut by
+    :meth:`Demonstration.contact_segments`, without the approach, lift-off and travel in the air.
+
+    Raises
+    ------
+    ValueError
+        As :func:`read_demo_bag`, and when the tool never pressed long enough to make a pass.
+    """
+    demo = read_demo_bag(path, **kwargs)
+    passes = demo.contact_segments()
+    if not passes:
+        where = path.path if isinstance(path, BagInfo) else path
+        raise ValueError(f"{where}: no pass: the tool never pressed with more than {PASS_FORCE:g} N "
+                         f"for {PASS_MIN_S:g} s ({demo.duration:.1f} s recorded, max {demo.fn.max():.1f} N)")
+    return passes
 
 
 def write_demo_bag(

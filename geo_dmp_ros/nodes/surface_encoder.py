@@ -1,10 +1,17 @@
 """surface_encoder: encode demonstration bags of a part into a surface/force/orientation model.
 
-Services
-    ``~/encode`` (std_srvs/Trigger): read the demonstrations named by ``demo_bags`` (bag folders
-    recorded by ``demo_recorder``) and ``demo_csvs``, encode them, save the model to
-    ``model_path`` (atomic write) and publish it. On any failure the answer says why and the
-    previous model stays published.
+Services (std_srvs/Trigger)
+    ``~/encode``: read the demonstrations named by ``demo_bags`` (bag folders recorded by
+    ``demo_recorder``), ``demo_csvs`` and ``demo_dir``, add the captured passes, encode them,
+    save the model to ``model_path`` (atomic write) and publish it. On any failure the answer
+    says why and the previous model stays published.
+    ``~/capture_start``, ``~/capture_stop``: live demonstrations (:mod:`.demo_capture`):
+    between the two, ``capture_pose_topic`` and ``capture_wrench_topic`` are buffered; the stop
+    cuts them into passes as bags are cut (each run pressing with more than 2 N for 0.5 s,
+    dips shorter than 0.3 s bridged: :meth:`~geo_dmp_ros.core.demonstration.Demonstration.contact_segments`)
+    and keeps them for the next ``~/encode``. A craftsman demonstrating live, or a ``bag_player`` replaying
+    recorded bags, feeds the encoder with no bag file in between.
+    ``~/capture_clear``: forget the captured passes.
 Publishes (reliable, transient local)
     ``surface/model`` (std_msgs/UInt8MultiArray): the model file's bytes (the versioned .npz of
     ``io/surface_model_file.py``), so a trajectory generator on another machine needs no shared
@@ -13,7 +20,8 @@ Publishes (reliable, transient local)
     force field on a grid over the support, for viewers.
 Parameters
     ``demo_bags``, ``demo_csvs`` (string arrays), ``demo_dir`` (every bag folder in it),
-    ``model_path`` (string), ``load_on_start``
+    ``model_path`` (string), ``capture_pose_topic`` (``tool_pose``), ``capture_wrench_topic``
+    (``ft_sensor/wrench``), ``load_on_start``
     (bool, publish an existing model file at start), ``surface_method``, ``force_method``,
     ``orientation_method`` (see ``geo-dmp encode --help``), ``frame_id`` (world).
 """
@@ -30,26 +38,29 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
 from std_srvs.srv import Trigger
 
+from ..core.demonstration import Demonstration
 from ..core.surface_model import encode
+from .demo_capture import DemoCapture
 from .runner import run_node
 from .surface_msgs import cloud_from_fields, model_from_bytes, model_to_bytes
 
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def read_demonstrations(bags: list[str], csvs: list[str], demo_dir: str = "") -> list:
+def read_demonstrations(bags: list[str], csvs: list[str], demo_dir: str = "", allow_none: bool = False) -> list:
     """Demonstrations from bag folders, CSV files and every bag folder (holding a
-    metadata.yaml) directly under ``demo_dir``; ValueError naming the bad input."""
-    from ..io.bag_demo import read_demo_bag
+    metadata.yaml) directly under ``demo_dir``; ValueError naming the bad input (and, unless
+    ``allow_none``, when nothing is given)."""
+    from ..io.bag_demo import read_demo_passes
     from ..io.csv_io import read_demo_csv
 
     found = sorted(str(p.parent) for p in Path(demo_dir).glob("*/metadata.yaml")) if demo_dir else []
     if demo_dir and not Path(demo_dir).is_dir():
         raise ValueError(f"demo_dir {demo_dir!r} is not a folder")
-    # Recorded bags hold the approach and lift-off in the air too: keep the pass in contact.
-    demos = [read_demo_bag(b).contact_segment() for b in [*bags, *found] if b] + [read_demo_csv(c) for c in csvs if c]
-    if not demos:
-        raise ValueError("no demonstrations given (set demo_bags, demo_csvs or demo_dir)")
+    # Recorded bags hold the approach and lift-off in the air too: keep the passes in contact.
+    demos = [d for b in [*bags, *found] if b for d in read_demo_passes(b)] + [read_demo_csv(c) for c in csvs if c]
+    if not demos and not allow_none:
+        raise ValueError("no demonstrations given (set demo_bags, demo_csvs or demo_dir, or capture passes)")
     return demos
 
 
@@ -67,10 +78,19 @@ class SurfaceEncoder(Node):
         self.declare_parameter("force_method", "ridge")
         self.declare_parameter("orientation_method", "relative")
         self.declare_parameter("frame_id", "world")
+        self.declare_parameter("capture_pose_topic", "tool_pose")
+        self.declare_parameter("capture_wrench_topic", "ft_sensor/wrench")
         self._model_pub = self.create_publisher(UInt8MultiArray, "surface/model", LATCHED)
         self._cloud_pub = self.create_publisher(PointCloud2, "surface/cloud", LATCHED)
         self._status_pub = self.create_publisher(String, "~/status", LATCHED)
         self.create_service(Trigger, "~/encode", self._on_encode)
+        self._capture = DemoCapture(self, self.get_parameter("capture_pose_topic").value,
+                                    self.get_parameter("capture_wrench_topic").value,
+                                    self.get_parameter("frame_id").value)
+        self._captured: list[Demonstration] = []
+        self.create_service(Trigger, "~/capture_start", self._on_capture_start)
+        self.create_service(Trigger, "~/capture_stop", self._on_capture_stop)
+        self.create_service(Trigger, "~/capture_clear", self._on_capture_clear)
         path = Path(self.get_parameter("model_path").value)
         if self.get_parameter("load_on_start").value and path.is_file():
             try:
@@ -103,12 +123,38 @@ class SurfaceEncoder(Node):
         return cloud_from_fields({"x": p[:, 0], "y": p[:, 1], "z": p[:, 2], "fn": f},
                                  self.get_parameter("frame_id").value, stamp)
 
+    def _answer(self, resp: Trigger.Response, ok: bool, text: str) -> Trigger.Response:
+        resp.success, resp.message = ok, text
+        self._status(text if ok else f"error: {text}")
+        return resp
+
+    def _on_capture_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        try:
+            return self._answer(resp, True, self._capture.start())
+        except RuntimeError as exc:
+            return self._answer(resp, False, f"capture_start refused: {exc}")
+
+    def _on_capture_stop(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        try:
+            passes, summary = self._capture.stop()
+        except (RuntimeError, ValueError) as exc:
+            return self._answer(resp, False, f"capture_stop: {exc}; {len(self._captured)} captured passes kept")
+        self._captured.extend(passes)
+        return self._answer(resp, True, f"captured {summary}; {len(self._captured)} captured passes held for ~/encode")
+
+    def _on_capture_clear(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        n, self._captured = len(self._captured), []
+        return self._answer(resp, True, f"{n} captured passes forgotten")
+
     def _on_encode(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         t0 = time.perf_counter()
+        if self._capture.running:
+            return self._answer(resp, False, "encode refused: a capture is running: ~/capture_stop it first")
         try:
             demos = read_demonstrations(list(self.get_parameter("demo_bags").value),
                                         list(self.get_parameter("demo_csvs").value),
-                                        self.get_parameter("demo_dir").value)
+                                        self.get_parameter("demo_dir").value,
+                                        allow_none=bool(self._captured)) + self._captured
             model = encode(demos,
                            surface_method=self.get_parameter("surface_method").value,
                            force_method=self.get_parameter("force_method").value,
@@ -120,10 +166,7 @@ class SurfaceEncoder(Node):
             save_surface_model(path, model)
             self._publish(blob, f"{len(demos)} demonstrations -> {path}")
         except (ValueError, FileNotFoundError, OSError) as exc:
-            resp.success = False
-            resp.message = f"encode refused: {exc}"
-            self._status(f"error: {resp.message}")
-            return resp
+            return self._answer(resp, False, f"encode refused: {exc}")
         resp.success = True
         resp.message = f"encoded {len(demos)} demonstrations in {time.perf_counter() - t0:.2f} s -> {path}"
         return resp
