@@ -14,7 +14,7 @@ from geo_dmp_ros.core.surface_model import encode
 from geo_dmp_ros.io.surface_model_file import load_surface_model
 from geo_dmp_ros.nodes.surface_encoder import read_demonstrations
 
-DOMAIN = 57
+DOMAIN = 81  # surface node tests use 80-81
 BAGS = sorted((Path(__file__).resolve().parents[1] / "bags" / "curved_raster").glob("pass_*"))
 #: Replay speed: 2.5x puts the 1 kHz wrench at 2.5 kHz, which the encoder's executor keeps up with.
 RATE = 2.5
