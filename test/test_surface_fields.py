@@ -158,6 +158,29 @@ def test_gradient_matches_finite_differences_and_field_is_continuous() -> None:
     assert np.max(np.abs(np.diff(field(line)))) <= 1.01 * np.max(np.abs(g_line[:, 0])) * step
 
 
+def test_the_gradient_is_continuous_where_kernels_enter_and_leave_the_window() -> None:
+    """The c1 taper: along a line, the gradient changes from one point to the next by no more
+    than a few times its typical change; with the value-only c0 taper it jumps at cutoffs."""
+    uv = _raster_uv()
+    z = np.sin(20 * uv[:, 0]) * 0.01 + 0.002 * uv[:, 1]
+    line = np.column_stack([np.linspace(-0.08, 0.08, 16001), np.full(16001, 0.013)])
+    jumps = {}
+    for taper in ("c1", "c0"):
+        g0 = make_grid(uv, 0.006)
+        grid = KernelGrid(g0.lo, g0.step, g0.shape, g0.width, g0.cutoff, taper)
+        field = fit_ridge(grid, uv, z, 0.003)
+        _, g = field.value_and_gradient(line)
+        d1 = np.abs(np.diff(g[:, 1]))  # the v-slope along u
+        jumps[taper] = d1.max() / np.percentile(d1, 90)
+    assert jumps["c1"] < 10.0 < 100.0 < jumps["c0"], jumps
+    # Models written before the taper existed read back as c0.
+    d = grid.to_dict()
+    assert d["taper"] == "c0"
+    del d["taper"]
+    assert KernelGrid.from_dict(d).taper == "c0"
+    assert KernelGrid.from_dict({**d, "taper": "c1"}).taper == "c1"
+
+
 def test_kernel_refusals() -> None:
     uv = _raster_uv()
     with pytest.raises(ValueError, match="exceed the limit"):
