@@ -31,6 +31,13 @@ def _run(args: argparse.Namespace) -> int:
         exp = json.loads(Path(args.chamfer_experiment).read_text())
         extra["chamfer experiment (offline), nominal max orientation error geo/quat"] = round(exp["ratios"]["geo_over_quat_ori_max"], 3)
         extra["chamfer experiment (offline), nominal max orientation error geo/riemannian"] = round(exp["ratios"]["geo_over_riemannian_ori_max"], 3)
+    # The paper's comparison as it came out in the cell: geo against each baseline that ground.
+    cell = {n[len("chamfer_"):]: m for n, m, _ in results if n.startswith("chamfer_") and m["contact_s"] > 0}
+    if "geo" in cell:
+        for other, m in cell.items():
+            if other != "geo" and m["orientation_error_deg"]["max"] > 0:
+                extra[f"chamfer in the cell, max orientation error geo/{other}"] = round(
+                    cell["geo"]["orientation_error_deg"]["max"] / m["orientation_error_deg"]["max"], 3)
     path = write_report(args.out, results, extra)
     print(path.read_text())
     return 0

@@ -195,6 +195,13 @@ class ImpedanceController(Node):
         self._q: np.ndarray | None = None
         self._qd: np.ndarray | None = None
         self._wrench = np.zeros(6)
+        # The readings since the last cycle, averaged for the law (an anti-alias boxcar over the
+        # control period: one 1 kHz sample every 8 ms folded the tool's ~116 Hz contact ripple
+        # into a few hertz the force loop chased), and the cycle's strongest one, which the law
+        # gets instead when it is over max_force (the limit holds for every raw reading).
+        self._wrench_sum = np.zeros(6)
+        self._wrench_count = 0
+        self._wrench_peak = np.zeros(6)
         # Normal force over the last 20 readings (20 ms at 1 kHz), for deciding whether the tool
         # presses: a moving arm's F/T reading carries the tool's inertia, a few newtons of
         # zero-mean ripple that is not contact (the law's limits use each raw reading).
@@ -320,6 +327,10 @@ class ImpedanceController(Node):
             self._reject("ft_sensor/wrench", rej)
             return
         self._wrench = w
+        self._wrench_sum += w
+        self._wrench_count += 1
+        if -w[2] > -self._wrench_peak[2] or self._wrench_count == 1:
+            self._wrench_peak = w
         self._fn_recent.append(float(-w[2]))
         self.supervisor.on_wrench(t)
 
@@ -405,6 +416,17 @@ class ImpedanceController(Node):
             return not ctl.retract_done
         return self._fn_target > 0.0 or (st is not None and st.phase in (law.Phase.APPROACH, law.Phase.CONTACT))
 
+    def _cycle_wrench(self) -> np.ndarray:
+        """The wrench the law sees this cycle: the mean of the readings since the last one
+        (the latest if none came), or the strongest reading if it presses over max_force."""
+        n = self._wrench_count
+        w = self._wrench_sum / n if n else self._wrench
+        if n and -self._wrench_peak[2] > self.controller.params.max_force:
+            w = self._wrench_peak
+        self._wrench_sum = np.zeros(6)
+        self._wrench_count = 0
+        return w
+
     def _tick(self) -> None:
         sup, ctl = self.supervisor, self.controller
         now = time.monotonic()
@@ -434,7 +456,7 @@ class ImpedanceController(Node):
             except ValueError:
                 pass  # e.g. max_force lowered below the desired force: update() retracts
         try:
-            q_set = ctl.update(q, self._wrench, self._qd)
+            q_set = ctl.update(q, self._cycle_wrench(), self._qd)
             q_set = safety.limit_step(q_set, self._last_cmd, self._max_step)
         except ValueError as exc:
             self.get_logger().error(f"control step failed, not commanding: {exc}", throttle_duration_sec=1.0)
