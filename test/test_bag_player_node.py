@@ -221,3 +221,24 @@ def test_unreadable_bag_is_one_clear_error(tmp_path: Path) -> None:
             stop_process(proc, signal.SIGKILL)
         assert code == 2, read_log(log)
         assert want in read_log(log)
+
+
+def test_wait_for_subscribers_holds_playback_until_the_subscriber_is_matched(tmp_path: Path) -> None:
+    """Not paused, and nobody listening yet: the player waits for the subscriptions, so a
+    subscriber that appears 1.5 s later still gets every message from the first."""
+    bag = _make_bag(tmp_path / "rec", n_wrench=100, n_joint=100, n_pose=13)
+    log = tmp_path / "player.log"
+    proc = start_node("bag_player", 40, {"bag": str(bag), "reliability": "reliable", "wait_for_subscribers": 1,
+                                         "exit_when_done": True}, log)
+    probe = Probe(40)
+    try:
+        probe.spin_until(lambda: False, 1.5)
+        assert proc.poll() is None, read_log(log)  # still waiting, not played and gone
+        sink = Sink(probe)
+        want = {"/ft_sensor/wrench": 100, "/joint_states": 100, "/tool_pose": 13}
+        assert probe.spin_until(lambda: sink.counts() == want, 20.0), (sink.counts(), read_log(log))
+        assert sink.got["/ft_sensor/wrench"] == [float(i) for i in range(100)]
+        assert wait_exit(proc, 10.0) == 0, read_log(log)
+    finally:
+        stop_process(proc)
+        probe.close()

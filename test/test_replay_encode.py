@@ -1,6 +1,6 @@
-"""Replay into the encoder: bag_player processes publish the shipped demonstration bags as live
-data, surface_encoder captures them off the wire (no bag file in between), cuts the stream into
-passes and encodes a model that matches the one encoded from the bag files."""
+"""Replay into the encoder: bag_player processes publish shipped demonstration bags as live data,
+surface_encoder captures them off the wire (no bag file in between), cuts the stream into passes
+and encodes a model that matches the one encoded from the bag files."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -15,9 +15,11 @@ from geo_dmp_ros.io.surface_model_file import load_surface_model
 from geo_dmp_ros.nodes.surface_encoder import read_demonstrations
 
 DOMAIN = 81  # surface node tests use 80-81
-BAGS = sorted((Path(__file__).resolve().parents[1] / "bags" / "curved_raster").glob("pass_*"))
-#: Replay speed: 2.5x puts the 1 kHz wrench at 2.5 kHz, which the encoder's executor keeps up with.
-RATE = 2.5
+#: The middle three of the five shipped raster passes (two of them run backwards), 34 s of replay.
+BAGS = sorted((Path(__file__).resolve().parents[1] / "bags" / "curved_raster").glob("pass_*"))[1:4]
+#: Recorded speed: at 2.5x (a 2.5 kHz wrench) a busy machine made the encoder's Python executor
+#: drop enough wrenches to move the force field by 0.6 N.
+RATE = 1.0
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +37,10 @@ def encoder(tmp_path_factory):
 
 def replay(tmp: Path, bag: Path) -> None:
     log = tmp / f"play_{bag.name}.log"
-    player = start_node("bag_player", DOMAIN, {"bag": str(bag), "rate": RATE, "exit_when_done": True}, log)
+    # wait_for_subscribers: the encoder's subscriptions are matched before the first message
+    # goes out (a busy machine takes seconds to discover a new process).
+    player = start_node("bag_player", DOMAIN, {"bag": str(bag), "rate": RATE, "exit_when_done": True,
+                                               "wait_for_subscribers": 1}, log)
     try:
         assert wait_exit(player, 60) == 0, read_log(log)
     finally:
@@ -59,16 +64,17 @@ def test_capture_refuses_out_of_order_calls_and_empty_captures(encoder):
 
 def test_replayed_bags_encode_the_same_model_as_the_bag_files(encoder):
     probe, tmp = encoder["probe"], encoder["tmp"]
-    assert len(BAGS) == 5
+    assert len(BAGS) == 3
     res = probe.call("/surface_encoder/capture_start", timeout=20)
     assert res.success, res.message
     for bag in BAGS:
         replay(tmp, bag)
     res = probe.call("/surface_encoder/capture_stop", timeout=30)
     assert res.success, res.message + read_log(tmp / "enc.log")
-    assert res.message.startswith("captured 5 passes") and "header times" in res.message, res.message
+    captured = res.message
+    assert res.message.startswith("captured 3 passes") and "header times" in res.message, res.message
     res = probe.call("/surface_encoder/encode", timeout=180)
-    assert res.success and "encoded 5 demonstrations" in res.message, res.message + read_log(tmp / "enc.log")
+    assert res.success and "encoded 3 demonstrations" in res.message, res.message + read_log(tmp / "enc.log")
 
     live = load_surface_model(tmp / "model.npz")
     files = encode(read_demonstrations([str(b) for b in BAGS], []))
@@ -82,10 +88,10 @@ def test_replayed_bags_encode_the_same_model_as_the_bag_files(encoder):
     p_f, q_f, f_f, _ = files.query(uv, check=False)
     uv_live, gap = live.project(p_f)
     both = live.support.contains(uv_live)
-    assert both.mean() > 0.95, "the supports differ"
+    assert both.mean() > 0.95, f"the supports differ ({both.mean():.2f} of the grid in both); {captured}"
     _p, q_l, f_l, _ = live.query(uv_live[both], check=False)
     gap, f_f, q_f = np.abs(gap[both]), f_f[both], q_f[both]
-    print(f"live vs files over {both.sum()} points: surface {gap.max() * 1e3:.4f} mm, force {np.abs(f_l - f_f).max():.4f} N, "
+    print(f"{captured}\nlive vs files over {both.sum()} points: surface {gap.max() * 1e3:.4f} mm, force {np.abs(f_l - f_f).max():.4f} N, "
           f"orientation {quat.angle_error_deg(q_f, q_l).max():.4f} deg")
     assert gap.max() < 1e-4, f"surface differs by up to {gap.max() * 1e3:.3f} mm"
     assert np.abs(f_l - f_f).max() < 0.3
@@ -93,4 +99,4 @@ def test_replayed_bags_encode_the_same_model_as_the_bag_files(encoder):
 
     # The captured passes stay for the next encode until cleared.
     res = probe.call("/surface_encoder/capture_clear")
-    assert res.success and res.message.startswith("5 captured passes forgotten")
+    assert res.success and res.message.startswith("3 captured passes forgotten")

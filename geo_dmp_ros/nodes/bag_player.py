@@ -20,6 +20,10 @@ Parameters
     ``reliability`` (``recorded`` | ``reliable`` | ``best_effort``, default recorded: as the
         recorded publishers offered, reliable when the bag does not say).
     ``exit_when_done`` (bool, default false): leave (exit code 0) one second after the end.
+    ``wait_for_subscribers`` (int 0-100, default 0): before playing, wait until every played
+        topic has this many matched subscriptions (at most :data:`SUBSCRIBER_WAIT_S`, then play
+        with a warning), so a freshly started player does not send its first messages before
+        discovery has connected the nodes it plays to.
     ``restamp`` (bool, default false): shift the header stamps of messages that start with a
         ``std_msgs/Header`` to the playback time (``now + (stamp - first log time) / rate``), so
         nodes that refuse stale stamps take the replay as live data. The stamp is patched in the
@@ -97,6 +101,10 @@ def restamped(data: bytes, t_bag0: int, t_new0: int, rate: float = 1.0) -> bytes
     return bytes(out)
 
 
+#: Longest wait for wait_for_subscribers, s.
+SUBSCRIBER_WAIT_S = 30.0
+
+
 class BagPlayer(Node):
     """Replays a bag (see module docstring)."""
 
@@ -117,6 +125,9 @@ class BagPlayer(Node):
             "reliability", "recorded", ParameterDescriptor(additional_constraints="recorded|reliable|best_effort")
         )
         self.declare_parameter("exit_when_done", False)
+        self.declare_parameter(
+            "wait_for_subscribers", 0, ParameterDescriptor(integer_range=[IntegerRange(from_value=0, to_value=100)])
+        )
         self.declare_parameter("restamp", False)
 
         self._reliability = str(self.get_parameter("reliability").value)
@@ -210,7 +221,25 @@ class BagPlayer(Node):
         count = sum(info.topics[t].count for t in selected)
         return True, f"playing {info.path}: {count} messages at rate {rate:g}" + (", looping" if loop else "")
 
+    def _wait_for_subscribers(self, topics: list[str]) -> None:
+        """Block (the playback thread) until each topic's publisher has wait_for_subscribers
+        matched subscriptions, stop is asked, or SUBSCRIBER_WAIT_S passes."""
+        want = int(self.get_parameter("wait_for_subscribers").value)
+        if want <= 0:
+            return
+        deadline = time.monotonic() + SUBSCRIBER_WAIT_S
+        while not self._stop.is_set():
+            short = [t for t in topics if self._topic_pubs[t].get_subscription_count() < want]
+            if not short:
+                return
+            if time.monotonic() > deadline:
+                self.get_logger().warning(f"playing although {', '.join(short)} has fewer than {want} subscribers "
+                                          f"after {SUBSCRIBER_WAIT_S:g} s")
+                return
+            self._stop.wait(0.01)
+
     def _run(self, info: BagInfo, topics: list[str], rate: float, loop: bool) -> None:
+        self._wait_for_subscribers(topics)
         try:
             while True:
                 sent = self._play_once(info, topics, rate)

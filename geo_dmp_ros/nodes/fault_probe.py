@@ -185,7 +185,10 @@ class CellProbe:
         n.create_subscription(WrenchStamped, "ft_sensor/wrench", self._on_wrench, qos)
         n.create_subscription(PoseStamped, "sim/tool_pose", self._on_truth, qos)
         n.create_subscription(Float64, "sim/real_time_factor", lambda m: self.rtf.append(m.data), 10)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+        # Deep, so that no transition is lost: a controller starved past sensor_recovery publishes
+        # sensor_lost and sensor_fault one cycle (8 ms) apart, and a depth-1 reader kept only the
+        # second (test_driver_hang saw ['sensor_fault'] once in a full suite run).
+        latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         n.create_subscription(String, f"{CONTROLLER}/status", self._on_status, latched)
         self.pub_pose = n.create_publisher(PoseStamped, "grind/desired_pose", qos)
