@@ -413,7 +413,6 @@ class TimeIndexedSkill:
     _pos: FedBackEuclidean | None = None
     _ori: FedBackQuat | FedBackRiemannian | FedBackComponents | None = None
     _force_tab: list[float] = field(default_factory=list)
-    _row: tuple[float, ...] = ()
 
     @classmethod
     def fit(cls, demo: Demonstration, method: str = "quat", n_basis: int | None = None,
@@ -468,8 +467,7 @@ class TimeIndexedSkill:
         else:
             self._ori = FedBackQuat(ori.with_endpoints(q0, goal_q), du, n)
         self._force_tab = self.force(np.minimum(np.arange(n + 1) * dt / self._tau, 1.0)).tolist()
-        self._row = self._current_row()
-        return self._setpoint(self._row, np.zeros(3), np.zeros(3))
+        return self._setpoint(self._current_row(), np.zeros(3), np.zeros(3))
 
     @property
     def progress(self) -> float:
@@ -502,8 +500,7 @@ class TimeIndexedSkill:
         self._ori.step(q_meas, self._k)
         self._k += 1
         self._t += dt
-        self._row = self._current_row()
-        return self._row
+        return self._current_row()
 
     def step(self, p_meas: ArrayLike, q_meas: ArrayLike, dt: float) -> SetPoint:
         """One control period: take the measured pose (and its finite-difference velocity) as
