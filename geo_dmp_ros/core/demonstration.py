@@ -176,40 +176,50 @@ class Demonstration:
         """Samples [start, stop) as a new demonstration (no copy of validation)."""
         return Demonstration(self.t[start:stop], self.p[start:stop], self.q[start:stop], self.fn[start:stop])
 
-    def _pressing_runs(self, fn_min: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-        """(starts, stops) of the runs of samples pressing with more than fn_min newtons."""
-        pressing = np.concatenate([[False], self.fn > fn_min, [False]])
-        edges = np.flatnonzero(np.diff(pressing.astype(np.int8)))
-        return edges[::2], edges[1::2]
-
-    def contact_segment(self, fn_min: float = 2.0, min_samples: int = 10) -> "Demonstration":
-        """The longest run of samples pressing with more than ``fn_min`` newtons: the pass
-        itself, without the approach and lift-off in the air a recorded demonstration has.
-
-        Raises
-        ------
-        ValueError
-            If no run of at least ``min_samples`` samples presses that hard.
-        """
-        starts, stops = self._pressing_runs(fn_min)
-        if len(starts) == 0 or int(np.max(stops - starts)) < min_samples:
-            raise ValueError(f"no contact: the tool never pressed with more than {fn_min} N for {min_samples} samples")
-        k = int(np.argmax(stops - starts))
-        return self.slice(int(starts[k]), int(stops[k]))
-
     def contact_segments(self, fn_min: float = PASS_FORCE, min_duration: float = PASS_MIN_S,
                          bridge: float = PASS_BRIDGE_S, min_samples: int = 10) -> list["Demonstration"]:
         """Every pass in the recording, in time order: each run pressing with more than
         ``fn_min`` newtons, runs less than ``bridge`` seconds apart joined into one, kept when
         it lasts ``min_duration`` seconds and ``min_samples`` samples (shorter touches are left
         out). Empty when there is none."""
-        starts, stops = self._pressing_runs(fn_min)
+        pressing = np.concatenate([[False], self.fn > fn_min, [False]])
+        edges = np.flatnonzero(np.diff(pressing.astype(np.int8))).tolist()
         runs: list[list[int]] = []
-        for a, b in zip(starts.tolist(), stops.tolist()):
+        for a, b in zip(edges[::2], edges[1::2]):
             if runs and self.t[a] - self.t[runs[-1][1] - 1] < bridge:
                 runs[-1][1] = b
             else:
                 runs.append([a, b])
         return [self.slice(a, b) for a, b in runs
                 if b - a >= min_samples and self.t[b - 1] - self.t[a] >= min_duration]
+
+    def contact_segment(self, fn_min: float = PASS_FORCE, min_samples: int = 10) -> "Demonstration":
+        """The longest run of samples pressing with more than ``fn_min`` newtons (no bridging,
+        no shortest duration): the pass itself, without the approach and lift-off in the air.
+
+        Raises
+        ------
+        ValueError
+            If no run of at least ``min_samples`` samples presses that hard.
+        """
+        runs = self.contact_segments(fn_min, min_duration=0.0, bridge=0.0, min_samples=min_samples)
+        if not runs:
+            raise ValueError(f"no contact: the tool never pressed with more than {fn_min} N for {min_samples} samples")
+        return max(runs, key=len)
+
+    def passes(self) -> list["Demonstration"]:
+        """The passes of a recording as the encoder takes them (:meth:`contact_segments` with
+        the PASS_* defaults).
+
+        Raises
+        ------
+        ValueError
+            If there is none; the message gives the thresholds, the recorded duration and the
+            largest force.
+        """
+        found = self.contact_segments()
+        if not found:
+            raise ValueError(f"no pass: the tool never pressed with more than {PASS_FORCE:g} N for {PASS_MIN_S:g} s "
+                             f"({self.duration:.1f} s recorded, max {float(self.fn.max()):.1f} N)")
+        return found
 

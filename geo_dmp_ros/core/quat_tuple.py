@@ -2,7 +2,7 @@
 
 The same maths as :mod:`.quaternion`, without arrays: at one quaternion per call, numpy's
 per-call overhead is most of the cost (a Quat-DMP step took ~480 us through the array
-functions, ~30 us like this). Use :mod:`.quaternion` for anything batched.
+functions, ~20 us like this). Use :mod:`.quaternion` for anything batched.
 """
 from __future__ import annotations
 

@@ -413,6 +413,7 @@ class TimeIndexedSkill:
     _pos: FedBackEuclidean | None = None
     _ori: FedBackQuat | FedBackRiemannian | FedBackComponents | None = None
     _force_tab: list[float] = field(default_factory=list)
+    _feedback: bool = True
 
     @classmethod
     def fit(cls, demo: Demonstration, method: str = "quat", n_basis: int | None = None,
@@ -442,14 +443,17 @@ class TimeIndexedSkill:
 
     def start(self, p0: ArrayLike | None = None, q0: ArrayLike | None = None,
               goal_p: ArrayLike | None = None, goal_q: ArrayLike | None = None, speed: float = 1.0,
-              dt: float = 0.001) -> SetPoint:
+              dt: float = 0.001, feedback: bool = True) -> SetPoint:
         """Reset the clock; ``speed`` K runs K times faster (tau / K); ``dt`` is the period
-        :meth:`step` will be called with (the forcing and the force are tabulated for it)."""
+        :meth:`step` will be called with (the forcing and the force are tabulated for it).
+        ``feedback`` False: every step ignores the measurement and continues from the DMP's own
+        state (the open-loop DMP, as a time-indexed DMP runs on a robot)."""
         if not speed > 0 or not math.isfinite(speed):
             raise ValueError(f"speed must be a finite number > 0, got {speed}")
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
         self._tau = self.duration / speed
+        self._feedback = bool(feedback)
         self._t = 0.0
         self._k = 0
         self._dt = dt
@@ -490,12 +494,15 @@ class TimeIndexedSkill:
     def fast_step(self, p_meas: tuple[float, float, float], q_meas: tuple[float, float, float, float],
                   dt: float) -> tuple[float, ...]:
         """:meth:`step` without arrays, for the control loop: takes the measured position (m)
-        and unit quaternion (wxyz) as float tuples, returns the row (px, py, pz, qw, qx, qy,
-        qz, fn) of the next set-point; :attr:`progress` and :attr:`done` follow the clock."""
+        and unit quaternion (wxyz) as float tuples (ignored when started without feedback),
+        returns the row (px, py, pz, qw, qx, qy, qz, fn) of the next set-point; :attr:`progress`
+        and :attr:`done` follow the clock."""
         if self._pos is None or self._ori is None:
             raise RuntimeError("start() the skill before stepping it")
         if abs(dt - self._dt) > 1e-9:
             raise ValueError(f"step dt {dt} differs from the dt given to start() ({self._dt})")
+        if not self._feedback:
+            p_meas, q_meas = self._pos.y, self._ori.q  # type: ignore[assignment]
         self._pos.step(p_meas, self._k)
         self._ori.step(q_meas, self._k)
         self._k += 1

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.demonstration import PASS_FORCE, PASS_MIN_S, Demonstration, stamps_usable
+from ..core.demonstration import Demonstration, stamps_usable
 from .bag_reader import BagInfo, open_bag, read_topics
 from .bag_writer import BagSummary, BagWriter, default_typestore
 
@@ -119,20 +119,18 @@ def read_demo_bag(
 
 def read_demo_passes(path: str | os.PathLike[str] | BagInfo, **kwargs: Any) -> list[Demonstration]:
     """The passes of a recorded bag: :func:`read_demo_bag` (``kwargs`` go to it) cut by
-    :meth:`Demonstration.contact_segments`, without the approach, lift-off and travel in the air.
+    :meth:`Demonstration.passes`, without the approach, lift-off and travel in the air.
 
     Raises
     ------
     ValueError
         As :func:`read_demo_bag`, and when the tool never pressed long enough to make a pass.
     """
-    demo = read_demo_bag(path, **kwargs)
-    passes = demo.contact_segments()
-    if not passes:
+    try:
+        return read_demo_bag(path, **kwargs).passes()
+    except ValueError as exc:
         where = path.path if isinstance(path, BagInfo) else path
-        raise ValueError(f"{where}: no pass: the tool never pressed with more than {PASS_FORCE:g} N "
-                         f"for {PASS_MIN_S:g} s ({demo.duration:.1f} s recorded, max {demo.fn.max():.1f} N)")
-    return passes
+        raise ValueError(f"{where}: {exc}") from None
 
 
 def write_demo_bag(

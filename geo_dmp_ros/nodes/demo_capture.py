@@ -18,7 +18,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ..core.demonstration import PASS_FORCE, PASS_MIN_S, Demonstration, stamps_usable
+from ..core.demonstration import Demonstration, stamps_usable
 from .conversions import stamp_to_ns
 
 #: Best effort matches reliable and best-effort publishers alike; a deep queue rides out an
@@ -86,8 +86,8 @@ class DemoCapture:
         Returns
         -------
         passes : list of Demonstration
-            As :meth:`Demonstration.contact_segments` cuts them (the passes a bag of the same
-            data gives).
+            As :meth:`Demonstration.passes` cuts them (the passes a bag of the same data
+            gives).
         summary : str
             Samples, seconds and passes, for the service answer.
 
@@ -114,13 +114,9 @@ class DemoCapture:
         tp, tw = (s.pose_stamp, s.wrench_stamp) if header else (s.pose_recv, s.wrench_recv)
         arr = np.array(s.pose)
         try:
-            whole = Demonstration.from_streams(tp, arr[:, 0:3], arr[:, 3:7], tw, s.fn)
+            passes = Demonstration.from_streams(tp, arr[:, 0:3], arr[:, 3:7], tw, s.fn).passes()
         except ValueError as exc:
             raise ValueError(f"{got}: {exc}") from None
-        passes = whole.contact_segments()
-        if not passes:
-            raise ValueError(f"{got}: no pass (the tool never pressed with more than {PASS_FORCE:g} N "
-                             f"for {PASS_MIN_S:g} s)")
         times = "header" if header else "receive"
         return passes, f"{len(passes)} passes from {got} ({times} times)"
 

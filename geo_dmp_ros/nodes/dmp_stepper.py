@@ -15,10 +15,10 @@ dedicated thread sleeping to *absolute* deadlines streams ``grind/desired_pose``
   float maths) at ``baseline_step_hz`` (dt = 1/baseline_step_hz, default 250 Hz, the rate the
   offline experiment integrates them at) and the stream interpolates between consecutive steps
   (one baseline step of delay). By default they run on their own state (``baseline_feedback``
-  false: each step is fed the previous set-point, which is the open-loop DMP exactly), as a
-  time-indexed DMP runs on a robot. With ``baseline_feedback`` true the measured pose and its
-  finite-difference velocity replace the DMP state, as the offline experiment's hold scenario
-  does; in this cell that loop runs away (the controller follows a set-point that leads the
+  false: the skill started with ``feedback=False`` continues from its own state, the open-loop
+  DMP), as a time-indexed DMP runs on a robot. With ``baseline_feedback`` true the measured
+  pose and its finite-difference velocity replace the DMP state, as the offline experiment's
+  hold scenario does; in this cell that loop runs away (the controller follows a set-point that leads the
   measured pose by the measured velocity: a quat chamfer pass accelerated to 0.2 m/s off the
   part in 2 s), so it is for study only.
 
@@ -159,9 +159,8 @@ class _TimeSource:
 
     def __init__(self, skill: TimeIndexedSkill, speed: float, p0: P3 | None, q0: Q4 | None, dt: float,
                  sub: int, feedback: bool) -> None:
-        sp = skill.start(p0=p0, q0=q0, speed=speed, dt=dt * sub)
+        sp = skill.start(p0=p0, q0=q0, speed=speed, dt=dt * sub, feedback=feedback)
         self.skill = skill
-        self.feedback = feedback
         self.dt_sub = dt * sub
         self.sub = sub
         self.first = self.a = self.b = (*(float(v) for v in sp.p), *(float(v) for v in sp.q), float(sp.fn))
@@ -177,9 +176,6 @@ class _TimeSource:
             if self.done_b:
                 self.j = sub
                 break
-            if not self.feedback:  # the DMP's own state: its last set-point
-                last = self.b
-                p, q = (last[0], last[1], last[2]), (last[3], last[4], last[5], last[6])
             b = skill.fast_step(p, q, self.dt_sub)
             self.a, self.pa = self.b, self.pb
             a = self.a

@@ -423,7 +423,7 @@ class ImpedanceController(Node):
         w = self._wrench_sum / n if n else self._wrench
         if n and -self._wrench_peak[2] > self.controller.params.max_force:
             w = self._wrench_peak
-        self._wrench_sum = np.zeros(6)
+        self._wrench_sum[:] = 0.0
         self._wrench_count = 0
         return w
 

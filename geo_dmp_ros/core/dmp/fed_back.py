@@ -26,6 +26,15 @@ def _forcing_table(dmp: EuclideanDMP | OrientationDMP, du: float, n_steps: int) 
     return [tuple(r) for r in dmp.forcing(np.arange(n_steps + 1) * du).tolist()]
 
 
+def _goal_error(goal: Q4, q: Q4, r_prev: Q4) -> tuple[Q4, tuple[float, float, float]]:
+    """r = g * conj(q) on the branch continuous with ``r_prev`` (METHOD.md trap 3), and its
+    half-angle log."""
+    r = qt.multiply(goal, qt.conjugate(q))
+    if qt.dot(r, r_prev) < 0.0:
+        r = qt.negate(r)
+    return r, qt.log(r)
+
+
 class FedBackEuclidean:
     """A Euclidean DMP (any dimension) stepped from the measured value and velocity.
 
@@ -85,12 +94,7 @@ class FedBackQuat:
             self._eta = (2.0 * w[0] / du * length, 2.0 * w[1] / du * length, 2.0 * w[2] / du * length)
         self._prev = q_meas
         f = self._forcing[min(k, len(self._forcing) - 1)]
-        # Goal error on the branch continuous with the last step's (METHOD.md trap 3).
-        r = qt.multiply(self._goal, qt.conjugate(q_meas))
-        if qt.dot(r, self._r) < 0.0:
-            r = qt.negate(r)
-        self._r = r
-        lr = qt.log(r)
+        self._r, lr = _goal_error(self._goal, q_meas, self._r)
         eta = tuple(ei + du * (a_z * (b_z * 2.0 * li - ei) + fi) / length
                     for ei, li, fi in zip(self._eta, lr, f))
         self._eta = eta  # type: ignore[assignment]
@@ -121,11 +125,7 @@ class FedBackRiemannian:
             self._r = tuple(float(v) for v in r)  # type: ignore[assignment]
             e_meas: Vec = tuple(float(v) for v in e)
         else:
-            r = qt.multiply(self._goal, qt.conjugate(q_meas))
-            if qt.dot(r, self._r) < 0.0:
-                r = qt.negate(r)
-            self._r = r
-            lr = qt.log(r)
+            self._r, lr = _goal_error(self._goal, q_meas, self._r)
             e_meas = (2.0 * lr[0], 2.0 * lr[1], 2.0 * lr[2])
         self._inner.step(e_meas, k)
         return self.q
