@@ -5,10 +5,13 @@
 # own (written to RUN_DIR/env.sh), discovery on this machine. Returns once the nodes are up.
 # The nodes run at niceness --nice (default -10, where permitted): the simulation and the
 # controllers are real-time loops, and a busy machine otherwise starves them.
+# --lockstep: simulated time advances only when the controller's command for the cycle has
+# come (and it waits for the stepper's set-points); every node runs on /clock (use_sim_time),
+# so a grind gives the same result however busy the machine is. start_node.sh follows it.
 #
 # Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|chamfer] [--tool disc|pen]
 #          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]...
-#          [--record-topics T1,T2,...] [--nice N] [--timeout SECONDS]
+#          [--record-topics T1,T2,...] [--nice N] [--timeout SECONDS] [--lockstep]
 # Stop it with scripts/cell_down.sh RUN_DIR.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
@@ -18,8 +21,9 @@ usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 [ $# -ge 1 ] && [[ $1 != -* ]] || usage
 run_dir=$1; shift
 part=gentle tool="" domain=$(( $$ % 102 )) timeout=60 topics="" niceness=-10
-extra=() demo_params=()
+extra=() demo_params=() lockstep=0
 while [ $# -gt 0 ]; do
+  if [ "$1" = --lockstep ]; then lockstep=1; shift; continue; fi
   [ $# -ge 2 ] || { [[ $1 = -h || $1 = --help ]] || echo "cell_up: $1 needs a value" >&2; usage; }
   case $1 in
     --part) part=$2 ;;
@@ -46,7 +50,8 @@ fi
 mkdir -p "$run_dir/logs" "$run_dir/pids" "$run_dir/bags"
 run_dir="$(cd "$run_dir" && pwd)"
 export ROS_DOMAIN_ID=$domain
-printf 'export ROS_DOMAIN_ID=%s\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST\n' "$domain" > "$run_dir/env.sh"
+printf 'export ROS_DOMAIN_ID=%s\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST\nexport GEO_DMP_LOCKSTEP=%s\n' \
+  "$domain" "$lockstep" > "$run_dir/env.sh"
 trap 'echo "cell_up: interrupted: bringing the cell down" >&2; "$here/cell_down.sh" "$run_dir"; exit 130' INT TERM
 
 config="$here/../config"
@@ -64,17 +69,21 @@ q0="$(python -m geo_dmp_ros.tools.start_joints --part "$part" --tool "$tool")"
 recorder_args=(-p "output_dir:=$run_dir/bags")
 [ -z "$topics" ] || recorder_args+=(-p "topics:=[${topics}]")
 
+# Lockstep: the bridge owns the simulated time (/clock); the others run on it.
+bridge_ls=() sim_time=()
+if [ "$lockstep" = 1 ]; then bridge_ls=(-p lockstep:=true); sim_time=(-p use_sim_time:=true -p lockstep:=true); fi
 set -m  # job control: each node gets its own process group and does not ignore SIGINT
 start sim_bridge sim_bridge --ros-args --params-file "$config/sim_bridge.yaml" \
-  -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0"
+  -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0" "${bridge_ls[@]}"
 start impedance_controller impedance_controller --ros-args \
-  --params-file "$config/impedance_controller.yaml" -p "tool:=$tool"
+  --params-file "$config/impedance_controller.yaml" -p "tool:=$tool" "${sim_time[@]}"
 start demo_recorder demo_recorder --ros-args "${recorder_args[@]}"
-start demonstrator demonstrator --ros-args -p "part:=$part" -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}"
+start demonstrator demonstrator --ros-args -p "part:=$part" -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}" \
+  "${sim_time[@]}"
 for node in "${extra[@]}"; do
-  args=()
-  [ ! -f "$config/$node.yaml" ] || args=(--ros-args --params-file "$config/$node.yaml")
-  start "$node" "$node" "${args[@]}"
+  args=(--ros-args)
+  [ ! -f "$config/$node.yaml" ] || args+=(--params-file "$config/$node.yaml")
+  start "$node" "$node" "${args[@]}" "${sim_time[@]}"
 done
 set +m
 

@@ -31,6 +31,9 @@ say() { echo "[demo $(( $(date +%s) - t0 ))s] $*" >&2; }
 topics="joint_states,ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
 domain=$(( $$ % 90 + 5 ))
 cells=()
+failed=()  # --failed NAME=REASON for the report: each grind that did not complete, and why
+# The last line a failed step printed on stderr (its reason), or 'did not complete'.
+reason_of() { local r=""; [ ! -s "$1" ] || r=$(grep -v '^[[:space:]]*$' "$1" | tail -n 1 || true); echo "${r:-did not complete}"; }
 cleanup() { for c in "${cells[@]}"; do "$s/cell_down.sh" "$c" 2>/dev/null || true; done; }
 trap 'say "interrupted"; cleanup; exit 130' INT TERM
 trap cleanup EXIT
@@ -72,9 +75,13 @@ with open(sys.argv[1], "w") as fh:
 EOF
 while read -r name x0 y0 z0 x1 y1 z1; do
   say "   grind $name"
-  if bag=$("$s/grind.sh" "$cell" "$x0" "$y0" "$z0" "$x1" "$y1" "$z1" --tool-frame tool_disc_tcp < /dev/null); then
+  # grind.sh's stderr goes to the terminal as before and to a file, for the reason if it fails.
+  err="$cell/logs/grind_$name.stderr"
+  if bag=$( { "$s/grind.sh" "$cell" "$x0" "$y0" "$z0" "$x1" "$y1" "$z1" --tool-frame tool_disc_tcp < /dev/null \
+              2>&1 1>&3 3>&- | tee "$err" >&2; } 3>&1 ); then
     mv "$bag" "$cell/grinds/$name"
   else
+    failed+=(--failed "$name=$(reason_of "$err")")
     say "   grind $name did not complete (see $cell/logs/); clearing any controller fault and going on"
     ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /impedance_controller/reset_fault >&2 ) || true
   fi
@@ -105,10 +112,13 @@ for method in geo quat; do
     python -m geo_dmp_ros.tools.wait_for --quiet --timeout 60 --services /dmp_stepper/start
     bag=$(call /demo_recorder/start --timeout 10)
     ok=1
-    python -m geo_dmp_ros.tools.reproduce_in_cell --demo-bag "$demo_bag" --stepper /dmp_stepper \
-      --tool-frame tool_pen_tcp >&2 || { ok=0; say "   $method did not complete the pass"; }
+    # Its output goes to stderr as before; its stderr also to a file, for the reason if it fails.
+    { python -m geo_dmp_ros.tools.reproduce_in_cell --demo-bag "$demo_bag" --stepper /dmp_stepper \
+        --tool-frame tool_pen_tcp 2>&1 1>&3 3>&- | tee "$run/reproduce.stderr" >&2; } 3>&2 \
+      || { ok=0; say "   $method did not complete the pass"; }
     call /demo_recorder/stop --timeout 10 > /dev/null
     [ "$ok" = 0 ] || mv "$bag" "$ccell/grinds/$method" )
+  [ -d "$ccell/grinds/$method" ] || failed+=(--failed "chamfer_$method=$(reason_of "$run/reproduce.stderr")")
   "$s/cell_down.sh" "$run"
 done
 
@@ -116,9 +126,11 @@ say "4/4 report -> $out/report"
 chamfer_bags=()
 for m in geo quat; do [ ! -d "$ccell/grinds/$m" ] || chamfer_bags+=("$ccell/grinds/$m"); done
 surface_bags=()
-[ "$surface" = 0 ] || surface_bags=("$cell"/grinds/*)
+# (Only bags that exist: with every surface grind failed, the glob would stay a literal pattern.)
+[ "$surface" = 0 ] || for b in "$cell"/grinds/*; do [ ! -d "$b" ] || surface_bags+=("$b"); done
 geo-dmp report --out "$out/report" \
   --grinds "${surface_bags[@]}" --part curved \
   --chamfer "${chamfer_bags[@]}" \
-  --chamfer-experiment "$out/chamfer/results.json"
+  --chamfer-experiment "$out/chamfer/results.json" \
+  "${failed[@]}"
 say "done: $out/report/report.md"

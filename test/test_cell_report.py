@@ -1,9 +1,16 @@
-"""The cell report's time handling: transients counted in the simulation's own time."""
+"""The cell report: transients counted in the simulation's own time; over the pass, the real-time
+factor, the set-point gaps and the executed tool point's lateral deviation from the set-points' path
+(a synthetic execution bag with exactly known numbers); failed grinds listed."""
 from __future__ import annotations
 
-import numpy as np
+import json
 
-from geo_dmp_ros.experiments.cell_report import Streams, grinding_mask
+import numpy as np
+import pytest
+
+from geo_dmp_ros.experiments import pass_metrics as pm
+from geo_dmp_ros.experiments.cell_report import Streams, grind_metrics, grinding_mask
+from geo_dmp_ros.io.bag_writer import BagWriter, default_typestore
 
 
 def _streams(rtf: float | None) -> Streams:
@@ -36,3 +43,184 @@ def test_settle_window_is_counted_in_simulated_time() -> None:
         first = s.t_wrench[np.argmax(mask)]
         assert abs(first - settled_from) < 0.01, (rtf, first)
         assert mask[s.t_wrench > settled_from + 0.01].all()
+
+
+# --- A synthetic execution bag with exactly known clock, set-point stamps and tool path --------
+#
+# Times in integer microseconds of the bag (the clock's first tick is the bag's first message).
+#   clock          every 8 ms over 0-12 s; simulated time runs at 1.0, then 0.95 from 2 s to 10 s,
+#                  then 1.0 again: RTF 0.95 over the pass, (111.6 - 100) / 12 over the bag.
+#   set-points     grind/desired_pose + grind/desired_wrench stamped every 1 ms from 1 s to 11 s,
+#                  received 0.2 ms later; stamps 5.001-5.002 s and 7.001-7.009 s never arrive (gaps
+#                  of 3 and 10 ms); stamps 6.000-6.004 s arrive together at 6.0046 s (a 5.4 ms gap
+#                  in receive times only). 20 N commanded from 1.9 s to 10.1 s. The path is a
+#                  counter-clockwise arc of radius 50 mm at 20 mm/s, tool axis straight down.
+#   ft_sensor      19 N measured from 2 s to 10 s (1 kHz, received on the set-points' grid).
+#   sim/tool_pose  125 Hz; 30 ms behind the set-points along the arc, 0.3 mm (before 6 s) and then
+#                  0.6 mm outside it (to the right of the feed), 0.2 mm above it.
+# Grinding: set-points received 2.0002-10.0002 s (stamps 2.000-10.000 s); 1000 poses in contact.
+
+T0_NS = 1_700_000_000 * 10**9
+CENTER, RADIUS, SPEED, LAG = np.array([0.6, 0.0, 0.1]), 0.05, 0.02, 0.030
+MISSING_MS = {5001, 5002, *range(7001, 7010)}
+BURST_MS, BURST_RECV_US = range(6000, 6005), 6_004_600
+DOWN = (0.0, 1.0, 0.0, 0.0)  # wxyz: the tool's z axis along world -z
+
+
+def _sim_us(t_us: int, rtf: float) -> float:
+    """Simulated time (us) at bag time t_us: 1.0 before 2 s and after 10 s, ``rtf`` between."""
+    if t_us <= 2_000_000:
+        return 100e6 + t_us
+    if t_us <= 10_000_000:
+        return 102e6 + rtf * (t_us - 2_000_000)
+    return 102e6 + rtf * 8e6 + (t_us - 10_000_000)
+
+
+def _arc(tau_s: float, outward: float = 0.0, up: float = 0.0) -> np.ndarray:
+    th = SPEED * tau_s / RADIUS
+    return CENTER + np.array([(RADIUS + outward) * np.cos(th), (RADIUS + outward) * np.sin(th), up])
+
+
+def _write_execution_bag(path, rtf: float = 0.95, clock: bool = True):
+    store = default_typestore()
+    T = store.types
+    Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
+    V, P, Q = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Quaternion"]
+
+    def stamp(ns: int):
+        return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+
+    def pose(ns: int, p, q=DOWN) -> bytes:
+        msg = T["geometry_msgs/msg/PoseStamped"](Header(stamp(ns), "world"), T["geometry_msgs/msg/Pose"](
+            P(*map(float, p)), Q(x=q[1], y=q[2], z=q[3], w=q[0])))
+        return store.serialize_cdr(msg, "geometry_msgs/msg/PoseStamped")
+
+    def wrench(ns: int, fz: float) -> bytes:
+        msg = T["geometry_msgs/msg/WrenchStamped"](Header(stamp(ns), "tool"), T["geometry_msgs/msg/Wrench"](
+            V(0.0, 0.0, fz), V(0.0, 0.0, 0.0)))
+        return store.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped")
+
+    us = 1000  # ns per us
+    with BagWriter(path) as bag:
+        ch = {name: bag.add_topic(name, kind) for name, kind in (
+            ("clock", "rosgraph_msgs/msg/Clock"), ("grind/desired_pose", "geometry_msgs/msg/PoseStamped"),
+            ("grind/desired_wrench", "geometry_msgs/msg/WrenchStamped"), ("ft_sensor/wrench", "geometry_msgs/msg/WrenchStamped"),
+            ("sim/tool_pose", "geometry_msgs/msg/PoseStamped"))}
+        if clock:
+            for t_us in range(0, 12_000_001, 8000):
+                sim_ns = int(round(_sim_us(t_us, rtf) * us))
+                bag.write(ch["clock"], store.serialize_cdr(T["rosgraph_msgs/msg/Clock"](stamp(sim_ns)), "rosgraph_msgs/msg/Clock"),
+                          T0_NS + t_us * us)
+        else:  # the bag must still start at 0 s
+            bag.write(ch["ft_sensor/wrench"], wrench(T0_NS, 0.0), T0_NS)
+        for k in range(1000, 11001):  # set-points, stamp k ms
+            if k in MISSING_MS:
+                continue
+            st_ns = T0_NS + k * 10**6
+            recv = T0_NS + (BURST_RECV_US if k in BURST_MS else k * 1000 + 200) * us
+            bag.write(ch["grind/desired_pose"], pose(st_ns, _arc(k * 1e-3)), recv)
+            bag.write(ch["grind/desired_wrench"], wrench(st_ns, 20.0 if 1900 <= k <= 10100 else 0.0), recv)
+        for k in range(1500, 10501):  # F/T: fn = -force.z
+            ns = T0_NS + (k * 1000 + 200) * us
+            bag.write(ch["ft_sensor/wrench"], wrench(ns, -19.0 if 2000 <= k <= 10000 else 0.0), ns)
+        for j in range(0, 1126):  # ground truth, 125 Hz from 1.5002 s
+            t_us = 1_500_200 + 8000 * j
+            out = 0.3e-3 if t_us < 6_000_000 else 0.6e-3
+            bag.write(ch["sim/tool_pose"], pose(T0_NS + t_us * us, _arc(t_us * 1e-6 - LAG, out, 0.2e-3)), T0_NS + t_us * us)
+    return path
+
+
+@pytest.fixture(scope="module")
+def slow_bag(tmp_path_factory):
+    return _write_execution_bag(tmp_path_factory.mktemp("bags") / "slow")
+
+
+@pytest.fixture(scope="module")
+def slow(slow_bag):
+    return grind_metrics(slow_bag, "curved")[0]
+
+
+def test_real_time_factor_over_the_pass_from_the_recorded_clock(slow) -> None:
+    m = slow
+    assert m["pass"]["window_s"] == pytest.approx([2.0002, 10.0002], abs=1e-9)
+    assert m["real_time_factor_pass"] == pytest.approx(0.95, abs=1e-9)
+    assert m["real_time_factor"] == pytest.approx(11.6 / 12.0, abs=1e-9)  # the whole bag
+    assert m["representative"] is False
+    assert "slower than real time" in m["representative_reason"] and "0.950" in m["representative_reason"]
+
+
+def test_setpoint_gaps_over_the_pass_by_stamp_and_by_receive_time(slow) -> None:
+    m = slow
+    st, rc = m["pass"]["setpoints_stamped"], m["pass"]["setpoints_received"]
+    n = 8001 - len(MISSING_MS)  # stamps 2.000-10.000 s
+    assert st["n"] == rc["n"] == n == 7990
+    assert st["gaps_over_limit"] == 2  # 3 ms and 10 ms: what the recorder holds of the stepper's stream
+    assert st["missing_periods"] == 2 + 9
+    assert st["max_gap_ms"] == pytest.approx(10.0, abs=1e-6)
+    assert st["mean_hz"] == pytest.approx((n - 1) / 8.0, abs=1e-6)
+    assert rc["gaps_over_limit"] == 3  # and the 5.4 ms of the late burst, which the stamps do not have
+    assert rc["max_gap_ms"] == pytest.approx(10.0, abs=1e-6)
+    assert rc["mean_hz"] == pytest.approx((n - 1) / 8.0, abs=1e-6)
+
+
+def test_lateral_deviation_of_the_executed_point_from_the_setpoint_path(slow) -> None:
+    m = slow
+    d = m["path_deviation_mm"]
+    assert d["samples"] == 1000  # 500 at 0.3 mm, 500 at 0.6 mm outside; the 30 ms lag is along the path
+    # To within the chord of the set-points' arc: its sagitta is 0.0001 mm across the 10 ms gap.
+    assert d["lateral"]["rms"] == pytest.approx(np.sqrt((0.3**2 + 0.6**2) / 2), abs=2e-6)
+    assert d["lateral"]["max"] == pytest.approx(0.6, abs=1.5e-4)
+    assert d["lateral"]["mean"] == pytest.approx(0.45, abs=2e-6)  # outward = right of this feed
+    assert d["normal"]["rms"] == pytest.approx(0.2, abs=2e-6) and d["normal"]["mean"] == pytest.approx(-0.2, abs=2e-6)
+    assert d["distance"]["rms"] == pytest.approx(np.sqrt((0.13 + 0.40) / 2), abs=2e-6)
+    assert d["distance"]["max"] == pytest.approx(np.sqrt(0.40), abs=1.5e-4)
+    assert d["lateral_rms_within_target"] is True  # 0.474 <= 0.5
+
+
+def test_representative_at_real_time_and_unknown_without_a_clock(tmp_path) -> None:
+    m, _ = grind_metrics(_write_execution_bag(tmp_path / "rt", rtf=1.0), "curved")
+    assert m["real_time_factor_pass"] == pytest.approx(1.0, abs=1e-9)
+    assert m["representative"] is True and m["representative_reason"] == ""
+    m, _ = grind_metrics(_write_execution_bag(tmp_path / "noclock", clock=False), "curved")
+    assert np.isnan(m["real_time_factor_pass"]) and m["representative"] is None
+    assert m["pass"]["setpoints_stamped"]["gaps_over_limit"] == 2  # the set-points are still measured
+
+
+def test_lateral_is_across_the_path_and_the_tool_axis() -> None:
+    """A straight pass along x with the tool leaning 30 degrees about the feed: a 1 mm offset in
+    y is partly across the path and partly along the tool axis."""
+    path = np.stack([np.linspace(0.0, 0.1, 101), np.zeros(101), np.zeros(101)], axis=1)
+    c, s30 = np.cos(np.radians(30)), np.sin(np.radians(30))
+    axes = np.tile([0.0, s30, -c], (101, 1))
+    x = np.array([[0.05, 1e-3, 0.0], [0.0503, 0.0, -1e-3]])
+    dev = pm.path_deviation(x, path, axes)
+    assert np.allclose(dev["lateral"], [-c * 1e-3, s30 * 1e-3], atol=1e-12)
+    assert np.allclose(dev["normal"], [s30 * 1e-3, c * 1e-3], atol=1e-12)
+    assert np.allclose(dev["distance"], [1e-3, 1e-3], atol=1e-12)
+    assert np.allclose(dev["arc"], [0.05, 0.0503], atol=1e-12)
+
+
+def test_report_lists_failed_grinds_and_flags_unrepresentative_ones(slow_bag, tmp_path) -> None:
+    from geo_dmp_ros.cli.main import main
+
+    out = tmp_path / "report"
+    reason = "geo-dmp grind: error: the grind did not run to its end: fault: tracking error 12 mm | stopped"
+    assert main(["report", "--out", str(out), "--grinds", str(slow_bag), "--failed", f"between_lines={reason}",
+                 "--failed", "chamfer_quat="]) == 0
+    md = (out / "report.md").read_text()
+    summary = md.split("## Summary")[1].split("\n## ")[0]
+    rows = {line.split(" | ")[0].strip("| "): line for line in summary.splitlines() if line.startswith("| ")}
+    assert rows["slow"].startswith("| slow | 0.950 | 2 | 8.0 | ") and rows["slow"].endswith(" | no |")
+    assert "0.474 / 0.600 (met)" in rows["slow"]
+    assert "failed: geo-dmp grind: error: the grind did not run to its end: fault: tracking error 12 mm \\| stopped" in rows["between_lines"]
+    assert "failed: did not complete" in rows["chamfer_quat"]
+    assert "**slow**: not representative: the simulation ran slower than real time" in md
+    assert "## Failed grinds" in md and f"- **between_lines**: {reason}" in md
+    doc = json.loads((out / "report.json").read_text())
+    assert doc["failed"] == {"between_lines": reason, "chamfer_quat": "did not complete"}
+    assert doc["grinds"]["slow"]["representative"] is False
+    assert doc["grinds"]["slow"]["real_time_factor_pass"] == pytest.approx(0.95, abs=1e-9)
+    # Every grind failed: still a report, listing them.
+    assert main(["report", "--out", str(tmp_path / "none"), "--failed", "across=did not complete"]) == 0
+    assert "| across | - |" in (tmp_path / "none" / "report.md").read_text()
+    assert main(["report", "--out", str(tmp_path / "bad"), "--failed", "no-reason-separator"]) == 2

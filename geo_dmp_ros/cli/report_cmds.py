@@ -14,13 +14,27 @@ def _add(p: argparse.ArgumentParser) -> None:
     p.add_argument("--part", default="curved", help="the free-form part of --grinds")
     p.add_argument("--chamfer", nargs="*", default=[], help="execution bags on the chamfer part")
     p.add_argument("--chamfer-experiment", help="results.json of geo-dmp experiment chamfer, summarized too")
+    p.add_argument("--failed", action="append", default=[], metavar="NAME=REASON",
+                   help="a grind that did not complete and why (repeatable): listed in the report instead of left out")
+
+
+def parse_failed(items: list[str]) -> dict[str, str]:
+    """``NAME=REASON`` strings -> {name: reason} (the reason may hold '='; empty: 'did not complete')."""
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, reason = item.partition("=")
+        if not sep or not name.strip():
+            raise CliError(f"--failed {item!r}: expected NAME=REASON")
+        out[name.strip()] = " ".join(reason.split()) or "did not complete"
+    return out
 
 
 def _run(args: argparse.Namespace) -> int:
     from ..experiments.cell_report import grind_metrics, write_report
 
-    if not args.grinds and not args.chamfer:
-        raise CliError("no bags given (--grinds and/or --chamfer)")
+    failed = parse_failed(args.failed)
+    if not args.grinds and not args.chamfer and not failed:
+        raise CliError("no bags given (--grinds and/or --chamfer) and no --failed grinds")
     results = []
     for bag, part in [(b, args.part) for b in args.grinds] + [(b, "chamfer") for b in args.chamfer]:
         m, streams = grind_metrics(bag, part)
@@ -38,9 +52,10 @@ def _run(args: argparse.Namespace) -> int:
             if other != "geo" and m["orientation_error_deg"]["max"] > 0:
                 extra[f"chamfer in the cell, max orientation error geo/{other}"] = round(
                     cell["geo"]["orientation_error_deg"]["max"] / m["orientation_error_deg"]["max"], 3)
-    path = write_report(args.out, results, extra)
+    path = write_report(args.out, results, extra, failed)
     print(path.read_text())
     return 0
 
 
-COMMANDS = {"report": Command("measure executed grinds from their bags: path vs design, force, stepper rate", _add, _run)}
+COMMANDS = {"report": Command("measure executed grinds from their bags: path vs design and vs the set-points, force, "
+                                       "set-point gaps, real-time factor over the pass; failed grinds listed", _add, _run)}

@@ -1,9 +1,13 @@
-"""Measure executed grinds from their bags: the path against the design model, the force
-against the command, and the set-point stream's rate.
+"""Measure executed grinds from their bags: the path against the design model and against the
+set-points, the force against the command, the set-point stream's rate and the simulation's
+real-time factor over the pass.
 
 An execution bag holds ``sim/tool_pose`` (ground truth from the simulator), ``ft_sensor/wrench``,
-``grind/desired_pose`` and ``grind/desired_wrench`` (and optionally ``joint_commands``). Contact
-is where a force is commanded and the measured normal force exceeds ``contact_n``.
+``grind/desired_pose`` and ``grind/desired_wrench`` (and optionally ``joint_commands`` and
+``clock``). Contact (grinding) is where a force is commanded and the measured normal force
+exceeds ``contact_n``; the pass is the span from the first to the last set-point received while
+grinding. A grind whose simulation ran slower than real time over the pass (real-time factor
+below 0.98) is flagged as not representative.
 """
 from __future__ import annotations
 
@@ -18,6 +22,7 @@ from numpy.typing import NDArray
 from ..core import quaternion as quat
 from ..core.parts import CHAMFER_PART, ChamferPart, FreeFormPart, get_freeform_part
 from ..io.bag_reader import open_bag, read_topics
+from . import pass_metrics as pm
 
 Array = NDArray[np.float64]
 
@@ -42,6 +47,11 @@ class Streams:
     #: them; empty when the bag has no clock.
     t_clock: Array = field(default_factory=lambda: np.zeros(0))
     sim_clock: Array = field(default_factory=lambda: np.zeros(0))
+    #: Header stamps of ``grind/desired_pose`` (s from the bag's first receive time), in the
+    #: order of ``t_des``; empty when not read.
+    t_des_stamp: Array = field(default_factory=lambda: np.zeros(0))
+    #: Set-point orientations (wxyz), in the order of ``t_des``; empty when not read.
+    q_des: Array = field(default_factory=lambda: np.zeros((0, 4)))
 
     def sim_time(self, t: Array) -> Array:
         """Bag times (s) -> the simulation's times (s); the bag's own times without a clock."""
@@ -84,19 +94,24 @@ def read_streams(bag: str | Path) -> Streams:
                       for _, m in msgs]).reshape(-1, 4)
         return t, p, q
 
+    def header_stamps(name: str) -> Array:
+        return np.array([((m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec) - t0) * 1e-9
+                         for _, m in data[name]])
+
     def forces(name: str, sign: float) -> tuple[Array, Array]:
         msgs = data[name]
         return np.array([_stamp_s(r, t0) for r, _ in msgs]), np.array([sign * m.wrench.force.z for _, m in msgs])
 
     t_pose, p, q = poses("sim/tool_pose")
-    t_des, p_des, _ = poses("grind/desired_pose")
+    t_des, p_des, q_des = poses("grind/desired_pose")
+    t_des_stamp = header_stamps("grind/desired_pose")
     t_w, fn = forces("ft_sensor/wrench", -1.0)  # environment on tool: fn = -force.z
     t_dw, fn_des = forces("grind/desired_wrench", 1.0)
     t_cmd = np.array([_stamp_s(r, t0) for r, _ in data.get("joint_commands", [])])
     clock = data.get("clock", [])
     t_clock = np.array([_stamp_s(r, t0) for r, _ in clock])
     sim_clock = np.array([m.clock.sec + 1e-9 * m.clock.nanosec for _, m in clock])
-    return Streams(t_pose, p, q, t_w, fn, t_des, p_des, t_dw, fn_des, t_cmd, t_clock, sim_clock)
+    return Streams(t_pose, p, q, t_w, fn, t_des, p_des, t_dw, fn_des, t_cmd, t_clock, sim_clock, t_des_stamp, q_des)
 
 
 def _rate_stats(t: Array, nominal_hz: float) -> dict[str, float]:
@@ -148,6 +163,54 @@ def grinding_mask(t: Array, s: Streams, contact_n: float, settle_s: float = 0.0)
     return mask
 
 
+def pass_window(s: Streams, contact_n: float = 3.0) -> tuple[float, float] | None:
+    """Bag times (s) of the first and the last set-point received while grinding (the pass),
+    or of the ground-truth poses without set-points; None if the tool never ground."""
+    t = s.t_des if len(s.t_des) else s.t_pose
+    if len(t) == 0:
+        return None
+    grinding = t[grinding_mask(t, s, contact_n)]
+    if len(grinding) == 0:
+        return None
+    return float(grinding.min()), float(grinding.max())
+
+
+def setpoint_path(s: Streams) -> tuple[Array, Array]:
+    """The path the stepper streamed: positions (M, 3) and tool axes (M, 3) of the set-points
+    that command a force (> 1 N: the pass, not the zero-force hover before it or the final 0 N
+    set-points), in header-stamp order (receive order when the stamps were not read)."""
+    if len(s.t_des) == 0 or len(s.q_des) != len(s.t_des) or len(s.t_des_wrench) == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    cmd = np.interp(s.t_des, s.t_des_wrench, s.fn_des, left=0.0, right=0.0)
+    idx = np.flatnonzero(cmd > 1.0)
+    key = s.t_des_stamp if len(s.t_des_stamp) == len(s.t_des) else s.t_des
+    idx = idx[np.argsort(key[idx], kind="stable")]
+    return s.p_des[idx], quat.rotate(s.q_des[idx], np.array([0.0, 0.0, 1.0])).reshape(-1, 3)
+
+
+def pass_measures(s: Streams, contact_n: float = 3.0) -> dict[str, Any]:
+    """Over the pass (:func:`pass_window`): the simulation's real-time factor from the recorded
+    ``clock`` against its receive times, and the set-point stream's gaps by header stamp (what
+    the stepper published, less what the recorder dropped) and by receive time."""
+    window = pass_window(s, contact_n)
+    if window is None:
+        none = pm.stream_gaps(np.zeros(0))
+        return {"window_s": None, "duration_s": 0.0, "real_time_factor": float("nan"),
+                "setpoints_stamped": none, "setpoints_received": none}
+    in_pass = (s.t_des >= window[0]) & (s.t_des <= window[1])
+    stamped = s.t_des_stamp[in_pass] if len(s.t_des_stamp) == len(s.t_des) else np.zeros(0)
+    return {"window_s": list(window), "duration_s": window[1] - window[0],
+            "real_time_factor": pm.window_real_time_factor(s.t_clock, s.sim_clock, *window),
+            "setpoints_stamped": pm.stream_gaps(stamped), "setpoints_received": pm.stream_gaps(s.t_des[in_pass])}
+
+
+def deviation_from_setpoints(s: Streams, contact: Array) -> dict[str, Array]:
+    """:func:`pass_metrics.path_deviation` of the ground-truth tool points where ``contact``
+    from the set-points' path (:func:`setpoint_path`), metres."""
+    path, axes = setpoint_path(s)
+    return pm.path_deviation(s.p[contact], path, axes)
+
+
 def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: float = 0.5) -> tuple[dict[str, Any], Streams]:
     """Metrics of one executed grind (see the module doc). Force tracking is reported after the
     first ``settle_s`` seconds of each pressing phase (``force_error_n``) and over all of it
@@ -162,11 +225,11 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: 
     ferr = (s.fn - cmd)[grinding_mask(s.t_wrench, s, contact_n, settle_s)]
     ferr_all = (s.fn - cmd)[grinding_mask(s.t_wrench, s, contact_n)]
 
-    def stats(x: Array) -> dict[str, float]:
-        if len(x) == 0:
-            return {"max": float("nan"), "rms": float("nan"), "mean": float("nan")}
-        return {"max": float(np.max(np.abs(x))), "rms": float(np.sqrt(np.mean(x**2))), "mean": float(np.mean(x))}
-
+    stats = pm.stats
+    passing = pass_measures(s, contact_n)
+    dev = deviation_from_setpoints(s, contact)
+    lateral = stats(dev["lateral"] * 1e3)
+    ok, why = pm.representative(passing["real_time_factor"])
     out = {
         "bag": str(bag),
         "part": part,
@@ -179,13 +242,59 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: 
         "stepper": _rate_stats(s.t_des, 1000.0),
         "controller": _rate_stats(s.t_cmd, 125.0) if len(s.t_cmd) else None,
         "settle_clock": "simulation" if len(s.t_clock) >= 2 else "bag",
+        #: over the whole bag (hover and lift included); the pass's is real_time_factor_pass
         "real_time_factor": s.real_time_factor,
+        "real_time_factor_pass": passing["real_time_factor"],
+        "pass": passing,
+        "representative": ok,
+        "representative_reason": why,
+        "path_deviation_mm": {
+            "samples": int(len(dev["lateral"])),
+            "distance": stats(dev["distance"] * 1e3),
+            "lateral": lateral,
+            "normal": stats(dev["normal"] * 1e3),
+            "lateral_rms_target": pm.LATERAL_RMS_TARGET_MM,
+            "lateral_rms_within_target": (bool(lateral["rms"] <= pm.LATERAL_RMS_TARGET_MM)
+                                          if np.isfinite(lateral["rms"]) else None),
+        },
     }
     return out, s
 
 
-def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], Streams]], extra: dict[str, Any] | None = None) -> Path:
-    """Markdown + JSON + PNGs for a list of (name, metrics, streams)."""
+def _cell(text: str) -> str:
+    """Text safe inside a markdown table cell."""
+    return " ".join(str(text).split()).replace("|", "\\|")
+
+
+def _yes_no(ok: bool | None) -> str:
+    return {True: "yes", False: "no", None: "unknown"}[ok]
+
+
+def summary_table(results: list[tuple[str, dict[str, Any], Streams]], failed: dict[str, str] | None = None) -> list[str]:
+    """The report's per-grind summary (markdown lines), failed grinds last with their reason."""
+    target = pm.LATERAL_RMS_TARGET_MM
+    lines = [f"| grind | RTF over the pass | missed periods (set-point gaps > {pm.GAP_LIMIT_S * 1e3:g} ms) | contact (s) | "
+             f"force err RMS / max (N) | lateral dev RMS / max (mm), target RMS <= {target:g} | ori err max (deg) | "
+             "representative |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, m, _ in results:
+        fe, oe, lat = m["force_error_n"], m["orientation_error_deg"], m["path_deviation_mm"]["lateral"]
+        within = m["path_deviation_mm"]["lateral_rms_within_target"]
+        verdict = {True: "met", False: "NOT met", None: "n/a"}[within]
+        missed = m["pass"]["setpoints_stamped"]
+        lines.append(f"| {_cell(name)} | {m['real_time_factor_pass']:.3f} | "
+                     f"{missed['gaps_over_limit'] if missed['n'] >= 2 else 'n/a'} | {m['contact_s']:.1f} | "
+                     f"{fe['rms']:.2f} / {fe['max']:.2f} | {lat['rms']:.3f} / {lat['max']:.3f} ({verdict}) | "
+                     f"{oe['max']:.2f} | {_yes_no(m['representative'])} |")
+    for name, reason in (failed or {}).items():
+        lines.append(f"| {_cell(name)} | - | - | - | - | - | - | failed: {_cell(reason)} |")
+    return lines
+
+
+def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], Streams]], extra: dict[str, Any] | None = None,
+                 failed: dict[str, str] | None = None) -> Path:
+    """Markdown + JSON + PNGs for a list of (name, metrics, streams); ``failed`` maps the grinds
+    that did not complete (no bag to measure) to the reason, listed in the markdown and JSON."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -193,22 +302,59 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    lines = ["| grind | contact (s) | pos err max / RMS (mm) | ori err max / RMS (deg) | force err RMS / max (N) | set-points in the bag (Hz, p99 dev us, max gap ms) | sim real-time factor |",
-             "|---|---|---|---|---|---|---|"]
-    for name, m, _ in results:
-        pe, oe, fe, st = m["position_error_mm"], m["orientation_error_deg"], m["force_error_n"], m["stepper"]
-        lines.append(f"| {name} | {m['contact_s']:.1f} | {pe['max']:.2f} / {pe['rms']:.2f} | {oe['max']:.2f} / {oe['rms']:.2f} | "
-                     f"{fe['rms']:.2f} / {fe['max']:.2f} | {st['mean_hz']:.1f}, {st['p99_dev_us']:.0f}, {st['max_gap_ms']:.1f} | "
-                     f"{m.get('real_time_factor', float('nan')):.2f} |")
-    md = ("# Executed grinds in the simulated cell\n\n" + "\n".join(lines) + "\n\n"
-          "Set-point rates are as the recorder received them (best effort: a loaded machine drops some); "
-          "the stepper's own rate is on its ~/status and in `geo-dmp bench nodes`. Force errors leave out "
-          "the first 0.5 s of each pressing phase, counted in simulated time (the recorded `clock`); the "
-          "real-time factor is simulated seconds per wall second over the bag.\n")
+    failed = dict(failed or {})
+    md = "# Executed grinds in the simulated cell\n\n## Summary\n\n" + "\n".join(summary_table(results, failed)) + "\n\n"
+    md += (f"RTF: simulated seconds per wall second over the pass (the recorded `clock` against the times the "
+           f"recorder received it, from the first to the last set-point received while grinding); a grind "
+           f"below {pm.MIN_REPRESENTATIVE_RTF:.2f} is not representative. Missed periods: gaps longer than "
+           f"{pm.GAP_LIMIT_S * 1e3:g} ms between the header stamps of `grind/desired_pose` over the pass (what the "
+           "stepper published, less what the recorder dropped). Lateral deviation: the ground-truth tool point "
+           "(`sim/tool_pose`) in contact against the polyline of the set-points, across the path "
+           "(perpendicular to the path tangent and to the tool axis).\n")
+    flagged = [(n, m["representative_reason"]) for n, m, _ in results if m["representative"] is not True]
+    if flagged:
+        md += "\n" + "\n".join(f"- **{n}**: {why}" for n, why in flagged) + "\n"
+    if failed:
+        md += "\n## Failed grinds (no execution bag measured)\n\n" + "\n".join(
+            f"- **{n}**: {' '.join(str(r).split())}" for n, r in failed.items()) + "\n"
+    if results:
+        lines = ["| grind | contact (s) | pos err max / RMS (mm) | ori err max / RMS (deg) | force err RMS / max (N) | set-points in the bag (Hz, p99 dev us, max gap ms) | sim real-time factor (whole bag) |",
+                 "|---|---|---|---|---|---|---|"]
+        for name, m, _ in results:
+            pe, oe, fe, st = m["position_error_mm"], m["orientation_error_deg"], m["force_error_n"], m["stepper"]
+            lines.append(f"| {name} | {m['contact_s']:.1f} | {pe['max']:.2f} / {pe['rms']:.2f} | {oe['max']:.2f} / {oe['rms']:.2f} | "
+                         f"{fe['rms']:.2f} / {fe['max']:.2f} | {st['mean_hz']:.1f}, {st['p99_dev_us']:.0f}, {st['max_gap_ms']:.1f} | "
+                         f"{m.get('real_time_factor', float('nan')):.2f} |")
+        md += ("\n## Against the design model\n\n" + "\n".join(lines) + "\n\n"
+               "Set-point rates are as the recorder received them over the whole bag (best effort: a loaded machine "
+               "drops some); the stepper's own rate is on its ~/status and in `geo-dmp bench nodes`. Force errors leave "
+               "out the first 0.5 s of each pressing phase, counted in simulated time (the recorded `clock`); the "
+               "real-time factor here is simulated seconds per wall second over the whole bag.\n")
+        lines = ["| grind | pass (s) | RTF pass / whole bag | set-points by stamp: n, gaps > 1.5 ms, missing periods, max gap (ms), mean (Hz) | as received: gaps > 1.5 ms, max gap (ms), mean (Hz) |",
+                 "|---|---|---|---|---|"]
+        for name, m, _ in results:
+            ps, st, rc = m["pass"], m["pass"]["setpoints_stamped"], m["pass"]["setpoints_received"]
+            lines.append(f"| {name} | {ps['duration_s']:.2f} | {ps['real_time_factor']:.3f} / {m['real_time_factor']:.3f} | "
+                         f"{st['n']}, {st['gaps_over_limit']}, {st['missing_periods']}, {st['max_gap_ms']:.1f}, {st['mean_hz']:.1f} | "
+                         f"{rc['gaps_over_limit']}, {rc['max_gap_ms']:.1f}, {rc['mean_hz']:.1f} |")
+        md += "\n## Over the pass: real-time factor and set-point stream\n\n" + "\n".join(lines) + "\n"
+        lines = ["| grind | samples in contact | distance RMS / max (mm) | lateral RMS / max / mean (mm) | along the tool axis RMS / max / mean (mm) |",
+                 "|---|---|---|---|---|"]
+        for name, m, _ in results:
+            d = m["path_deviation_mm"]
+            di, la, no = d["distance"], d["lateral"], d["normal"]
+            lines.append(f"| {name} | {d['samples']} | {di['rms']:.3f} / {di['max']:.3f} | "
+                         f"{la['rms']:.3f} / {la['max']:.3f} / {la['mean']:+.3f} | {no['rms']:.3f} / {no['max']:.3f} / {no['mean']:+.3f} |")
+        md += ("\n## Executed tool point against the set-points' path, in contact\n\n" + "\n".join(lines) + "\n\n"
+               "The set-points' path is the polyline of the `grind/desired_pose` set-points that command a force, "
+               "in stamp order (the stepper's DMP reproduces the planned reference to within ~0.05 mm). Lateral is "
+               "positive to the right of the feed seen from behind the tool; along the tool axis, positive is into "
+               f"the part. Target (issue 10): lateral RMS <= {pm.LATERAL_RMS_TARGET_MM:g} mm.\n")
     if extra:
         md += "\n" + "\n".join(f"- {k}: {v}" for k, v in extra.items()) + "\n"
     (out / "report.md").write_text(md)
-    (out / "report.json").write_text(json.dumps({"grinds": {n: m for n, m, _ in results}, **(extra or {})}, indent=2, default=float))
+    (out / "report.json").write_text(json.dumps({"grinds": {n: m for n, m, _ in results}, "failed": failed, **(extra or {})},
+                                                indent=2, default=float))
     for name, m, s in results:
         fig, axes = plt.subplots(2, 2, figsize=(11, 8))
         ax = axes[0, 0]
@@ -232,9 +378,12 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
             pe, oe = _freeform_errors(get_freeform_part(m["part"]), s.p, s.q)
         ax.plot(s.t_pose[contact], pe[contact], ".", ms=1, label="position error (mm)")
         ax.plot(s.t_pose[contact], oe[contact], ".", ms=1, label="orientation error (deg)")
+        lateral = deviation_from_setpoints(s, contact)["lateral"]
+        if len(lateral):
+            ax.plot(s.t_pose[contact], lateral * 1e3, ".", ms=1, label="lateral deviation from the set-points (mm)")
         ax.set_xlabel("t (s)")
         ax.legend(fontsize=8)
-        ax.set_title("errors against the design model, in contact")
+        ax.set_title("errors in contact: against the design model; lateral: against the set-points")
         ax = axes[1, 1]
         if len(s.t_des) > 2:
             ax.hist(np.diff(s.t_des) * 1e3, bins=80, log=True)

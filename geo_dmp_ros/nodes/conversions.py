@@ -144,7 +144,13 @@ def joint_state(names: Sequence[str], position: ArrayLike, stamp: Time,
 
 
 def joint_positions(msg: JointState, names: Sequence[str]) -> Array:
-    """Positions (len(names),) rad in the order of ``names``.
+    """Positions (len(names),) rad in the order of ``names`` (see :func:`ordered_positions`)."""
+    return ordered_positions(msg.name, msg.position, names)
+
+
+def ordered_positions(msg_names: Sequence[str], position: Sequence[float], names: Sequence[str]) -> Array:
+    """Positions (len(names),) rad in the order of ``names``, from a joint state's names and
+    positions.
 
     An unnamed message must have exactly len(names) positions (taken in order).
 
@@ -153,19 +159,22 @@ def joint_positions(msg: JointState, names: Sequence[str]) -> Array:
     ValueError
         If a joint is missing, the sizes disagree, or a value is not finite.
     """
-    pos = np.asarray(msg.position, float)
-    if len(msg.name) == 0:
+    pos = np.asarray(position, float)
+    if len(msg_names) == 0:
         if pos.shape != (len(names),):
             raise ValueError(f"joint state without names has {pos.size} positions, expected {len(names)}")
         out = pos
     else:
-        if len(msg.name) != pos.size:
-            raise ValueError(f"joint state has {len(msg.name)} names but {pos.size} positions")
-        index = {n: i for i, n in enumerate(msg.name)}
-        missing = [n for n in names if n not in index]
-        if missing:
-            raise ValueError(f"joint state lacks joints {missing}")
-        out = pos[[index[n] for n in names]]
+        if len(msg_names) != pos.size:
+            raise ValueError(f"joint state has {len(msg_names)} names but {pos.size} positions")
+        if list(msg_names) == list(names):
+            out = pos
+        else:
+            index = {n: i for i, n in enumerate(msg_names)}
+            missing = [n for n in names if n not in index]
+            if missing:
+                raise ValueError(f"joint state lacks joints {missing}")
+            out = pos[[index[n] for n in names]]
     if not np.isfinite(out).all():
         raise ValueError("joint state contains NaN or inf")
     return out

@@ -49,7 +49,6 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, FloatingPointRange, IntegerRange
-from rclpy.callback_groups import CallbackGroup
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -58,6 +57,7 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from std_srvs.srv import Trigger
 
 from ..io.bag_writer import BagWriter
+from .intake import IntakeGroup
 from .runner import run_node
 
 #: Types of the topic contract (DESIGN.md), used when a configured topic names no type.
@@ -75,19 +75,6 @@ DEFAULT_TOPICS = ["joint_states", "ft_sensor/wrench", "tool_pose"]
 POLL_PERIOD = 0.005
 #: Taken but unwritten data beyond this (a disk stalled for minutes) is dropped and counted.
 MAX_QUEUED_BYTES = 512 * 1024 * 1024
-
-
-class _IntakeGroup(CallbackGroup):
-    """A callback group the executor never runs: its subscriptions are drained by the intake thread."""
-
-    def can_execute(self, entity: Any) -> bool:
-        return False
-
-    def beginning_execution(self, entity: Any) -> bool:
-        return False
-
-    def ending_execution(self, entity: Any) -> None:
-        pass
 
 
 def message_class(type_name: str) -> Any:
@@ -186,7 +173,7 @@ class DemoRecorder(Node):
         self._overflow = 0
         self._writer: BagWriter | None = None
         self._start_ns = 0
-        self._intake_group = _IntakeGroup()
+        self._intake_group = IntakeGroup()
         self._streams = [self._parse_topic(t) for t in self.get_parameter("topics").value]
         if not self._streams:
             raise ValueError("parameter topics: no topic to record")

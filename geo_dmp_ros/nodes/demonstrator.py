@@ -52,7 +52,7 @@ from typing import Any, Sequence
 import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import CallbackGroup, ReentrantCallbackGroup
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -62,25 +62,12 @@ from std_srvs.srv import SetBool, Trigger
 
 from ..sim import craftsman as cm
 from . import conversions as conv
+from .intake import IntakeGroup
 from .runner import run_node
 
 #: Parameters that choose the passes (a change restarts the walk through the lines).
 PASS_PARAMETERS = ("part", "pattern", "pass_index", "n_passes", "step_over", "direction", "margin",
                    "seed", "speed")
-
-
-class _Polled(CallbackGroup):
-    """A callback group the executor never runs: its subscriptions are polled for their latest
-    message by :meth:`Demonstrator._feedback`."""
-
-    def can_execute(self, entity: Any) -> bool:
-        return False
-
-    def beginning_execution(self, entity: Any) -> bool:
-        return False
-
-    def ending_execution(self, entity: Any) -> None:
-        return None
 
 
 class Demonstrator(Node):
@@ -104,6 +91,9 @@ class Demonstrator(Node):
         self.contact_timeout = float(p("contact_timeout", 4.0).value)
         self.feedback_timeout = float(p("feedback_timeout", 0.5).value)
         enable_service = str(p("enable_service", "impedance_controller/enable").value)
+        # Lockstep: paced by the controller's tool_pose (one set-point per control cycle, stamped
+        # and timed in simulated time) instead of the wall clock.
+        self.lockstep = bool(p("lockstep", False).value)
         if not 10.0 <= self.rate <= 1000.0:
             raise ValueError(f"rate must be in [10, 1000] Hz, got {self.rate}")
         if not self.contact_timeout > 0 or not self.feedback_timeout > 0:
@@ -114,6 +104,7 @@ class Demonstrator(Node):
 
         self._lock = threading.Lock()
         self._pose: tuple[np.ndarray, np.ndarray, float] | None = None  # p, q, monotonic time
+        self._pose_stamp_ns = -1  # header stamp of the newest tool_pose taken
         self._fn: tuple[float, float] | None = None  # fn, monotonic time
         self._busy = threading.Lock()
         self._count = 0
@@ -127,7 +118,7 @@ class Demonstrator(Node):
         # message: the 1 kHz wrench would cost a tenth of a core in executor callbacks.
         latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                             history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
-        polled = _Polled()
+        polled = IntakeGroup()
         self._sub_pose = self.create_subscription(PoseStamped, "tool_pose", lambda _m: None, latest,
                                                   callback_group=polled)
         self._sub_wrench = self.create_subscription(WrenchStamped, "ft_sensor/wrench", lambda _m: None, latest,
@@ -210,6 +201,7 @@ class Demonstrator(Node):
                 p, q = conv.pose_from_msg(pose.pose)
                 if np.isfinite(p).all() and np.isfinite(q).all() and abs(np.linalg.norm(q) - 1.0) < 1e-2:
                     self._pose = (p, q, now)
+                    self._pose_stamp_ns = conv.stamp_to_ns(pose.header.stamp)
             wrench = self._take_latest(self._sub_wrench)
             if wrench is not None:
                 fn = conv.measured_normal_force(wrench.wrench)
@@ -307,12 +299,28 @@ class Demonstrator(Node):
             period = 1.0 / self.rate
             pose_msg, wrench_msg = PoseStamped(), WrenchStamped()
             nxt = time.monotonic()
+            period_ns = int(round(1e9 / self.rate))
+            cycle_ns = -1
             while not self._stop.is_set():
                 fn, p, _ = self._feedback()
-                now = time.monotonic()
+                if self.lockstep:
+                    # The set-point for the controller's next cycle, in simulated time.
+                    if self._pose_stamp_ns == cycle_ns or self._pose_stamp_ns < 0:
+                        if time.monotonic() - nxt > self.feedback_timeout:
+                            fn, p = None, None  # no controller cycle for too long: the player says so
+                            nxt = time.monotonic()
+                        else:
+                            time.sleep(0.0005)
+                            continue
+                    else:
+                        cycle_ns, nxt = self._pose_stamp_ns, time.monotonic()
+                    now = (cycle_ns + period_ns) * 1e-9
+                    stamp = conv.stamp_from_ns(cycle_ns + period_ns)
+                else:
+                    now = time.monotonic()
+                    stamp = self.get_clock().now().to_msg()
                 cmd = player.step(now, fn, p)
                 self._state = player.segment or "idle"
-                stamp = self.get_clock().now().to_msg()
                 conv.pose_stamped(cmd.p, cmd.q, self.world_frame, stamp, pose_msg)
                 wrench_msg.header.stamp, wrench_msg.header.frame_id = stamp, self.tool_frame
                 conv.desired_wrench(cmd.fn, wrench_msg.wrench)
@@ -321,6 +329,8 @@ class Demonstrator(Node):
                 if player.result is not None:
                     result["r"] = (player.result.success, player.result.message)
                     return
+                if self.lockstep:
+                    continue
                 nxt += period
                 delay = nxt - time.monotonic()
                 if delay > 0:

@@ -39,6 +39,35 @@ Policy
       message may be lost), so the controller stops pressing.
     * Without any ``tool_pose`` the set-points themselves are taken as the measurement (open
       loop), with one warning per start.
+    * A pass never hangs. It ends the same way (final zero-force set-points, status
+      ``fault: pass N: <why>; streaming stopped at progress ...``) when
+
+      - the impedance controller reports ``fault`` (its safe retract: a lost set-point stream,
+        a limit, "no contact within 30 mm", ...) or ``sensor_fault`` on its latched JSON
+        status (``controller_status_topic``): ``the controller faulted: <its reason> (state
+        fault on /impedance_controller/status)``. The subscription's callback (executor
+        thread, one JSON string per controller state change) sets the pass's stop event, which
+        the loop checks every period anyway: nothing is added per set-point, and the pass ends
+        within a period of the callback. ``sensor_lost`` does not end a pass: the controller
+        carries on when its sensors are back within its ``sensor_recovery`` (0.5 s) and
+        latches ``sensor_fault`` otherwise (and a geo pass waiting on a held arm meets the
+        stall bound below). While the controller reports a fault, ``~/start`` is refused (a
+        fault latched by a controller that is gone, no publisher left, is not held against a
+        start);
+      - (``geo`` only) the progress has advanced by no more than :data:`STALL_EPSILON_M`
+        (0.1 mm of path) for ``stall_timeout`` s (default 3): ``progress stalled at 0.393 for
+        3.0 s ...``. The robot is not following (retracted, disabled, stuck): phase stopping
+        makes the set-point wait for it, for ever without this bound. Phase stopping holds the
+        set-point legitimately while the arm is held back or the controller's approach closes
+        the last millimetre (0.1 s at its 10 mm/s), and the controller's own sensor recovery
+        takes 0.5 s; 3 s is well above those, and still far below the client's 600 s. The
+        slowest legitimate feed, the chamfer's 17 mm/s at the pass ends at ``speed`` 0.01, makes
+        0.5 mm in 3 s, well above the epsilon. The check runs every :data:`STALL_CHECK_PERIODS`
+        (50) periods after the set-point is computed: one integer countdown per period, a clock
+        read and two float comparisons per check. A stream thread descheduled for a while does
+        not look stalled: the progress then advances by the elapsed time. The time-based
+        baselines' progress is their clock, which always advances, so for them only the
+        controller ends a pass early.
     * SIGTERM and Ctrl-C shut down through ``destroy_node``, so a running pass also ends with
       its zero-force set-point.
 
@@ -60,6 +89,9 @@ Topics (relative names)
     - pub ``grind/desired_wrench`` (geometry_msgs/WrenchStamped in ``tool_frame``, sensor-data
       QoS; force.z = desired normal force, N, positive = press; the rest zero)
     - pub ``grind/progress`` (std_msgs/Float64, fraction of the pass in [0, 1], ~``progress_rate_hz``)
+    - sub ``controller_status_topic`` (default ``/impedance_controller/status``; std_msgs/String,
+      the controller's JSON status with ``state`` and ``fault``; reliable + transient local,
+      depth 1: its latest state)
     - pub ``~/status`` (std_msgs/String, reliable + transient local, depth 10), on every change:
       ``"<state>: <reason>"`` with state one of ``idle``, ``learning``, ``running``, ``done``,
       ``refused`` (a request or parameter refused; the state before it is kept), ``fault``.
@@ -68,8 +100,8 @@ Topics (relative names)
       can tell its pass from the latched history.
 
 Services (std_srvs/Trigger)
-    - ``~/start``: refused (success false, reason) with no skill, while learning, or while a
-      pass runs.
+    - ``~/start``: refused (success false, reason) with no skill, while learning, while a
+      pass runs, or while the controller reports a fault (see the policy).
     - ``~/stop``: ends the stream (see above); refused when nothing runs.
 
 Parameters (doubles need a decimal point on the command line: ``-p rate_hz:=500.0``)
@@ -83,11 +115,16 @@ Parameters (doubles need a decimal point on the command line: ``-p rate_hz:=500.
     instead of the reference's start), ``baseline_feedback`` (bool, default false: see quat /
     riemannian above), ``thread_priority`` (int 0-99, default 50: the stream
     thread asks for SCHED_FIFO at this priority, as ros2_control does for its loop, and falls
-    back to normal scheduling with a warning where that is not permitted; 0 = do not ask).
+    back to normal scheduling with a warning where that is not permitted; 0 = do not ask),
+    ``controller_status_topic`` (string, read-only, default ``/impedance_controller/status``:
+    the controller status watched for faults, '' = do not watch), ``stall_timeout`` (s,
+    double 0-600, default 3.0: a geo pass whose progress has not advanced for this long ends
+    with a fault; 0 = never; read at each ``~/start``).
 """
 from __future__ import annotations
 
 import gc
+import json
 import math
 import signal
 import sys
@@ -109,7 +146,9 @@ from std_srvs.srv import Trigger
 
 from ..core.demonstration import Demonstration
 from ..core.skill import SynchronizedSkill, TimeIndexedSkill, fit_skill
+from . import cdr
 from . import conversions as conv
+from .intake import SubscriptionWaiter
 from .realtime import promote_threads, restore_threads
 from .reference_msgs import REFERENCE_QOS, cloud_to_reference
 from .runner import run_node
@@ -129,6 +168,20 @@ FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=
 #: ``~/status``: reliable, transient local, the last 10 (a late subscriber sees the recent story).
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The impedance controller's ``~/status``: reliable, transient local, depth 1 (its latest state).
+CONTROLLER_STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Controller states that end a running pass (latched until the controller's reset; its
+#: transient ``sensor_lost`` either recovers or becomes ``sensor_fault``).
+CONTROLLER_FAULT_STATES: tuple[str, ...] = ("fault", "sensor_fault")
+#: Lockstep: the control period assumed until two tool_pose stamps tell it (the controller's
+#: 125 Hz), and the longest gap between two tool_pose stamps taken as one period, ns.
+DEFAULT_CYCLE_NS = 8_000_000
+MAX_CYCLE_NS = 50_000_000
+#: Periods between two stall checks (50 ms at 1 kHz).
+STALL_CHECK_PERIODS = 50
+#: Path progress (m of the combined progress lambda) below which a geo pass counts as stalled.
+STALL_EPSILON_M = 1e-4
 
 Row = tuple[float, ...]
 P3 = tuple[float, float, float]
@@ -246,7 +299,10 @@ class _Run:
     baseline_feedback: bool
     priority: int
     stop: threading.Event
+    stall_timeout: float = 0.0  # s; 0 = no stall check
+    lockstep_timeout: float = 5.0  # s of wall time without a new tool_pose (lockstep only)
     stopped_by: str = "~/stop"
+    controller_fault: str = ""  # set (before ``stop``) when the controller's fault ends the pass
     progress: float = 0.0
     published: int = 0
     missed: int = 0
@@ -286,9 +342,27 @@ class DmpStepper(Node):
         dp("thread_priority", 50, ParameterDescriptor(
             description="SCHED_FIFO priority of the stream thread (0 = normal scheduling)",
             integer_range=[IntegerRange(from_value=0, to_value=99)]))
+        dp("controller_status_topic", "/impedance_controller/status", ParameterDescriptor(
+            description="the impedance controller's JSON status: fault or sensor_fault there ends a running pass "
+                        "and refuses ~/start ('' = do not watch)", read_only=True))
+        dp("legacy_io", False, ParameterDescriptor(
+            description="publish rclpy message objects and take tool_pose deserialized (the design before the "
+                        "CDR fast path: for comparison in geo-dmp bench cell)", read_only=True))
+        dp("lockstep", False, ParameterDescriptor(
+            description="lockstep simulation: set-points stamped and paced in simulated time, one control "
+                        "cycle ahead of each tool_pose the controller publishes", read_only=True))
+        dp("lockstep_timeout", 5.0, _range(0.1, 600.0, "lockstep: no new tool_pose for this long (wall clock) "
+                                                       "ends the pass with a fault, s"))
+        dp("stall_timeout", 3.0, _range(0.0, 600.0, "a geo pass whose progress has not advanced (0.1 mm) for this "
+                                                    "long ends with a fault, s (0 = never)"))
 
         self.frame_id = str(self.get_parameter("frame_id").value)
         self.tool_frame = str(self.get_parameter("tool_frame").value)
+        self.legacy_io = bool(self.get_parameter("legacy_io").value)
+        self.lockstep = bool(self.get_parameter("lockstep").value)
+        self._pose_writer = cdr.PoseWriter(self.frame_id)
+        self._wrench_writer = cdr.WrenchWriter(self.tool_frame)
+        self._measured_stamp_ns = -1  # header stamp of the newest valid tool_pose taken
         self._lock = threading.Lock()
         self._cv = threading.Condition(self._lock)
         self._learned: _Learned | None = None
@@ -303,6 +377,7 @@ class DmpStepper(Node):
         self._state = "idle"
         self._measured: tuple[P3, Q4] | None = None
         self._executor_tid = 0
+        self._controller_fault = ""  # the controller's latest fault, "" while it reports none (executor thread)
 
         self.pub_status = self.create_publisher(String, "~/status", STATUS_QOS)
         self.pub_pose = self.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
@@ -328,13 +403,17 @@ class DmpStepper(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.create_subscription(PointCloud2, "grind/reference", self._on_reference, REFERENCE_QOS)
+        ctl_topic = str(self.get_parameter("controller_status_topic").value)
+        self._controller_sub = (self.create_subscription(String, ctl_topic, self._on_controller_status,
+                                                         CONTROLLER_STATUS_QOS) if ctl_topic else None)
         # tool_pose is taken by the stream thread itself, once per period, from a subscription of
         # a companion node that no executor spins: an rclpy executor spends ~0.3 ms of Python
         # (and of the GIL) per message, which at a 1 kHz tool_pose starves the stream.
         self._feedback_node = Node(f"{self.get_name()}_feedback", namespace=self.get_namespace(),
                                    context=self.context, start_parameter_services=False)
         self._feedback = self._feedback_node.create_subscription(PoseStamped, "tool_pose", lambda _m: None,
-                                                                 FEEDBACK_QOS)
+                                                                 FEEDBACK_QOS, raw=not self.legacy_io)
+        self._feedback_waiter = SubscriptionWaiter(self._feedback_node, [self._feedback])
         self._ignored_poses = 0
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
@@ -443,12 +522,21 @@ class DmpStepper(Node):
         quaternion are skipped and counted (reported when the stream ends)."""
         handle = self._feedback.handle
         with handle:
-            taken = handle.take_message(PoseStamped, False)
+            taken = handle.take_message(PoseStamped, not self.legacy_io)
         if taken is None:
             return self._measured
-        msg = taken[0]
-        frame = msg.header.frame_id
-        p, q = conv.pose_tuples_from_msg(msg.pose)
+        if self.legacy_io:
+            msg = taken[0]
+            frame = msg.header.frame_id
+            p, q = conv.pose_tuples_from_msg(msg.pose)
+            stamp_ns = conv.stamp_to_ns(msg.header.stamp)
+        else:
+            try:
+                sec, nsec, frame, (px, py, pz, qx, qy, qz, qw) = cdr.read_pose(taken[0])
+            except ValueError:
+                self._ignored_poses += 1
+                return self._measured
+            p, q, stamp_ns = (px, py, pz), (qw, qx, qy, qz), sec * 1_000_000_000 + nsec
         n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
         if ((frame and frame != self.frame_id) or not (math.isfinite(p[0]) and math.isfinite(p[1])
                                                          and math.isfinite(p[2]) and math.isfinite(n))
@@ -456,7 +544,55 @@ class DmpStepper(Node):
             self._ignored_poses += 1
             return self._measured
         self._measured = (p, (q[0] / n, q[1] / n, q[2] / n, q[3] / n))
+        self._measured_stamp_ns = stamp_ns
         return self._measured
+
+    def _await_cycle(self, after_ns: int, stop: threading.Event, timeout: float) -> str:
+        """Lockstep: wait for a tool_pose stamped after ``after_ns`` (the controller's next cycle);
+        "" when it came, else why not (stopped, or none for ``timeout`` s of wall time)."""
+        end = time.monotonic() + timeout
+        while True:
+            self._take_measured()
+            if self._measured_stamp_ns > after_ns:
+                return ""
+            if stop.is_set():
+                return "stopped"
+            left = end - time.monotonic()
+            if left <= 0.0:
+                return (f"fault: lockstep: no tool_pose from the controller for {timeout:g} s (is it running, "
+                        "in lockstep?)")
+            self._feedback_waiter.wait(min(left, 0.02))
+
+    def _on_controller_status(self, msg: String) -> None:
+        """The controller's JSON status (executor thread, once per controller state change): keep
+        its latest fault and, if a pass runs, end it (the loop checks ``run.stop`` every period)."""
+        try:
+            st = json.loads(msg.data)
+        except ValueError:
+            return
+        if not isinstance(st, dict):
+            return
+        state = str(st.get("state", ""))
+        if state not in CONTROLLER_FAULT_STATES:
+            self._controller_fault = ""
+            return
+        assert self._controller_sub is not None
+        why = str(st.get("fault") or "") or "no reason given"
+        self._controller_fault = f"{why} (state {state} on {self._controller_sub.topic_name})"
+        with self._cv:
+            run = self._run if self._streaming else None
+        if run is not None and not run.stop.is_set():
+            run.controller_fault = self._controller_fault
+            run.stopped_by = "the controller's fault"
+            run.stop.set()
+
+    def _controller_in_fault(self) -> str:
+        """The controller's fault if it reports one and is still there, else ""."""
+        if not self._controller_fault or self._controller_sub is None:
+            return ""
+        if self.count_publishers(self._controller_sub.topic_name) == 0:
+            return ""  # latched by a controller that is gone: a new one publishes its own state
+        return self._controller_fault
 
     # -- learning -------------------------------------------------------------------------------
 
@@ -515,6 +651,9 @@ class DmpStepper(Node):
             elif self._learned is None:
                 reason = ("no skill learned: no reference on grind/reference and no demo_bag / demo_csv yet "
                           "(a reference is learned within about a second of arriving)")
+            elif ctl_fault := self._controller_in_fault():
+                reason = (f"the controller is in a fault: {ctl_fault}; clear it (impedance_controller/reset_fault) "
+                          "first")
             if not reason:
                 learned = self._learned
                 assert learned is not None
@@ -530,7 +669,9 @@ class DmpStepper(Node):
                     neg_tol=float(gp("negative_force_tolerance").value),
                     start_from_measured=bool(gp("start_from_measured").value),
                     baseline_feedback=bool(gp("baseline_feedback").value),
-                    priority=int(gp("thread_priority").value), stop=threading.Event())
+                    priority=int(gp("thread_priority").value), stop=threading.Event(),
+                    stall_timeout=float(gp("stall_timeout").value),
+                    lockstep_timeout=float(gp("lockstep_timeout").value))
                 self._passes += 1
                 run.number = self._passes
                 self._run = run
@@ -615,6 +756,8 @@ class DmpStepper(Node):
         except ValueError as exc:
             return "fault", f"the {run.method} skill cannot start: {exc}"
         if run.stop.is_set():
+            if run.controller_fault:
+                return "fault", f"the controller faulted: {run.controller_fault}; nothing published"
             return "idle", f"stopped by {run.stopped_by} before the first set-point"
         row = src.first
         max_jump2 = run.max_jump * run.max_jump
@@ -624,16 +767,30 @@ class DmpStepper(Node):
         if meas is None:
             self.get_logger().warning("no tool_pose received yet: the set-points are fed back as the measurement "
                                       "(open loop) until one arrives")
-        pose_msg = PoseStamped()
-        pose_msg.header.frame_id = self.frame_id
-        wrench_msg = WrenchStamped()
-        wrench_msg.header.frame_id = self.tool_frame
-        force = wrench_msg.wrench.force
-        prog_msg = Float64()
-        pose, pstamp, wstamp = pose_msg.pose, pose_msg.header.stamp, wrench_msg.header.stamp
-        conv.set_pose_from_row(pose, row)
-        force.z = fn
         pub_pose, pub_wrench, pub_prog = self.pub_pose.publish, self.pub_wrench.publish, self.pub_progress.publish
+        if self.legacy_io:
+            pose_msg = PoseStamped()
+            pose_msg.header.frame_id = self.frame_id
+            wrench_msg = WrenchStamped()
+            wrench_msg.header.frame_id = self.tool_frame
+            force = wrench_msg.wrench.force
+            pose, pstamp, wstamp = pose_msg.pose, pose_msg.header.stamp, wrench_msg.header.stamp
+
+            def emit(ns: int, row: Row, fn: float) -> None:
+                pstamp.sec = wstamp.sec = ns // 1_000_000_000
+                pstamp.nanosec = wstamp.nanosec = ns % 1_000_000_000
+                conv.set_pose_from_row(pose, row)
+                force.z = fn
+                pub_pose(pose_msg)
+                pub_wrench(wrench_msg)
+        else:  # CDR bytes straight to the middleware (nodes/cdr.py): a few us instead of ~70 per message
+            pack_pose, pack_wrench = self._pose_writer.pack, self._wrench_writer.pack
+
+            def emit(ns: int, row: Row, fn: float) -> None:
+                sec, nsec = divmod(ns, 1_000_000_000)
+                pub_pose(pack_pose(sec, nsec, (row[0], row[1], row[2]), (row[4], row[5], row[6], row[3])))
+                pub_wrench(pack_wrench(sec, nsec, (0.0, 0.0, fn, 0.0, 0.0, 0.0)))
+        prog_msg = Float64()
         advance = src.advance
         take_measured = self._take_measured
         prog_every = run.progress_every
@@ -643,17 +800,31 @@ class DmpStepper(Node):
         mono, wall, sleep = time.monotonic_ns, time.time_ns, time.sleep
         progress, done, periods, k, late_max = 0.0, False, 1, 0, 0
         outcome = ""
+        # Lockstep: set-points are stamped in simulated time, one control cycle ahead of the
+        # newest tool_pose (the controller's cycle at stamp T asks for those up to T + its period).
+        lockstep = self.lockstep
+        stamp = horizon = cycle = 0
+        if lockstep:
+            outcome = self._await_cycle(-1, stop, run.lockstep_timeout)
+            stamp = cycle = self._measured_stamp_ns
+            horizon = cycle + DEFAULT_CYCLE_NS
+            stamp += period_ns
+        # The stall check (geo only; the baselines' progress is their clock): every
+        # STALL_CHECK_PERIODS periods, has the progress advanced by more than stall_eps since
+        # t_anchor? The controller's faults need nothing here: its callback sets ``stop``.
+        check = STALL_CHECK_PERIODS
+        stall_ns = (int(run.stall_timeout * 1e9) if run.stall_timeout > 0.0 and isinstance(src, _GeoSource)
+                    else 1 << 62)
+        stall_eps = STALL_EPSILON_M / src.length if isinstance(src, _GeoSource) else 0.0
+        anchor = 0.0
         self._set_status("running", f"pass {run.number}: {run.method} pass from {run.source}: "
-                                    f"speed {run.speed:g}, {1e9 / period_ns:g} Hz")
+                                    f"speed {run.speed:g}, {1e9 / period_ns:g} Hz" + (", lockstep" if lockstep else ""))
         gc.collect()
         gc.freeze()  # the long-lived objects leave the collector's view: short gen-2 pauses
         t0 = mono()
-        while True:
-            ns = wall()
-            pstamp.sec = wstamp.sec = ns // 1_000_000_000
-            pstamp.nanosec = wstamp.nanosec = ns % 1_000_000_000
-            pub_pose(pose_msg)
-            pub_wrench(wrench_msg)
+        t_anchor = stamp if lockstep else t0
+        while not outcome:
+            emit(stamp if lockstep else wall(), row, fn)
             run.published += 1
             run.progress = progress
             if run.published % prog_every == 0:
@@ -665,7 +836,20 @@ class DmpStepper(Node):
             if stop.is_set():
                 outcome = "stopped"
                 break
-            m = take_measured()
+            if lockstep:
+                stamp += period_ns
+                if stamp > horizon:  # this cycle's set-points are out: wait for the next cycle
+                    outcome = self._await_cycle(cycle, stop, run.lockstep_timeout)
+                    if outcome:
+                        stamp -= period_ns
+                        break
+                    last, cycle = cycle, self._measured_stamp_ns
+                    gap = cycle - last
+                    horizon = cycle + (gap if 0 < gap <= MAX_CYCLE_NS else DEFAULT_CYCLE_NS)
+                    stamp = max(stamp, cycle + period_ns)
+                m = self._measured
+            else:
+                m = take_measured()
             if m is None:
                 nxt, progress, done = advance((row[0], row[1], row[2]), (row[3], row[4], row[5], row[6]), periods)
             else:
@@ -675,8 +859,19 @@ class DmpStepper(Node):
                 outcome = "fault: set-point refused: " + bad
                 break
             row = nxt
-            conv.set_pose_from_row(pose, row)
-            force.z = fn
+            check -= 1
+            if not check:
+                check = STALL_CHECK_PERIODS
+                now = stamp if lockstep else mono()
+                if progress - anchor > stall_eps:
+                    anchor, t_anchor = progress, now
+                elif now - t_anchor > stall_ns:
+                    outcome = (f"fault: progress stalled at {progress:.3f} for {(now - t_anchor) * 1e-9:.1f} s "
+                               f"(less than {STALL_EPSILON_M * 1e3:g} mm of path; stall_timeout "
+                               f"{run.stall_timeout:g} s): the measured tool_pose does not follow the set-points")
+                    break
+            if lockstep:
+                continue
             k += 1
             deadline = t0 + k * period_ns
             now = mono()
@@ -695,16 +890,15 @@ class DmpStepper(Node):
         gc.unfreeze()
         run.max_late_ns = late_max
         # The end of every stream: the last valid pose with zero desired force, a few times.
-        force.z = 0.0
-        for _ in range(FINAL_PERIODS):
-            ns = wall()
-            pstamp.sec = wstamp.sec = ns // 1_000_000_000
-            pstamp.nanosec = wstamp.nanosec = ns % 1_000_000_000
-            pub_pose(pose_msg)
-            pub_wrench(wrench_msg)
-            sleep(period_ns * 1e-9)
+        for _ in range(FINAL_PERIODS if run.published else 0):
+            stamp += period_ns
+            emit(stamp if lockstep else wall(), row, 0.0)
+            if not lockstep:
+                sleep(period_ns * 1e-9)
         prog_msg.data = progress
         pub_prog(prog_msg)
+        if outcome == "stopped" and run.controller_fault:
+            outcome = "fault: the controller faulted: " + run.controller_fault
         run.outcome = outcome
         stats = (f"{run.published} set-points in {elapsed:.2f} s ({run.published / max(elapsed, 1e-9):.1f} Hz), "
                  f"{run.missed} missed periods, latest tick {late_max / 1e3:.0f} us late"

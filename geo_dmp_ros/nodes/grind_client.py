@@ -10,6 +10,7 @@ Equivalent on a full Jazzy install::
 from __future__ import annotations
 
 import json
+import os
 import re
 import time
 from dataclasses import dataclass
@@ -25,7 +26,7 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from ..core import quaternion as quat
-from .conversions import pose_from_msg, pose_stamped, wrench_stamped
+from .conversions import pose_from_msg, pose_stamped, stamp_from_ns, stamp_to_ns, wrench_stamped
 from .realtime import promote_threads, restore_threads
 
 
@@ -60,11 +61,17 @@ def _waypoints(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, l
     return [(up, q0, speed), (over, q1, speed), (p1, q1, speed)]
 
 
+def lockstep_from_env() -> bool:
+    """Whether the cell runs in lockstep: ``GEO_DMP_LOCKSTEP=1``, as a cell's ``env.sh`` from
+    ``scripts/cell_up.sh --lockstep`` exports."""
+    return os.environ.get("GEO_DMP_LOCKSTEP", "0") == "1"
+
+
 def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float = 0.02,
                 tol: float = 0.002, timeout: float = 60.0, speed: float = 0.08, turn_rate: float = 0.5,
                 rate_hz: float = 100.0, lift: float = 0.03, touch_speed: float = 0.005,
                 standoff: float = 0.001, priority: int = 40,
-                controller: str = "/impedance_controller") -> str:
+                controller: str = "/impedance_controller", lockstep: bool | None = None) -> str:
     """Bring the tool, with zero force, just above the pass's first pose: up to a safe height,
     across to ``clearance`` above the start (back along the tool axis), then down at
     ``touch_speed`` to ``standoff`` (m) above it, so the pass begins with the controller's
@@ -86,9 +93,16 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     frame = pose.header.frame_id or "world"
     pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
     pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
+    if lockstep is None:
+        lockstep = lockstep_from_env()
     measured: list[tuple[np.ndarray, np.ndarray]] = []
-    node.create_subscription(PoseStamped, "tool_pose", lambda m: measured.append(pose_from_msg(m.pose)),
-                             qos_profile_sensor_data)
+    stamps: list[int] = []  # their header stamps: the controller's cycles (lockstep pacing)
+
+    def on_pose(m: PoseStamped) -> None:
+        measured.append(pose_from_msg(m.pose))
+        stamps.append(stamp_to_ns(m.header.stamp))
+
+    node.create_subscription(PoseStamped, "tool_pose", on_pose, qos_profile_sensor_data)
     faults: list[str] = []
 
     def on_status(m: String) -> None:
@@ -124,15 +138,30 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     try:
         last = time.monotonic()
         next_publish = last
+        seen, cycle = len(stamps), stamps[-1]
         while time.monotonic() < end:
             now = time.monotonic()
-            if now < next_publish:  # spin_once returns early on every message: pace by the clock
-                rclpy.spin_once(node, timeout_sec=next_publish - now)
-                continue
-            next_publish = now + dt
-            # Advance by the time that passed, but never more than 0.1 s of it at once: after a stall
-            # of this process the target still moves smoothly.
-            elapsed, last = min(now - last, 0.1), now
+            if lockstep:
+                # One set-point per control cycle, for the next one: each tool_pose the controller
+                # publishes (stamped with its cycle's simulated time T) asks for T + its period.
+                if len(stamps) == seen:
+                    rclpy.spin_once(node, timeout_sec=0.01)
+                    continue
+                seen = len(stamps)
+                gap = stamps[-1] - cycle
+                cycle = stamps[-1]
+                period_ns = gap if 0 < gap <= 50_000_000 else 8_000_000
+                elapsed = period_ns * 1e-9
+                stamp = stamp_from_ns(cycle + period_ns)
+            else:
+                if now < next_publish:  # spin_once returns early on every message: pace by the clock
+                    rclpy.spin_once(node, timeout_sec=next_publish - now)
+                    continue
+                next_publish = now + dt
+                # Advance by the time that passed, but never more than 0.1 s of it at once: after a
+                # stall of this process the target still moves smoothly.
+                elapsed, last = min(now - last, 0.1), now
+                stamp = node.get_clock().now().to_msg()
             if legs:
                 goal_p, goal_q, leg_speed = legs[0]
                 step = goal_p - target_p
@@ -145,7 +174,6 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
                 target_q = quat.slerp(target_q, goal_q, frac)
                 if frac >= 1.0:
                     legs.pop(0)
-            stamp = node.get_clock().now().to_msg()
             pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
             pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
             if faults:
@@ -158,23 +186,51 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
         restore_threads(promotion)
 
 
+#: Controller states that end a pass (as the stepper's ``CONTROLLER_FAULT_STATES``; its transient
+#: ``sensor_lost`` either recovers or becomes ``sensor_fault``).
+CONTROLLER_FAULT_STATES = ("fault", "sensor_fault")
+
+
 def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float,
-                   silence_timeout: float = 5.0) -> tuple[bool, str, float]:
+                   silence_timeout: float = 5.0, controller: str = "/impedance_controller",
+                   fault_grace: float = 0.5) -> tuple[bool, str, float]:
     """Trigger ``stepper``/start (retrying while it has not learned the latched reference yet)
     and, with ``wait``, spin until ``grind/progress`` reaches 1. Returns (ok, message, final
-    progress); not ok when the pass faulted, ``done_timeout`` (s) passed, or the stepper went
-    silent (no ``grind/progress`` for ``silence_timeout`` s: killed or hung)."""
+    progress); not ok when the pass faulted, ``done_timeout`` (s) passed, the stepper went
+    silent (no ``grind/progress`` for ``silence_timeout`` s: killed or hung), or ``controller``
+    (its ``/status``; '' = not watched) reported a fault or sensor fault during the pass.
+
+    A pass that ends any way but complete ends the wait within about 0.1 s of its status
+    (``fault``, ``idle``). When the controller faults, the stepper (which watches the controller
+    too) ends the pass and says so; its status is awaited for ``fault_grace`` s, so the wait ends
+    within ~0.6 s of the controller's fault even if the stepper is dead, with a message that
+    says both what the controller reported and whether the stepper still streams."""
     progress = [0.0]
     heard = [time.monotonic()]
     status: list[str] = []
+    ctl_fault: list[str] = []  # the controller's latest fault ("state: reason"), empty while none
 
     def on_progress(m: Float64) -> None:
         progress[0], heard[0] = m.data, time.monotonic()
+
+    def on_controller(m: String) -> None:
+        try:
+            st = json.loads(m.data)
+        except ValueError:
+            return
+        if not isinstance(st, dict):
+            return
+        state = str(st.get("state", ""))
+        ctl_fault[:] = [f"{state}: {st.get('fault') or 'no reason given'}"] if state in CONTROLLER_FAULT_STATES else []
 
     node.create_subscription(Float64, "grind/progress", on_progress, qos_profile_sensor_data)
     node.create_subscription(String, f"{stepper}/status", lambda m: status.append(m.data),
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                         durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    if controller:
+        node.create_subscription(String, f"{controller}/status", on_controller,
+                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
     client = node.create_client(Trigger, f"{stepper}/start")
     deadline = time.monotonic() + timeout
     while True:
@@ -190,10 +246,12 @@ def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_ti
     # Only this pass's status counts (the latched history of earlier passes comes in too).
     number = re.match(r"started pass (\d+)", res.message)
     mine = f"pass {number.group(1)}:" if number else None
+    ctl_since: float | None = None  # when this client first saw the controller's fault
     while progress[0] < 1.0 - 1e-9:
-        if time.monotonic() > t_end:
+        now = time.monotonic()
+        if now > t_end:
             return False, f"the pass did not end within {done_timeout:.0f} s", progress[0]
-        if time.monotonic() - heard[0] > silence_timeout:
+        if now - heard[0] > silence_timeout:
             return False, (f"the stepper went silent: no grind/progress for {silence_timeout:.0f} s "
                            f"(killed or hung?)"), progress[0]
         rclpy.spin_once(node, timeout_sec=0.1)
@@ -202,6 +260,25 @@ def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_ti
                  and m.split(": ", 1)[-1].startswith(mine)]
         if ended:
             return not ended[-1].startswith("fault"), ended[-1], progress[0]
+        # The controller faulted (retract, sensors): the stepper should end the pass and say so
+        # (above); without its word within fault_grace, say what is known.
+        if not ctl_fault:
+            ctl_since = None
+            continue
+        now = time.monotonic()
+        if ctl_since is None:
+            ctl_since = now
+        if now - ctl_since < fault_grace:
+            continue
+        quiet = now - heard[0]
+        if quiet > 0.5 * fault_grace:  # grind/progress comes at ~50 Hz while the stepper streams
+            stepper_said = (f"the stepper went silent: no grind/progress for {quiet:.1f} s (killed or hung?) "
+                            f"and its pass has not ended")
+        else:
+            stepper_said = (f"{stepper} still streams (grind/progress {quiet:.2f} s ago) and has not ended "
+                            f"the pass: call {stepper}/stop")
+        return False, (f"the controller faulted during the pass ({ctl_fault[-1]} on {controller}/status) "
+                       f"at progress {progress[0]:.3f}; {stepper_said}"), progress[0]
     # Let the stepper publish its final zero-force set-point before the caller moves on.
     end = time.monotonic() + 0.3
     while time.monotonic() < end:

@@ -38,10 +38,11 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -49,7 +50,7 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
@@ -60,8 +61,17 @@ from ..robot import model as desc
 from ..robot import safety
 from ..robot.controller import GrindingController
 from ..robot.kinematics import RobotModel
+from . import cdr
 from . import conversions as conv
+from .intake import IntakeGroup, RawIntake, SubscriptionWaiter
 from .runner import run_node
+
+#: Lockstep: joint_states silent this long (wall clock, s) means the driver is gone, not waiting
+#: for this controller's command: the watchdogs then count wall time.
+LOCKSTEP_BACKSTOP = 1.0
+#: After a cycle the control thread sleeps this fraction of the period before it waits for the
+#: joint_states that make the next one due (one wake-up per driver message otherwise).
+REST_FRACTION = 0.7
 
 
 @dataclass(frozen=True)
@@ -82,6 +92,15 @@ PARAMETERS: tuple[_Param, ...] = (
            "(a cycle each time their header stamps have advanced by 1/rate: the cycle keeps step "
            "with the driver's clock, e.g. a simulation running slower than real time, and a dropped "
            "message does not slow it) | timer (the wall clock)", True),
+    _Param("legacy_io", False, None, None, "inputs as rclpy messages, one executor callback each, and "
+           "message objects published (the design before the control thread: for comparison in "
+           "geo-dmp bench cell)", True),
+    _Param("lockstep", False, None, None, "lockstep simulation: the cycle waits for the F/T readings and "
+           "(while a set-point stream runs) the set-points stamped up to its joint_states stamp, all "
+           "watchdogs run on those stamps (simulated time), and every cycle answers with a command or "
+           "an empty JointState the driver waits for", True),
+    _Param("lockstep_wait", 0.3, 0.05, 30.0, "lockstep: wall-clock seconds a cycle waits for its "
+           "set-point before taking the stream as ended", True),
     _Param("world_frame", "world", None, None, "frame_id required on grind/desired_pose", True),
     _Param("tool_frame", "", None, None, "frame_id accepted on grind/desired_wrench besides 'tool' "
            "('' = the mounted tool's TCP frame, tool_<tool>_tcp)", True),
@@ -214,20 +233,23 @@ class ImpedanceController(Node):
         self._log_times: dict[tuple[str, str], float] = {}
 
         qos = qos_profile_sensor_data
+        self.legacy_io = bool(v["legacy_io"])
+        self.lockstep = bool(v["lockstep"])
+        self.lockstep_wait = float(v["lockstep_wait"])
+        if self.lockstep and self.legacy_io:
+            raise ValueError("impedance_controller: lockstep needs the control thread (legacy_io false)")
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", qos)
         self.pub_pose = self.create_publisher(PoseStamped, "tool_pose", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_status = self.create_publisher(String, "~/status", latched)
-        self.create_subscription(JointState, "joint_states", self._on_joints, qos)
-        self.create_subscription(WrenchStamped, "ft_sensor/wrench", self._on_wrench, qos)
-        self.create_subscription(PoseStamped, "grind/desired_pose", self._on_desired_pose, qos)
-        self.create_subscription(WrenchStamped, "grind/desired_wrench", self._on_desired_wrench, qos)
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self._cmd = JointState()
         self._pose = PoseStamped()
+        self._cmd_writer = cdr.JointStateWriter(desc.JOINT_NAMES)
+        self._pose_writer = cdr.PoseWriter(self.world_frame)
         # The cycle: on the driver's messages (its clock), with a wall-clock timer behind it that
         # runs the watchdogs when they stop; or on the timer alone.
         self.tick_source = str(v["tick_source"])
@@ -235,15 +257,42 @@ class ImpedanceController(Node):
             raise ValueError(f"impedance_controller: tick_source must be joint_states or timer, "
                              f"got {self.tick_source!r}")
         self._tick_stamp_ns: int | None = None  # joint_states stamp at the last cycle
-        self._last_tick = -math.inf
-        self.create_timer(1.0 / self.rate, self._on_timer)
+        self._last_tick = -math.inf  # monotonic time of the last cycle
+        # Lockstep: the simulated time (s) of the newest joint_states, the wall time it came,
+        # and the stamps (ns) of the newest F/T reading and set-points.
+        self._sim_now = 0.0
+        self._sim_seen = -math.inf
+        self._stamp_ns = {"wrench": -1, "pose": -1, "force": -1}
+        self._stream_on = False
+        self._lock = threading.RLock()  # the control thread vs the executor (services, parameters)
+        self._closing = threading.Event()
+        if self.legacy_io:
+            self.create_subscription(JointState, "joint_states", self._on_joints_msg, qos)
+            self.create_subscription(WrenchStamped, "ft_sensor/wrench", self._on_wrench_msg, qos)
+            self.create_subscription(PoseStamped, "grind/desired_pose", self._on_desired_pose_msg, qos)
+            self.create_subscription(WrenchStamped, "grind/desired_wrench", self._on_desired_wrench_msg, qos)
+            self.create_timer(1.0 / self.rate, self._on_timer)
+            self._thread: threading.Thread | None = None
+        else:
+            # Read by the control thread, not the executor: joint_states wake it (a wait set),
+            # the rest is taken in a batch at each cycle. The DDS history holds a cycle and more.
+            group = IntakeGroup()
+            batch = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64, reliability=ReliabilityPolicy.BEST_EFFORT)
+            self._in_joints = RawIntake(self, JointState, "joint_states", batch, group)
+            self._in_wrench = RawIntake(self, WrenchStamped, "ft_sensor/wrench", batch, group)
+            self._in_pose = RawIntake(self, PoseStamped, "grind/desired_pose", batch, group)
+            self._in_force = RawIntake(self, WrenchStamped, "grind/desired_wrench", batch, group)
+            self._thread = threading.Thread(target=self._control_loop, name="control", daemon=True)
+            self._thread.start()
         self.create_timer(float(v["diagnostics_period"]), self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._publish_status(force=True)
         self.get_logger().info(
             f"impedance_controller: tool {tool}, {self.rate:.0f} Hz, enabled {self.supervisor.enabled}, "
             f"max force {law_params.max_force:g} N, watchdogs: sensors {safety_params.sensor_timeout * 1e3:.0f} ms, "
-            f"set-points {safety_params.setpoint_timeout * 1e3:.0f} ms; desired_wrench frames {self.tool_frames}")
+            f"set-points {safety_params.setpoint_timeout * 1e3:.0f} ms; desired_wrench frames {self.tool_frames}; "
+            + ("legacy io (executor callbacks)" if self.legacy_io else "control thread")
+            + (", lockstep" if self.lockstep else ""))
 
     # -- parameters -------------------------------------------------------------------------
     def _values(self) -> dict[str, Any]:
@@ -264,17 +313,38 @@ class ImpedanceController(Node):
             law_params, safety_params = _law_params(v), _safety_params(v)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        self.controller.params = law_params
-        self.supervisor.params = safety_params
+        with self._lock:
+            self.controller.params = law_params
+            self.supervisor.params = safety_params
         self.supervisor.pose.arm_gap = self.supervisor.force.arm_gap = safety_params.setpoint_timeout
         self._speed.window = safety_params.speed_window
         self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value}" for p in ours))
         return SetParametersResult(successful=True)
 
-    # -- inputs -----------------------------------------------------------------------------
+    # -- clocks -----------------------------------------------------------------------------
     def _now(self) -> float:
+        """The time stamps are checked against, s: the driver's simulated time in lockstep."""
+        if self.lockstep:
+            return self._sim_now
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _sup_now(self) -> float:
+        """The watchdogs' clock, s: monotonic wall time, or in lockstep the simulated time of the
+        newest joint_states (so a slow machine never trips one); when joint_states have stopped
+        for LOCKSTEP_BACKSTOP s of wall time (the driver is gone, not waiting for us), the wall
+        time since then is added so the sensor watchdog still fires."""
+        if not self.lockstep:
+            return time.monotonic()
+        silent = time.monotonic() - self._sim_seen
+        return self._sim_now + (silent if silent > LOCKSTEP_BACKSTOP else 0.0)
+
+    def _stamp_out_ns(self) -> int:
+        """Stamp of what this cycle publishes: in lockstep the cycle's joint_states stamp."""
+        if self.lockstep and self._tick_stamp_ns is not None:
+            return self._tick_stamp_ns
+        return self.get_clock().now().nanoseconds
+
+    # -- inputs (decoded; from the control thread's batches or the legacy callbacks) ---------
     def _reject(self, topic: str, rej: safety.Rejected) -> None:
         n = self.rejections.add(topic, rej)
         key = (topic, rej.reason)
@@ -284,28 +354,109 @@ class ImpedanceController(Node):
             self.get_logger().warn(f"{topic} rejected ({rej.reason}, {n} so far): {rej}")
         self._publish_status()
 
-    def _on_joints(self, msg: JointState) -> None:
-        t = time.monotonic()
+    def _joints_in(self, stamp_ns: int, names: Sequence[str], position: Sequence[float],
+                   velocity: Sequence[float], t: float) -> bool:
+        """Accept a joint state; True when its stamp says a cycle is due."""
         try:
             try:
-                q = conv.joint_positions(msg, desc.JOINT_NAMES)
+                q = conv.ordered_positions(names, position, desc.JOINT_NAMES)
             except ValueError as exc:
                 raise safety.Rejected("nonfinite" if "NaN" in str(exc) else "malformed", str(exc)) from None
-            safety.check_stamp(conv.stamp_to_sec(msg.header.stamp), self._now(),
-                               self.supervisor.params.max_stamp_age)
+            if self.lockstep:
+                self._sim_now, self._sim_seen = stamp_ns * 1e-9, time.monotonic()
+                t = self._sim_now
+            safety.check_stamp(stamp_ns * 1e-9, self._now(), self.supervisor.params.max_stamp_age)
         except safety.Rejected as rej:
             self._reject("joint_states", rej)
-            return
-        self._q, self._qd = q, _velocities(msg)
+            return False
+        self._q, self._qd = q, _velocities(names, velocity, len(position))
         self.supervisor.on_joint_state(t)
-        if self.tick_source == "joint_states":
-            stamp = conv.stamp_to_ns(msg.header.stamp)
-            last = self._tick_stamp_ns
-            # Half a driver period early is on time (1 kHz stamps for a 125 Hz cycle); a stamp
-            # going back means the driver restarted.
-            if last is None or stamp < last or stamp - last >= 1e9 / self.rate - 5e5:
-                self._tick_stamp_ns = stamp
-                self._tick()
+        if self.tick_source != "joint_states":
+            return False
+        last = self._tick_stamp_ns
+        if self.lockstep:
+            # The cycles are on the simulated time's grid of 1/rate, where the driver waits.
+            period_ns = int(round(1e9 / self.rate))
+            off = stamp_ns % period_ns
+            if min(off, period_ns - off) < 250_000 and (last is None or stamp_ns != last):
+                self._tick_stamp_ns = stamp_ns
+                return True
+            return False
+        # Half a driver period early is on time (1 kHz stamps for a 125 Hz cycle); a stamp
+        # going back means the driver restarted.
+        if last is None or stamp_ns < last or stamp_ns - last >= 1e9 / self.rate - 5e5:
+            self._tick_stamp_ns = stamp_ns
+            return True
+        return False
+
+    def _wrench_in(self, stamp_ns: int, frame: str, wrench: Sequence[float], t: float) -> None:
+        if self.lockstep and self._sim_seen == -math.inf:
+            return  # no simulated time yet to check its stamp against
+        try:
+            w = safety.check_measured_wrench(wrench, frame, stamp_ns * 1e-9, self._now(),
+                                             self.sensor_frame, self.supervisor.params)
+        except safety.Rejected as rej:
+            self._reject("ft_sensor/wrench", rej)
+            return
+        self._wrench = w
+        self._wrench_sum += w
+        self._wrench_count += 1
+        if -w[2] > -self._wrench_peak[2] or self._wrench_count == 1:
+            self._wrench_peak = w
+        self._fn_recent.append(float(-w[2]))
+        self._stamp_ns["wrench"] = stamp_ns
+        self.supervisor.on_wrench(stamp_ns * 1e-9 if self.lockstep else t)
+
+    def _desired_pose_in(self, stamp_ns: int, frame: str, p: Sequence[float], q_wxyz: Sequence[float],
+                         t: float) -> None:
+        sp = self.supervisor.params
+        stamp = stamp_ns * 1e-9
+        try:
+            pp, qq = safety.check_desired_pose(p, q_wxyz, frame, stamp, self._now(), self.world_frame, sp,
+                                               self._last_pose)
+            t_s = stamp if stamp != 0.0 else t
+            speed = self._speed.speed_if(t_s, pp)
+            if speed is not None and speed > sp.max_cartesian_speed:
+                reason = (f"desired pose stream moves at {speed:.2f} m/s, above max_cartesian_speed "
+                          f"{sp.max_cartesian_speed:g} m/s")
+                self.supervisor.request_trip(reason + ": retracting", "speed_trips")
+                raise safety.Rejected("speed", reason)
+        except safety.Rejected as rej:
+            self._reject("grind/desired_pose", rej)
+            return
+        self._speed.add(t_s, pp)
+        self._pose_target = self._last_pose = (pp, qq)
+        self._stamp_ns["pose"] = max(self._stamp_ns["pose"], stamp_ns)
+        self.supervisor.on_desired_pose(t)
+
+    def _desired_wrench_in(self, stamp_ns: int, frame: str, wrench: Sequence[float], t: float) -> None:
+        try:
+            fn = safety.check_desired_force(wrench, frame, stamp_ns * 1e-9, self._now(), self.tool_frames,
+                                            self.controller.params.max_force, self.supervisor.params)
+        except safety.Rejected as rej:
+            self._reject("grind/desired_wrench", rej)
+            return
+        self._fn_target = fn
+        self._stamp_ns["force"] = max(self._stamp_ns["force"], stamp_ns)
+        self.supervisor.on_desired_wrench(t)
+
+    # -- legacy_io: one executor callback per message -------------------------------------------
+    def _on_joints_msg(self, msg: JointState) -> None:
+        if self._joints_in(conv.stamp_to_ns(msg.header.stamp), msg.name, msg.position, msg.velocity,
+                           time.monotonic()):
+            self._tick()
+
+    def _on_wrench_msg(self, msg: WrenchStamped) -> None:
+        self._wrench_in(conv.stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                        conv.wrench_from_msg(msg.wrench), time.monotonic())
+
+    def _on_desired_pose_msg(self, msg: PoseStamped) -> None:
+        p, q = conv.pose_from_msg(msg.pose)
+        self._desired_pose_in(conv.stamp_to_ns(msg.header.stamp), msg.header.frame_id, p, q, time.monotonic())
+
+    def _on_desired_wrench_msg(self, msg: WrenchStamped) -> None:
+        self._desired_wrench_in(conv.stamp_to_ns(msg.header.stamp), msg.header.frame_id,
+                                conv.wrench_from_msg(msg.wrench), time.monotonic())
 
     def _on_timer(self) -> None:
         if self.tick_source == "timer":
@@ -317,60 +468,128 @@ class ImpedanceController(Node):
         if now - self._last_tick > 2.5 / self.rate and self.supervisor.joints.age(now) > self.supervisor.params.sensor_timeout:
             self._tick()
 
-    def _on_wrench(self, msg: WrenchStamped) -> None:
-        t = time.monotonic()
-        try:
-            w = safety.check_measured_wrench(conv.wrench_from_msg(msg.wrench), msg.header.frame_id,
-                                             conv.stamp_to_sec(msg.header.stamp), self._now(),
-                                             self.sensor_frame, self.supervisor.params)
-        except safety.Rejected as rej:
-            self._reject("ft_sensor/wrench", rej)
-            return
-        self._wrench = w
-        self._wrench_sum += w
-        self._wrench_count += 1
-        if -w[2] > -self._wrench_peak[2] or self._wrench_count == 1:
-            self._wrench_peak = w
-        self._fn_recent.append(float(-w[2]))
-        self.supervisor.on_wrench(t)
+    # -- the control thread ---------------------------------------------------------------------
+    def _control_loop(self) -> None:
+        """Wake on joint_states (or every period when they stop), run the cycle when due."""
+        waiter = SubscriptionWaiter(self, [self._in_joints])
+        period = 1.0 / self.rate
+        while not self._closing.is_set():
+            try:
+                # Right after a cycle the next one is most of a period away: sleep through the
+                # driver messages in between (they wait in the DDS history) instead of waking
+                # for each one. Not in lockstep, where the driver's time may run faster.
+                rest = self._last_tick + REST_FRACTION * period - time.monotonic()
+                if rest > 0.0 and not self.lockstep:
+                    time.sleep(rest)
+                ready = waiter.wait(period)
+                if self._closing.is_set():
+                    break
+                with self._lock:
+                    self._serve(ready)
+            except Exception as exc:  # noqa: BLE001 - never let the cycle die silently
+                if self._closing.is_set() or not self.context.ok():
+                    break
+                self.get_logger().error(f"control thread: {type(exc).__name__}: {exc}", throttle_duration_sec=1.0)
+                time.sleep(period)
 
-    def _on_desired_pose(self, msg: PoseStamped) -> None:
-        t = time.monotonic()
-        sp = self.supervisor.params
-        stamp = conv.stamp_to_sec(msg.header.stamp)
-        p, q = conv.pose_from_msg(msg.pose)
-        try:
-            p, q = safety.check_desired_pose(p, q, msg.header.frame_id, stamp, self._now(),
-                                             self.world_frame, sp, self._last_pose)
-            t_s = stamp if stamp != 0.0 else t
-            speed = self._speed.speed_if(t_s, p)
-            if speed is not None and speed > sp.max_cartesian_speed:
-                reason = (f"desired pose stream moves at {speed:.2f} m/s, above max_cartesian_speed "
-                          f"{sp.max_cartesian_speed:g} m/s")
-                self.supervisor.request_trip(reason + ": retracting", "speed_trips")
-                raise safety.Rejected("speed", reason)
-        except safety.Rejected as rej:
-            self._reject("grind/desired_pose", rej)
+    def _serve(self, ready: bool) -> None:
+        now = time.monotonic()
+        due = False
+        if ready:
+            for data in self._in_joints.drain():
+                try:
+                    sec, nsec, names, pos, vel = cdr.read_joint_state(data)
+                except ValueError as exc:
+                    self._reject("joint_states", safety.Rejected("malformed", str(exc)))
+                    continue
+                due = self._joints_in(sec * 1_000_000_000 + nsec, names, pos, vel, now) or due
+        if self.tick_source == "timer":
+            due = now - self._last_tick >= 1.0 / self.rate - 2e-4
+        if due:
+            if self.lockstep:
+                self._await_cycle_inputs()
+            self._take_batch(time.monotonic())
+            self._tick()
             return
-        self._speed.add(t_s, p)
-        self._pose_target = self._last_pose = (p, q)
-        self.supervisor.on_desired_pose(t)
+        # No cycle due: joint_states stopped or all refused; the watchdogs go on at the wall rate.
+        sup = self.supervisor
+        if now - self._last_tick > 2.5 / self.rate and sup.joints.age(self._sup_now()) > sup.params.sensor_timeout:
+            if not (self.lockstep and self._tick_stamp_ns is None):  # lockstep: no time before joint_states
+                self._take_batch(now)
+            self._tick()
 
-    def _on_desired_wrench(self, msg: WrenchStamped) -> None:
-        t = time.monotonic()
-        try:
-            fn = safety.check_desired_force(conv.wrench_from_msg(msg.wrench), msg.header.frame_id,
-                                            conv.stamp_to_sec(msg.header.stamp), self._now(), self.tool_frames,
-                                            self.controller.params.max_force, self.supervisor.params)
-        except safety.Rejected as rej:
-            self._reject("grind/desired_wrench", rej)
+    def _take_batch(self, now: float) -> None:
+        """Everything that came since the last cycle, oldest first."""
+        for data in self._in_wrench.drain():
+            try:
+                sec, nsec, frame, w = cdr.read_wrench(data)
+            except ValueError as exc:
+                self._reject("ft_sensor/wrench", safety.Rejected("malformed", str(exc)))
+                continue
+            self._wrench_in(sec * 1_000_000_000 + nsec, frame, w, now)
+        t_sp = self._sim_now if self.lockstep else now
+        for data in self._in_pose.drain():
+            try:
+                sec, nsec, frame, (px, py, pz, qx, qy, qz, qw) = cdr.read_pose(data)
+            except ValueError as exc:
+                self._reject("grind/desired_pose", safety.Rejected("malformed", str(exc)))
+                continue
+            self._desired_pose_in(sec * 1_000_000_000 + nsec, frame, (px, py, pz), (qw, qx, qy, qz), t_sp)
+        for data in self._in_force.drain():
+            try:
+                sec, nsec, frame, w = cdr.read_wrench(data)
+            except ValueError as exc:
+                self._reject("grind/desired_wrench", safety.Rejected("malformed", str(exc)))
+                continue
+            self._desired_wrench_in(sec * 1_000_000_000 + nsec, frame, w, t_sp)
+
+    def _await_cycle_inputs(self) -> None:
+        """Lockstep: wait until the F/T readings up to this cycle's stamp have come and, while a
+        set-point stream runs (its set-points came on time last cycle), the set-points stamped up
+        to it, so the cycle sees the same inputs however busy the machine is. A stream whose next
+        set-point does not come within ``lockstep_wait`` s of wall time has ended."""
+        t_ns = self._tick_stamp_ns
+        assert t_ns is not None
+        tol = 500_000  # half a 1 kHz period
+        stamps = self._stamp_ns
+        self._wait_for(lambda: stamps["wrench"] >= t_ns - tol, [self._in_wrench], 0.5)
+        period_ns = int(1e9 / self.rate)
+        on_time = stamps["pose"] >= t_ns - period_ns - tol and stamps["force"] >= t_ns - period_ns - tol
+        if not on_time:
+            self._stream_on = False
             return
-        self._fn_target = fn
-        self.supervisor.on_desired_wrench(t)
+        if self._wait_for(lambda: stamps["pose"] >= t_ns - tol and stamps["force"] >= t_ns - tol,
+                          [self._in_pose, self._in_force], self.lockstep_wait):
+            if not self._stream_on:
+                self.get_logger().info("lockstep: a set-point stream runs; each cycle waits for its set-point")
+            self._stream_on = True
+        elif self._stream_on:
+            self._stream_on = False
+            self.get_logger().info(f"lockstep: no set-point for t = {t_ns * 1e-9:.3f} s within "
+                                   f"{self.lockstep_wait:g} s: the stream has ended")
+
+    def _wait_for(self, condition: Callable[[], bool], intakes: list[RawIntake], timeout: float) -> bool:
+        """Take batches until ``condition`` holds (True) or ``timeout`` s of wall time passed."""
+        if condition():
+            return True
+        waiter = SubscriptionWaiter(self, intakes)
+        end = time.monotonic() + timeout
+        while True:
+            self._take_batch(time.monotonic())
+            if condition():
+                return True
+            left = end - time.monotonic()
+            if left <= 0.0 or self._closing.is_set():
+                return False
+            waiter.wait(min(left, 0.02))
 
     # -- services ---------------------------------------------------------------------------
     def _on_enable(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:
-        why = self.supervisor.set_enabled(bool(req.data), time.monotonic())
+        with self._lock:
+            return self._enable(req, resp)
+
+    def _enable(self, req: SetBool.Request, resp: SetBool.Response) -> SetBool.Response:
+        why = self.supervisor.set_enabled(bool(req.data), self._sup_now())
         resp.success = not why
         resp.message = why or ("enabled: holding the current pose" if req.data else
                                "disabled: not commanding (the arm holds its last set-point)")
@@ -379,10 +598,14 @@ class ImpedanceController(Node):
         self._publish_status()
         return resp
 
-    def _on_reset_fault(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+    def _on_reset_fault(self, req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        with self._lock:
+            return self._reset_fault(req, resp)
+
+    def _reset_fault(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         sup = self.supervisor
         before = sup.fault
-        why = "controller disabled (call ~/enable true)" if not sup.enabled else sup.reset(time.monotonic())
+        why = "controller disabled (call ~/enable true)" if not sup.enabled else sup.reset(self._sup_now())
         resp.success = not why
         resp.message = why or (f"cleared ({before})" if before else "no fault: restarted holding the current pose")
         if not why:
@@ -429,16 +652,16 @@ class ImpedanceController(Node):
 
     def _tick(self) -> None:
         sup, ctl = self.supervisor, self.controller
-        now = time.monotonic()
-        self._last_tick = now
+        now = self._sup_now()
+        self._last_tick = time.monotonic()
         decision = sup.tick(now, self._pressing())
         q = self._q
+        stamp_ns = self._stamp_out_ns()
         if q is not None and sup.joints.age(now) <= sup.params.sensor_timeout:
-            stamp = self.get_clock().now().to_msg()
             p, r = ctl.robot.fk_matrix(q)
-            conv.pose_stamped(p, quat.from_matrix(r), self.world_frame, stamp, self._pose)
-            self.pub_pose.publish(self._pose)
+            self._publish_tool_pose(p, quat.from_matrix(r), stamp_ns)
         if not decision.command or q is None:
+            self._acknowledge(stamp_ns)
             self._publish_status()
             return
         if sup.needs_reset:
@@ -460,16 +683,36 @@ class ImpedanceController(Node):
             q_set = safety.limit_step(q_set, self._last_cmd, self._max_step)
         except ValueError as exc:
             self.get_logger().error(f"control step failed, not commanding: {exc}", throttle_duration_sec=1.0)
+            self._acknowledge(stamp_ns)
             return
         fault_before = sup.mode == safety.Mode.FAULT
         sup.after_step(ctl.fault)
         if sup.mode == safety.Mode.FAULT and not fault_before:
             self.get_logger().error(f"FAULT: {sup.fault}; retracting (clear with ~/reset_fault or ~/enable true)")
-        stamp = self.get_clock().now().to_msg()
-        conv.joint_state(desc.JOINT_NAMES, q_set, stamp, msg=self._cmd)
-        self.pub_cmd.publish(self._cmd)
+        if self.legacy_io:
+            conv.joint_state(desc.JOINT_NAMES, q_set, conv.stamp_from_ns(stamp_ns), msg=self._cmd)
+            self.pub_cmd.publish(self._cmd)
+        else:
+            sec, nsec = divmod(stamp_ns, 1_000_000_000)
+            self.pub_cmd.publish(self._cmd_writer.pack(sec, nsec, q_set.tolist()))
         self._last_cmd = q_set
         self._publish_status()
+
+    def _publish_tool_pose(self, p: np.ndarray, q_wxyz: np.ndarray, stamp_ns: int) -> None:
+        if self.legacy_io:
+            conv.pose_stamped(p, q_wxyz, self.world_frame, conv.stamp_from_ns(stamp_ns), self._pose)
+            self.pub_pose.publish(self._pose)
+            return
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        self.pub_pose.publish(self._pose_writer.pack(sec, nsec, p.tolist(),
+                                                     (q_wxyz[1], q_wxyz[2], q_wxyz[3], q_wxyz[0])))
+
+    def _acknowledge(self, stamp_ns: int) -> None:
+        """Lockstep: a cycle that does not command still answers the driver, which waits for it,
+        with an empty JointState (no positions: hold the set-point you have)."""
+        if self.lockstep and self._tick_stamp_ns is not None:
+            sec, nsec = divmod(stamp_ns, 1_000_000_000)
+            self.pub_cmd.publish(cdr.empty_joint_state(sec, nsec))
 
     # -- reporting --------------------------------------------------------------------------
     def _status(self) -> dict[str, Any]:
@@ -500,8 +743,8 @@ class ImpedanceController(Node):
         st = self._status()
         values = {"state": st["state"], "fault": st["fault"], "phase": st["phase"], "enabled": str(st["enabled"]),
                   "rejected_total": str(self.rejections.total), "last_rejection": self.rejections.last,
-                  "joint_states_age_ms": f"{min(sup.joints.age(time.monotonic()), 1e9) * 1e3:.0f}",
-                  "ft_sensor_wrench_age_ms": f"{min(sup.wrench.age(time.monotonic()), 1e9) * 1e3:.0f}",
+                  "joint_states_age_ms": f"{min(sup.joints.age(self._sup_now()), 1e9) * 1e3:.0f}",
+                  "ft_sensor_wrench_age_ms": f"{min(sup.wrench.age(self._sup_now()), 1e9) * 1e3:.0f}",
                   "last_sensor_gap_ms": f"{sup.last_gap * 1e3:.0f}"}
         values.update({f"events.{k}": str(n) for k, n in sup.events.items()})
         values.update({f"rejected.{k}": str(n) for k, n in self.rejections.flat().items()})
@@ -513,22 +756,29 @@ class ImpedanceController(Node):
         msg.header.stamp = self.get_clock().now().to_msg()
         self.pub_diag.publish(msg)
 
+    def destroy_node(self) -> None:
+        """Stop the control thread, then destroy the node."""
+        self._closing.set()
+        if self._thread is not None and self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        super().destroy_node()
 
-def _velocities(msg: JointState) -> np.ndarray | None:
-    """Joint speeds (7,) rad/s from the message, in the model's joint order; None when the
-    message has none (or bad ones): the measured TCP speed limit is then not checked."""
-    vel = msg.velocity
-    if len(vel) != len(msg.position) or len(vel) == 0:
+
+def _velocities(names: Sequence[str], velocity: Sequence[float], n_positions: int) -> np.ndarray | None:
+    """Joint speeds (7,) rad/s from a joint state's names and velocities, in the model's joint
+    order; None when it has none (or bad ones): the measured TCP speed limit is then not checked."""
+    if len(velocity) != n_positions or len(velocity) == 0:
         return None
-    arr = np.asarray(vel, float)
-    if len(msg.name):
-        index = {n: i for i, n in enumerate(msg.name)}
+    arr = np.asarray(velocity, float)
+    if len(names) and list(names) != list(desc.JOINT_NAMES):
+        index = {n: i for i, n in enumerate(names)}
         arr = arr[[index[n] for n in desc.JOINT_NAMES]]
     return arr if arr.shape == (7,) and np.isfinite(arr).all() else None
 
 
 def main(args: Sequence[str] | None = None) -> int:
     return run_node(ImpedanceController, args)
+
 
 
 if __name__ == "__main__":

@@ -46,7 +46,9 @@ from std_srvs.srv import Trigger
 
 from ..robot import model as desc
 from ..sim.cell import Cell
+from . import cdr
 from . import conversions as conv
+from .intake import RawIntake, SubscriptionWaiter
 from .runner import run_node
 
 
@@ -72,6 +74,13 @@ class SimBridge(Node):
         initial = [] if initial_value is None else [float(v) for v in initial_value]
         self.world_frame = str(p("world_frame", "world").value)
         self.command_timeout = float(p("command_timeout", 0.5).value)
+        self.legacy_io = bool(p("legacy_io", False).value)
+        self.lockstep = bool(p("lockstep", False).value)
+        self.lockstep_steps = int(p("lockstep_steps", 8).value)
+        if self.lockstep and self.legacy_io:
+            raise ValueError("lockstep needs legacy_io false (the physics thread takes the commands)")
+        if self.lockstep and not 1 <= self.lockstep_steps <= 1000:
+            raise ValueError(f"lockstep_steps must be in [1, 1000], got {self.lockstep_steps}")
         if self.rate <= 0 or 1.0 / self.rate > 0.005:
             raise ValueError(f"rate must be >= 200 Hz, got {self.rate}")
         if not 0.0 <= self.command_timeout <= 10.0:
@@ -96,8 +105,18 @@ class SimBridge(Node):
         self.pub_pose = self.create_publisher(PoseStamped, "sim/tool_pose", sensor_qos)
         self.pub_rtf = self.create_publisher(Float64, "sim/real_time_factor", 10)
         self.pub_clock = self.create_publisher(Clock, "clock", 10)
-        self.create_subscription(JointState, "joint_commands", self._on_command, sensor_qos)
+        if self.legacy_io:
+            self.create_subscription(JointState, "joint_commands", self._on_command, sensor_qos)
+        else:  # taken by the physics thread itself, once per step (and waited for in lockstep)
+            self._in_cmd = RawIntake(self, JointState, "joint_commands", sensor_qos)
+            self._cmd_waiter = SubscriptionWaiter(self, [self._in_cmd])
         self.create_service(Trigger, "~/reset", self._on_reset)
+        self._js_writer = cdr.JointStateWriter(desc.JOINT_NAMES)
+        self._w_writer = cdr.WrenchWriter(desc.FT_FRAME)
+        self._pose_writer = cdr.PoseWriter(self.world_frame)
+        self._steps = 0  # physics steps since start-up: lockstep stamps are steps x dt
+        self._locked = False  # lockstep: commands are coming, each cycle waits for its own
+        self._lockstep_waits = 0
 
         self._js = JointState()
         self._js.name = list(desc.JOINT_NAMES)
@@ -114,20 +133,68 @@ class SimBridge(Node):
 
     # -- callbacks (executor thread) --------------------------------------------------------
     def _on_command(self, msg: JointState) -> None:
+        """legacy_io: one executor callback per command."""
+        self._accept_command(list(msg.name), msg.position)
+
+    def _accept_command(self, names: Sequence[str], position: Sequence[float]) -> bool:
+        """Take a command's positions as the set-point; an empty command (lockstep's "hold what
+        you have") only counts as heard. False when refused."""
+        if len(position) == 0 and len(names) == 0:
+            with self._lock:
+                self._last_command = time.monotonic()
+            return True
         try:
-            q = conv.joint_positions(msg, desc.JOINT_NAMES)
+            q = conv.ordered_positions(names, position, desc.JOINT_NAMES)
         except ValueError as exc:
             self.get_logger().warn(f"joint_commands ignored: {exc}", throttle_duration_sec=1.0)
-            return
+            return False
         if not self.cell.robot.within_limits(q):
             self.get_logger().warn("joint_commands ignored: outside the joint limits", throttle_duration_sec=1.0)
-            return
+            return False
         with self._lock:
             self._set_point = q
             self._last_command = time.monotonic()
             resumed, self._holding = self._holding, False
         if resumed:
             self.get_logger().info("joint_commands back: following them again")
+        return True
+
+    def _take_commands(self) -> int:
+        """Physics thread: apply the waiting commands in order; the newest stamp (ns) taken, -1
+        if none."""
+        newest = -1
+        for data in self._in_cmd.drain():
+            try:
+                sec, nsec, names, pos, _vel = cdr.read_joint_state(data)
+            except ValueError as exc:
+                self.get_logger().warn(f"joint_commands ignored: {exc}", throttle_duration_sec=1.0)
+                continue
+            if self._accept_command(names, pos):
+                newest = max(newest, sec * 1_000_000_000 + nsec)
+        return newest
+
+    def _await_command(self, stamp_ns: int) -> None:
+        """Lockstep: hold the simulation until the command for the cycle stamped ``stamp_ns``
+        (or later) has come. Before the first command, and after ``command_timeout`` s of wall
+        time without one (the controller is gone), the simulation runs free, paced, until
+        commands come again."""
+        if not self._locked:
+            if self._take_commands() >= 0:
+                self._locked = True
+                self.get_logger().info("lockstep: commands are coming; each cycle waits for its command")
+            return
+        end = time.monotonic() + max(self.command_timeout, 0.05)
+        while not self._stop.is_set():
+            if self._take_commands() >= stamp_ns:
+                return
+            left = end - time.monotonic()
+            if left <= 0.0:
+                self._locked = False
+                self._lockstep_waits += 1
+                self.get_logger().warn(f"lockstep: no joint_commands for the cycle at t = {stamp_ns * 1e-9:.3f} s "
+                                       f"within {self.command_timeout:g} s: running free until they come")
+                return
+            self._cmd_waiter.wait(min(left, 0.05))
 
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._lock:
@@ -141,6 +208,7 @@ class SimBridge(Node):
     # -- physics thread ---------------------------------------------------------------------
     def _physics_loop(self) -> None:
         dt = 1.0 / self.rate
+        dt_ns = int(round(1e9 / self.rate))
         start = time.monotonic()
         n = 0
         window_wall, window_steps = start, 0
@@ -154,15 +222,20 @@ class SimBridge(Node):
                 elif delay < -0.05:  # far behind (a stall): resynchronize, do not race
                     start, n = time.monotonic(), 0
                     self._anchor_stamps()
+            if not self.legacy_io and not self._locked:
+                self._take_commands()
             with self._lock:
                 self._watch_commands()
                 self.cell.step(self._set_point)
+                self._steps += 1
                 try:
-                    self._publish(n)
+                    self._publish(self._steps)
                 except Exception:
                     if not self.context.ok():
                         break  # shut down (Ctrl-C, SIGTERM) while publishing: stop quietly
                     raise
+            if self.lockstep and self._steps % self.lockstep_steps == 0:
+                self._await_command(self._steps * dt_ns)
             n += 1
             window_steps += 1
             now = time.monotonic()
@@ -183,6 +256,8 @@ class SimBridge(Node):
         self._stamp_origin_ns = time.time_ns() - int(round(self.cell.t * 1e9))
 
     def _stamp_ns(self) -> int:
+        if self.lockstep:  # the simulated time alone: every node's clock in lockstep
+            return self._steps * int(round(1e9 / self.rate))
         if not self.pace:  # faster than real time: the wall clock (stamps must not run ahead)
             return time.time_ns()
         return self._stamp_origin_ns + int(round(self.cell.t * 1e9))
@@ -199,19 +274,34 @@ class SimBridge(Node):
                                    f"{self.command_timeout:g} s): holding the measured joints")
 
     def _publish(self, n: int) -> None:
-        stamp = conv.stamp_from_ns(self._stamp_ns())
+        stamp_ns = self._stamp_ns()
         cell = self.cell
         st = cell.state
-        conv.joint_state(desc.JOINT_NAMES, st.q, stamp, st.qd, st.tau, self._js)
-        self.pub_js.publish(self._js)
-        conv.wrench_stamped(cell.wrench(), desc.FT_FRAME, stamp, self._w)
-        self.pub_w.publish(self._w)
-        if n % self.pose_divider == 0:
+        pose_due = n % self.pose_divider == 0
+        if self.legacy_io:
+            stamp = conv.stamp_from_ns(stamp_ns)
+            conv.joint_state(desc.JOINT_NAMES, st.q, stamp, st.qd, st.tau, self._js)
+            self.pub_js.publish(self._js)
+            conv.wrench_stamped(cell.wrench(), desc.FT_FRAME, stamp, self._w)
+            self.pub_w.publish(self._w)
+            if pose_due:
+                p, q = cell.tool_pose()
+                conv.pose_stamped(p, q, self.world_frame, stamp, self._pose)
+                self.pub_pose.publish(self._pose)
+                self._clock.clock = conv.stamp_from_ns(int(round(cell.t * 1e9)))
+                self.pub_clock.publish(self._clock)
+            return
+        sec, nsec = divmod(stamp_ns, 1_000_000_000)
+        self.pub_js.publish(self._js_writer.pack(sec, nsec, st.q.tolist(), st.qd.tolist(), st.tau.tolist()))
+        self.pub_w.publish(self._w_writer.pack(sec, nsec, cell.wrench().tolist()))
+        if pose_due:
             p, q = cell.tool_pose()
-            conv.pose_stamped(p, q, self.world_frame, stamp, self._pose)
-            self.pub_pose.publish(self._pose)
-            self._clock.clock = conv.stamp_from_ns(int(round(cell.t * 1e9)))
-            self.pub_clock.publish(self._clock)
+            self.pub_pose.publish(self._pose_writer.pack(sec, nsec, p.tolist(), (q[1], q[2], q[3], q[0])))
+        if self.lockstep:
+            if n % self.lockstep_steps == 0:  # each cycle's time, before the bridge waits
+                self.pub_clock.publish(cdr.clock_bytes(sec, nsec))
+        elif pose_due:
+            self.pub_clock.publish(cdr.clock_bytes(*divmod(int(round(cell.t * 1e9)), 1_000_000_000)))
 
     def destroy_node(self) -> None:
         self._stop.set()
