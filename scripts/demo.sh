@@ -8,14 +8,18 @@
 #   3. the chamfer cell: one demonstration of the edge, reproduced with geo and with quat
 #                                                                        -> OUT/chamfer_cell/
 #   4. the report: markdown + JSON + PNGs                                -> OUT/report/
-# Usage: scripts/demo.sh [OUT] [--passes N] [--skip-offline] [--skip-surface]
+# Usage: scripts/demo.sh [OUT] [--passes N] [--skip-offline] [--skip-surface] [--lockstep]
+# --lockstep runs every cell in lockstep (simulated time waits for the controller: the grinds'
+# results do not depend on the machine's load; see scripts/cell_up.sh). The default is real
+# time, as a real arm runs.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
 source "$root/scripts/env.sh"
-out="$root/out/demo" passes=5 offline=1 surface=1
+out="$root/out/demo" passes=5 offline=1 surface=1 lockstep=()
 while [ $# -gt 0 ]; do
   case $1 in
+    --lockstep) lockstep=(--lockstep); shift ;;
     --passes) passes=$2; shift 2 ;;
     --skip-offline) offline=0; shift ;;
     --skip-surface) surface=0; shift ;;
@@ -48,7 +52,7 @@ say "2/4 free-form cell: curved part, disc tool"
 cell="$out/surface_cell"
 rm -rf "$cell"
 cells+=("$cell")
-"$s/cell_up.sh" "$cell" --part curved --tool disc --domain "$domain" --record-topics "$topics"
+"$s/cell_up.sh" "$cell" --part curved --tool disc --domain "$domain" --record-topics "$topics" "${lockstep[@]}"
 "$s/start_node.sh" "$cell" surface_encoder -p "demo_dir:=$cell/demos" -p "model_path:=$cell/surface_model.npz"
 "$s/start_node.sh" "$cell" trajectory_generator
 "$s/start_node.sh" "$cell" dmp_stepper -p method:=geo -p tool_frame:=tool_disc_tcp
@@ -93,7 +97,7 @@ say "3/4 chamfer cell: C-shaped part, pen tool"
 ccell="$out/chamfer_cell"
 rm -rf "$ccell"
 cells+=("$ccell")
-"$s/cell_up.sh" "$ccell" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" \
+"$s/cell_up.sh" "$ccell" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" "${lockstep[@]}" \
   --demo-param pattern:=chamfer
 say "   demonstrating the edge"
 demo_bag=$("$s/record_demos.sh" "$ccell" --passes 1 --retries 2)
@@ -105,7 +109,7 @@ for method in geo quat; do
   run="$ccell/$method"
   cells+=("$run")
   say "   reproducing with $method"
-  "$s/cell_up.sh" "$run" --part chamfer --tool pen --domain "$domain" --record-topics "$topics"
+  "$s/cell_up.sh" "$run" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" "${lockstep[@]}"
   "$s/start_node.sh" "$run" dmp_stepper -p "method:=$method" -p "demo_bag:=$demo_bag" -p tool_frame:=tool_pen_tcp
   ( source "$run/env.sh"
     call() { python -m geo_dmp_ros.tools.call_trigger "$@"; }

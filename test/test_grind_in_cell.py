@@ -1,6 +1,7 @@
 """The product end to end, each node its own process: encode the shipped demonstration bags,
 plan a grind across the demonstrated passes, execute it in the simulated cell with the 1 kHz
-stepper and the 125 Hz impedance controller while recording it, and measure the bag."""
+stepper and the 125 Hz impedance controller while recording it, and measure the bag. The cell
+runs in lockstep, so the grind's quality does not depend on the machine's load."""
 from __future__ import annotations
 
 import os
@@ -28,7 +29,7 @@ def sh(*args, timeout=180):
 def test_plan_and_execute_a_short_grind_in_the_cell(tmp_path):
     run = tmp_path / "cell"
     up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", DOMAIN,
-            "--record-topics", TOPICS, timeout=240)
+            "--record-topics", TOPICS, "--lockstep", timeout=240)
     try:
         assert up.returncode == 0, up.stderr
         for node, params in (("surface_encoder", [f"demo_dir:={BAGS}", f"model_path:={run}/model.npz"]),
@@ -51,6 +52,7 @@ def test_plan_and_execute_a_short_grind_in_the_cell(tmp_path):
         assert g.returncode == 0, g.stderr
         bag = Path(g.stdout.strip().splitlines()[-1])
         m, _ = grind_metrics(bag, "curved")
+        assert m["lockstep"] is True, m
         assert m["contact_s"] > 1.5
         assert m["settle_clock"] == "simulation", m  # the clock was recorded
         assert m["force_error_n"]["rms"] < 2.0, m

@@ -52,6 +52,11 @@ class Streams:
     t_des_stamp: Array = field(default_factory=lambda: np.zeros(0))
     #: Set-point orientations (wxyz), in the order of ``t_des``; empty when not read.
     q_des: Array = field(default_factory=lambda: np.zeros((0, 4)))
+    #: A lockstep run (every header stamp is simulated time): all times above are then header
+    #: stamps (s from the first), ``t_clock`` equals ``sim_clock``, and ``t_clock_log`` holds
+    #: the clock's receive times (s), for the real-time factor.
+    lockstep: bool = False
+    t_clock_log: Array = field(default_factory=lambda: np.zeros(0))
 
     def sim_time(self, t: Array) -> Array:
         """Bag times (s) -> the simulation's times (s); the bag's own times without a clock."""
@@ -68,9 +73,10 @@ class Streams:
     @property
     def real_time_factor(self) -> float:
         """Simulated seconds per bag second over the recording (nan without a clock)."""
-        if len(self.t_clock) < 2 or self.t_clock[-1] <= self.t_clock[0]:
+        t = self.t_clock_log if self.lockstep else self.t_clock
+        if len(t) < 2 or t[-1] <= t[0]:
             return float("nan")
-        return float((self.sim_clock[-1] - self.sim_clock[0]) / (self.t_clock[-1] - self.t_clock[0]))
+        return float((self.sim_clock[-1] - self.sim_clock[0]) / (t[-1] - t[0]))
 
 
 def _stamp_s(raw: Any, t0: int) -> float:
@@ -85,10 +91,25 @@ def read_streams(bag: str | Path) -> Streams:
     wanted = list(TOPICS) + optional
     data = read_topics(info, wanted)
     t0 = min(raw.log_time_ns for msgs in data.values() for raw, _ in msgs[:1])
+    # Lockstep: the stamps are the simulated time (from 0 at the bridge's start, far below any
+    # wall-clock epoch); times then come from the stamps, not from when the recorder got them.
+    wrench_msgs = data["ft_sensor/wrench"]
+    lockstep = bool(wrench_msgs) and bool(data.get("clock")) and wrench_msgs[0][1].header.stamp.sec < 1e8
+    log_t0 = t0
+    if lockstep:
+        t0 = min(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+                 for name in TOPICS for _, m in data[name][:1])
+
+    def when(raw: Any, t0: int, m: Any) -> float:
+        """The message's time (s from t0): received, or its stamp in lockstep."""
+        if lockstep and m is not None:
+            stamp = m.clock if hasattr(m, "clock") else m.header.stamp
+            return (stamp.sec * 1_000_000_000 + stamp.nanosec - t0) * 1e-9
+        return (raw.log_time_ns - t0) * 1e-9
 
     def poses(name: str) -> tuple[Array, Array, Array]:
         msgs = data[name]
-        t = np.array([_stamp_s(r, t0) for r, _ in msgs])
+        t = np.array([when(r, t0, m) for r, m in msgs])
         p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in msgs]).reshape(-1, 3)
         q = np.array([[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z]
                       for _, m in msgs]).reshape(-1, 4)
@@ -100,18 +121,20 @@ def read_streams(bag: str | Path) -> Streams:
 
     def forces(name: str, sign: float) -> tuple[Array, Array]:
         msgs = data[name]
-        return np.array([_stamp_s(r, t0) for r, _ in msgs]), np.array([sign * m.wrench.force.z for _, m in msgs])
+        return np.array([when(r, t0, m) for r, m in msgs]), np.array([sign * m.wrench.force.z for _, m in msgs])
 
     t_pose, p, q = poses("sim/tool_pose")
     t_des, p_des, q_des = poses("grind/desired_pose")
     t_des_stamp = header_stamps("grind/desired_pose")
     t_w, fn = forces("ft_sensor/wrench", -1.0)  # environment on tool: fn = -force.z
     t_dw, fn_des = forces("grind/desired_wrench", 1.0)
-    t_cmd = np.array([_stamp_s(r, t0) for r, _ in data.get("joint_commands", [])])
+    t_cmd = np.array([when(r, t0, m) for r, m in data.get("joint_commands", [])])
     clock = data.get("clock", [])
-    t_clock = np.array([_stamp_s(r, t0) for r, _ in clock])
+    t_clock = np.array([when(r, t0, m) for r, m in clock])
     sim_clock = np.array([m.clock.sec + 1e-9 * m.clock.nanosec for _, m in clock])
-    return Streams(t_pose, p, q, t_w, fn, t_des, p_des, t_dw, fn_des, t_cmd, t_clock, sim_clock, t_des_stamp, q_des)
+    t_clock_log = np.array([(r.log_time_ns - log_t0) * 1e-9 for r, _ in clock])
+    return Streams(t_pose, p, q, t_w, fn, t_des, p_des, t_dw, fn_des, t_cmd, t_clock, sim_clock, t_des_stamp, q_des,
+                   lockstep, t_clock_log)
 
 
 def _rate_stats(t: Array, nominal_hz: float) -> dict[str, float]:
@@ -199,8 +222,13 @@ def pass_measures(s: Streams, contact_n: float = 3.0) -> dict[str, Any]:
                 "setpoints_stamped": none, "setpoints_received": none}
     in_pass = (s.t_des >= window[0]) & (s.t_des <= window[1])
     stamped = s.t_des_stamp[in_pass] if len(s.t_des_stamp) == len(s.t_des) else np.zeros(0)
+    if s.lockstep:  # the window in simulated time -> the clock's receive times
+        log_window = np.interp(window, s.t_clock, s.t_clock_log)
+        rtf = pm.window_real_time_factor(s.t_clock_log, s.sim_clock, *log_window)
+    else:
+        rtf = pm.window_real_time_factor(s.t_clock, s.sim_clock, *window)
     return {"window_s": list(window), "duration_s": window[1] - window[0],
-            "real_time_factor": pm.window_real_time_factor(s.t_clock, s.sim_clock, *window),
+            "real_time_factor": rtf,
             "setpoints_stamped": pm.stream_gaps(stamped), "setpoints_received": pm.stream_gaps(s.t_des[in_pass])}
 
 
@@ -229,7 +257,7 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: 
     passing = pass_measures(s, contact_n)
     dev = deviation_from_setpoints(s, contact)
     lateral = stats(dev["lateral"] * 1e3)
-    ok, why = pm.representative(passing["real_time_factor"])
+    ok, why = pm.representative(passing["real_time_factor"], lockstep=s.lockstep)
     out = {
         "bag": str(bag),
         "part": part,
@@ -242,6 +270,7 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: 
         "stepper": _rate_stats(s.t_des, 1000.0),
         "controller": _rate_stats(s.t_cmd, 125.0) if len(s.t_cmd) else None,
         "settle_clock": "simulation" if len(s.t_clock) >= 2 else "bag",
+        "lockstep": s.lockstep,
         #: over the whole bag (hover and lift included); the pass's is real_time_factor_pass
         "real_time_factor": s.real_time_factor,
         "real_time_factor_pass": passing["real_time_factor"],

@@ -123,10 +123,13 @@ def stats(x: Array) -> dict[str, float]:
     return {"max": float(np.max(np.abs(x))), "rms": float(np.sqrt(np.mean(x**2))), "mean": float(np.mean(x))}
 
 
-def representative(rtf_pass: float, limit: float = MIN_REPRESENTATIVE_RTF) -> tuple[bool | None, str]:
+def representative(rtf_pass: float, limit: float = MIN_REPRESENTATIVE_RTF,
+                   lockstep: bool = False) -> tuple[bool | None, str]:
     """(representative?, why not): a pass over which the simulation ran slower than ``limit``
     times real time is not (the wall-clock stepper and controller met a slowed plant); None
-    when the factor is unknown."""
+    when the factor is unknown. A lockstep pass always is: its nodes ran on simulated time."""
+    if lockstep:
+        return True, ""
     if not np.isfinite(rtf_pass):
         return None, "unknown: no clock ticks recorded over the pass, the real-time factor is not known"
     if rtf_pass < limit:

@@ -1,0 +1,84 @@
+"""Lockstep: a grind's result does not depend on how busy the machine is.
+
+Two fresh lockstep cells (each node its own process) reproduce the same demonstrated pass with
+the 1 kHz stepper and the 125 Hz controller; during the second a busy loop holds one of the two
+cores. Simulated time advances only when the controller has answered each cycle (and the
+controller waits for the cycle's set-points and F/T readings), so the two grinds must give the
+same force and orientation errors to 1 %.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from geo_dmp_ros.experiments.cell_report import grind_metrics
+
+ROOT = Path(__file__).resolve().parents[1]
+DOMAIN = 71
+DEMO = ROOT / "bags" / "curved_raster" / "pass_3"
+TOPICS = "ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
+HOG = "import time\nend = time.time() + 600\nwhile time.time() < end:\n    pass\n"
+
+
+def sh(*args, timeout=180, env=None):
+    env = dict(env or os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
+    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def lockstep_grind(run: Path) -> dict:
+    """Bring up a lockstep cell in ``run``, reproduce the demonstration, return the metrics."""
+    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", DOMAIN,
+            "--record-topics", TOPICS, "--lockstep", timeout=240)
+    try:
+        assert up.returncode == 0, up.stderr
+        assert "GEO_DMP_LOCKSTEP=1" in (run / "env.sh").read_text()
+        started = sh(ROOT / "scripts/start_node.sh", run, "dmp_stepper", "-p", f"demo_bag:={DEMO}",
+                     "-p", "tool_frame:=tool_disc_tcp")
+        assert started.returncode == 0, started.stderr
+        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                   GEO_DMP_LOCKSTEP="1")
+        py = [sys.executable, "-m"]
+        assert sh(*py, "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services", "/dmp_stepper/start",
+                  env=env, timeout=120).returncode == 0
+        rec = sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/start", "--timeout", "10", env=env)
+        assert rec.returncode == 0, rec.stderr
+        bag = Path(rec.stdout.strip().splitlines()[-1])
+        grind = sh(*py, "geo_dmp_ros.tools.reproduce_in_cell", "--demo-bag", DEMO, "--stepper", "/dmp_stepper",
+                   "--tool-frame", "tool_disc_tcp", env=env, timeout=400)
+        stop = sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/stop", "--timeout", "10", env=env)
+        assert grind.returncode == 0, grind.stderr + grind.stdout
+        assert stop.returncode == 0, stop.stderr
+        log = (run / "logs" / "dmp_stepper.log").read_text()
+        assert "geo pass complete" in log and " 0 missed periods" in log, log[-2000:]  # nothing is late in lockstep
+    finally:
+        down = sh(ROOT / "scripts/cell_down.sh", run, timeout=60)
+        assert down.returncode == 0, down.stderr
+    m, _ = grind_metrics(bag, "curved")
+    assert m["lockstep"] is True and m["representative"] is True, m
+    return m
+
+
+@pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
+def test_two_lockstep_grinds_give_the_same_errors_one_of_them_beside_a_cpu_hog(tmp_path):
+    quiet = lockstep_grind(tmp_path / "quiet")
+    hog = subprocess.Popen([sys.executable, "-c", HOG])
+    try:
+        os.sched_setaffinity(hog.pid, {0})  # one of the two cores, fully busy
+        time.sleep(0.5)
+        busy = lockstep_grind(tmp_path / "busy")
+    finally:
+        hog.kill()
+        hog.wait(timeout=10)
+    assert quiet["contact_s"] > 5.0, quiet
+    for key in ("force_error_n", "orientation_error_deg", "position_error_mm"):
+        for stat in ("rms", "max"):
+            a, b = quiet[key][stat], busy[key][stat]
+            assert abs(a - b) <= 0.01 * max(abs(a), 1e-3), (key, stat, a, b)
+    a, b = quiet["path_deviation_mm"]["lateral"]["rms"], busy["path_deviation_mm"]["lateral"]["rms"]
+    assert abs(a - b) <= 0.01 * max(a, 1e-3), (a, b)
+    assert abs(quiet["contact_s"] - busy["contact_s"]) <= 0.01 * quiet["contact_s"]
