@@ -124,7 +124,6 @@ Parameters (doubles need a decimal point on the command line: ``-p rate_hz:=500.
 from __future__ import annotations
 
 import gc
-import json
 import math
 import signal
 import sys
@@ -148,6 +147,7 @@ from ..core.demonstration import Demonstration
 from ..core.skill import SynchronizedSkill, TimeIndexedSkill, fit_skill
 from . import cdr
 from . import conversions as conv
+from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
 from .intake import SubscriptionWaiter
 from .realtime import promote_threads, restore_threads
 from .reference_msgs import REFERENCE_QOS, cloud_to_reference
@@ -168,12 +168,6 @@ FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=
 #: ``~/status``: reliable, transient local, the last 10 (a late subscriber sees the recent story).
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: The impedance controller's ``~/status``: reliable, transient local, depth 1 (its latest state).
-CONTROLLER_STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Controller states that end a running pass (latched until the controller's reset; its
-#: transient ``sensor_lost`` either recovers or becomes ``sensor_fault``).
-CONTROLLER_FAULT_STATES: tuple[str, ...] = ("fault", "sensor_fault")
 #: Lockstep: the control period assumed until two tool_pose stamps tell it (the controller's
 #: 125 Hz), and the longest gap between two tool_pose stamps taken as one period, ns.
 DEFAULT_CYCLE_NS = 8_000_000
@@ -566,18 +560,14 @@ class DmpStepper(Node):
     def _on_controller_status(self, msg: String) -> None:
         """The controller's JSON status (executor thread, once per controller state change): keep
         its latest fault and, if a pass runs, end it (the loop checks ``run.stop`` every period)."""
-        try:
-            st = json.loads(msg.data)
-        except ValueError:
+        fault = controller_fault(msg.data)
+        if fault is None:
             return
-        if not isinstance(st, dict):
-            return
-        state = str(st.get("state", ""))
-        if state not in CONTROLLER_FAULT_STATES:
+        state, why = fault
+        if not state:
             self._controller_fault = ""
             return
         assert self._controller_sub is not None
-        why = str(st.get("fault") or "") or "no reason given"
         self._controller_fault = f"{why} (state {state} on {self._controller_sub.topic_name})"
         with self._cv:
             run = self._run if self._streaming else None

@@ -9,7 +9,6 @@ Equivalent on a full Jazzy install::
 """
 from __future__ import annotations
 
-import json
 import os
 import re
 import time
@@ -27,6 +26,7 @@ from std_srvs.srv import Trigger
 
 from ..core import quaternion as quat
 from .conversions import pose_from_msg, pose_stamped, stamp_from_ns, stamp_to_ns, wrench_stamped
+from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
 from .realtime import promote_threads, restore_threads
 
 
@@ -106,18 +106,15 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     faults: list[str] = []
 
     def on_status(m: String) -> None:
-        try:
-            st = json.loads(m.data)
-        except ValueError:
+        fault = controller_fault(m.data)
+        if fault is None:
             return
-        if str(st.get("state", "")) in ("fault", "sensor_fault"):
-            faults.append(f"{st.get('state')}: {st.get('fault', '')}")
+        if fault[0]:
+            faults.append(f"{fault[0]}: {fault[1]}")
         else:
             faults.clear()
 
-    node.create_subscription(String, f"{controller}/status", on_status,
-                             QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    node.create_subscription(String, f"{controller}/status", on_status, CONTROLLER_STATUS_QOS)
     end = time.monotonic() + timeout
     while not measured and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -186,10 +183,6 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
         restore_threads(promotion)
 
 
-#: Controller states that end a pass (as the stepper's ``CONTROLLER_FAULT_STATES``; its transient
-#: ``sensor_lost`` either recovers or becomes ``sensor_fault``).
-CONTROLLER_FAULT_STATES = ("fault", "sensor_fault")
-
 
 def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float,
                    silence_timeout: float = 5.0, controller: str = "/impedance_controller",
@@ -214,23 +207,16 @@ def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_ti
         progress[0], heard[0] = m.data, time.monotonic()
 
     def on_controller(m: String) -> None:
-        try:
-            st = json.loads(m.data)
-        except ValueError:
-            return
-        if not isinstance(st, dict):
-            return
-        state = str(st.get("state", ""))
-        ctl_fault[:] = [f"{state}: {st.get('fault') or 'no reason given'}"] if state in CONTROLLER_FAULT_STATES else []
+        fault = controller_fault(m.data)
+        if fault is not None:
+            ctl_fault[:] = [f"{fault[0]}: {fault[1]}"] if fault[0] else []
 
     node.create_subscription(Float64, "grind/progress", on_progress, qos_profile_sensor_data)
     node.create_subscription(String, f"{stepper}/status", lambda m: status.append(m.data),
                              QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                         durability=DurabilityPolicy.TRANSIENT_LOCAL))
     if controller:
-        node.create_subscription(String, f"{controller}/status", on_controller,
-                                 QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        node.create_subscription(String, f"{controller}/status", on_controller, CONTROLLER_STATUS_QOS)
     client = node.create_client(Trigger, f"{stepper}/start")
     deadline = time.monotonic() + timeout
     while True:

@@ -42,7 +42,7 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -520,28 +520,24 @@ class ImpedanceController(Node):
 
     def _take_batch(self, now: float) -> None:
         """Everything that came since the last cycle, oldest first."""
-        for data in self._in_wrench.drain():
-            try:
-                sec, nsec, frame, w = cdr.read_wrench(data)
-            except ValueError as exc:
-                self._reject("ft_sensor/wrench", safety.Rejected("malformed", str(exc)))
-                continue
-            self._wrench_in(sec * 1_000_000_000 + nsec, frame, w, now)
+        for stamp_ns, frame, w in self._decoded(self._in_wrench, cdr.read_wrench, "ft_sensor/wrench"):
+            self._wrench_in(stamp_ns, frame, w, now)
         t_sp = self._sim_now if self.lockstep else now
-        for data in self._in_pose.drain():
+        for stamp_ns, frame, (px, py, pz, qx, qy, qz, qw) in self._decoded(self._in_pose, cdr.read_pose,
+                                                                          "grind/desired_pose"):
+            self._desired_pose_in(stamp_ns, frame, (px, py, pz), (qw, qx, qy, qz), t_sp)
+        for stamp_ns, frame, w in self._decoded(self._in_force, cdr.read_wrench, "grind/desired_wrench"):
+            self._desired_wrench_in(stamp_ns, frame, w, t_sp)
+
+    def _decoded(self, intake: RawIntake, read: Callable[[bytes], tuple], topic: str) -> Iterator[tuple]:
+        """(stamp ns, frame, values) of each waiting message; a malformed one is rejected."""
+        for data in intake.drain():
             try:
-                sec, nsec, frame, (px, py, pz, qx, qy, qz, qw) = cdr.read_pose(data)
+                sec, nsec, frame, values = read(data)
             except ValueError as exc:
-                self._reject("grind/desired_pose", safety.Rejected("malformed", str(exc)))
+                self._reject(topic, safety.Rejected("malformed", str(exc)))
                 continue
-            self._desired_pose_in(sec * 1_000_000_000 + nsec, frame, (px, py, pz), (qw, qx, qy, qz), t_sp)
-        for data in self._in_force.drain():
-            try:
-                sec, nsec, frame, w = cdr.read_wrench(data)
-            except ValueError as exc:
-                self._reject("grind/desired_wrench", safety.Rejected("malformed", str(exc)))
-                continue
-            self._desired_wrench_in(sec * 1_000_000_000 + nsec, frame, w, t_sp)
+            yield sec * 1_000_000_000 + nsec, frame, values
 
     def _await_cycle_inputs(self) -> None:
         """Lockstep: wait until the F/T readings up to this cycle's stamp have come and, while a
