@@ -16,3 +16,6 @@
     start_clearance: 0.02     # m above the part along its normal
     world_frame: world
     command_timeout: 0.5      # s without joint_commands -> hold the measured joints (0: keep the last set-point)
+    legacy_io: false          # true: message objects, one executor callback per command (for comparison)
+    lockstep: false           # true: every lockstep_steps steps wait for the controller's command (sim time)
+    lockstep_steps: 8         # physics steps per control cycle in lockstep (1 kHz / 125 Hz)

@@ -27,8 +27,16 @@ keeps it finite, inside the joint limits and within ``1.5 qd_max / rate`` of the
 The cycle runs at ``rate`` in the driver's time: each time the ``joint_states`` stamps have
 advanced by 1/rate (``tick_source`` joint_states; the simulated cell stamps with its simulated
 time), so the law's fixed period holds when the simulation runs slower than real time or a
-message is dropped; a wall-clock timer keeps the watchdogs and ``~/status`` going when
-joint_states stop. ``tick_source`` timer paces it by the wall clock alone.
+message is dropped; when joint_states stop, the cycle goes on at the wall-clock rate for the
+watchdogs and ``~/status``. ``tick_source`` timer paces it by the wall clock alone.
+
+The cycle runs in its own thread ("control"), not in executor callbacks: the four input streams
+are read as raw CDR batches (:mod:`.intake`, :mod:`.cdr`), woken by joint_states, so no 1 kHz
+stream costs an executor callback per message; services, parameters and diagnostics stay on
+the executor. ``legacy_io`` true restores one callback per message (for comparison).
+``lockstep`` true: the cycle waits for its F/T readings and set-points and answers the driver
+every cycle, with all watchdogs on simulated time (docs/robot_cell.md, "Real time on two cores,
+and lockstep").
 
 Parameters: see ``config/impedance_controller.yaml``; every number has a range-checked
 descriptor and combinations are checked on set (a bad value is refused with its reason).

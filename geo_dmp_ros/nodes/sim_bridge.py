@@ -27,6 +27,12 @@ come, a gap longer than ``command_timeout`` makes the drive hold the joints wher
 measured, which takes the impedance spring's pre-load off: a tool pressing on the part stops
 pressing instead of pushing on with the last set-point. The next command is followed again.
 
+The 1 kHz streams go out as CDR bytes (:mod:`.cdr`) and the physics thread takes
+``joint_commands`` itself (``legacy_io`` true: message objects and an executor callback per
+command, for comparison). ``lockstep`` true: every ``lockstep_steps`` steps the simulation waits
+for the controller's command stamped with that simulated time, and every stamp is simulated
+time (docs/robot_cell.md, "Real time on two cores, and lockstep").
+
 Parameters: see ``config/sim_bridge.yaml``.
 """
 from __future__ import annotations
