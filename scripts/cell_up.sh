@@ -6,8 +6,10 @@
 # The nodes run at niceness --nice (default -10, where permitted): the simulation and the
 # controllers are real-time loops, and a busy machine otherwise starves them.
 # --lockstep: simulated time advances only when the controller's command for the cycle has
-# come (and it waits for the stepper's set-points); every node runs on /clock (use_sim_time),
-# so a grind gives the same result however busy the machine is. start_node.sh follows it.
+# come (and it waits for the stepper's set-points); every stamp is simulated time and the nodes
+# time everything by those stamps, so a grind gives the same result however busy the machine
+# is. start_node.sh follows it. (Not use_sim_time: each /clock subscription is an executor
+# callback at 125 Hz, 5-25 % of a core per node here, and nothing in the cell needs it.)
 #
 # Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|chamfer] [--tool disc|pen]
 #          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]...
@@ -69,9 +71,9 @@ q0="$(python -m geo_dmp_ros.tools.start_joints --part "$part" --tool "$tool")"
 recorder_args=(-p "output_dir:=$run_dir/bags")
 [ -z "$topics" ] || recorder_args+=(-p "topics:=[${topics}]")
 
-# Lockstep: the bridge owns the simulated time (/clock); the others run on it.
+# Lockstep: the bridge owns the simulated time (its stamps and /clock); the others follow it.
 bridge_ls=() sim_time=()
-if [ "$lockstep" = 1 ]; then bridge_ls=(-p lockstep:=true); sim_time=(-p use_sim_time:=true -p lockstep:=true); fi
+if [ "$lockstep" = 1 ]; then bridge_ls=(-p lockstep:=true); sim_time=(-p lockstep:=true); fi
 set -m  # job control: each node gets its own process group and does not ignore SIGINT
 start sim_bridge sim_bridge --ros-args --params-file "$config/sim_bridge.yaml" \
   -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0" "${bridge_ls[@]}"

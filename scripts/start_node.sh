@@ -2,7 +2,7 @@
 # Start one more node in a cell brought up by scripts/cell_up.sh: a background process on the
 # cell's ROS_DOMAIN_ID, log in RUN_DIR/logs/NODE.log, PID in RUN_DIR/pids/NODE.pid (so
 # scripts/cell_down.sh stops it too). config/NODE.yaml is applied first when it exists. In a
-# cell brought up with --lockstep the node runs on /clock (use_sim_time, lockstep).
+# cell brought up with --lockstep the node gets lockstep:=true (it follows the simulated time).
 #
 # Usage: scripts/start_node.sh RUN_DIR NODE [-p NAME:=VALUE]... [--name NAME]
 set -euo pipefail
@@ -15,7 +15,7 @@ source "$run_dir/env.sh"
 name=$node
 args=(--ros-args)
 [ ! -f "$here/../config/$node.yaml" ] || args+=(--params-file "$here/../config/$node.yaml")
-[ "${GEO_DMP_LOCKSTEP:-0}" != 1 ] || args+=(-p use_sim_time:=true -p lockstep:=true)
+[ "${GEO_DMP_LOCKSTEP:-0}" != 1 ] || args+=(-p lockstep:=true)
 while [ $# -gt 0 ]; do
   case $1 in
     -p) args+=(-p "$2"); shift 2 ;;
