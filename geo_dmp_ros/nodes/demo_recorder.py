@@ -58,6 +58,7 @@ from std_srvs.srv import Trigger
 
 from ..io.bag_writer import BagWriter
 from .intake import IntakeGroup
+from .realtime import promote_threads
 from .runner import run_node
 
 #: Types of the topic contract (DESIGN.md), used when a configured topic names no type.
@@ -156,6 +157,10 @@ class DemoRecorder(Node):
             "reliability", "auto", ParameterDescriptor(additional_constraints="auto|best_effort|reliable")
         )
         self.declare_parameter("autostart", False)
+        self.declare_parameter(
+            "thread_priority", 40, ParameterDescriptor(
+                description="SCHED_FIFO priority of the intake (and, 2 below, the process's other threads) where "
+                            "permitted; 0 = normal scheduling", integer_range=[IntegerRange(from_value=0, to_value=99)]))
 
         self._compression = self._choice("compression", ("zstd", "lz4", "none"))
         self._reliability = self._choice("reliability", ("auto", "best_effort", "reliable"))
@@ -290,6 +295,12 @@ class DemoRecorder(Node):
     # -- recording ----------------------------------------------------------------------------
 
     def _intake_loop(self) -> None:
+        # Real-time priority, below the cell's control loops: at normal priority, in geo-dmp bench
+        # cell on a loaded machine, the recorder lost bursts of 41-277 messages of every topic at
+        # once (clock included) in 4 of 5 runs, while another subscriber received them all.
+        promotion = promote_threads(int(self.get_parameter("thread_priority").value))
+        if promotion.refused:
+            self.get_logger().warning(f"{promotion.refused}: the intake runs with normal scheduling")
         while not self._stop_intake.wait(POLL_PERIOD):
             try:
                 self._take_all()

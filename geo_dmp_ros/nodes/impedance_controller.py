@@ -72,6 +72,7 @@ from ..robot.kinematics import RobotModel
 from . import cdr
 from . import conversions as conv
 from .intake import IntakeGroup, RawIntake, SubscriptionWaiter
+from .realtime import promote_threads, restore_threads
 from .runner import run_node
 
 #: Lockstep: joint_states silent this long (wall clock, s) means the driver is gone, not waiting
@@ -109,6 +110,8 @@ PARAMETERS: tuple[_Param, ...] = (
            "an empty JointState the driver waits for", True),
     _Param("lockstep_wait", 0.3, 0.05, 30.0, "lockstep: wall-clock seconds a cycle waits for its "
            "set-point before taking the stream as ended", True),
+    _Param("thread_priority", 55, 0, 99, "SCHED_FIFO priority of the control thread where permitted "
+           "(0 = normal scheduling): below the simulation's physics (60), above the stepper (50)", True),
     _Param("world_frame", "world", None, None, "frame_id required on grind/desired_pose", True),
     _Param("tool_frame", "", None, None, "frame_id accepted on grind/desired_wrench besides 'tool' "
            "('' = the mounted tool's TCP frame, tool_<tool>_tcp)", True),
@@ -244,6 +247,7 @@ class ImpedanceController(Node):
         self.legacy_io = bool(v["legacy_io"])
         self.lockstep = bool(v["lockstep"])
         self.lockstep_wait = float(v["lockstep_wait"])
+        self.thread_priority = int(v["thread_priority"])
         if self.lockstep and self.legacy_io:
             raise ValueError("impedance_controller: lockstep needs the control thread (legacy_io false)")
         self.pub_cmd = self.create_publisher(JointState, "joint_commands", qos)
@@ -481,6 +485,15 @@ class ImpedanceController(Node):
         """Wake on joint_states (or every period when they stop), run the cycle when due."""
         waiter = SubscriptionWaiter(self, [self._in_joints])
         period = 1.0 / self.rate
+        promotion = promote_threads(self.thread_priority)
+        if promotion.refused:
+            self.get_logger().warning(f"{promotion.refused}: the control thread runs with normal scheduling")
+        try:
+            self._cycles(waiter, period)
+        finally:
+            restore_threads(promotion)
+
+    def _cycles(self, waiter: SubscriptionWaiter, period: float) -> None:
         while not self._closing.is_set():
             try:
                 # Right after a cycle the next one is most of a period away: sleep through the

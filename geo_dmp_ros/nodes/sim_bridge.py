@@ -55,6 +55,7 @@ from ..sim.cell import Cell
 from . import cdr
 from . import conversions as conv
 from .intake import RawIntake, SubscriptionWaiter
+from .realtime import promote_threads, restore_threads
 from .runner import run_node
 
 
@@ -83,6 +84,11 @@ class SimBridge(Node):
         self.legacy_io = bool(p("legacy_io", False).value)
         self.lockstep = bool(p("lockstep", False).value)
         self.lockstep_steps = int(p("lockstep_steps", 8).value)
+        # The physics thread is the plant: SCHED_FIFO where permitted (0 = normal scheduling), above
+        # the controller (55) and the stepper (50), so other work on the machine cannot slow it.
+        self.thread_priority = int(p("thread_priority", 60).value)
+        if not 0 <= self.thread_priority <= 99:
+            raise ValueError(f"thread_priority must be in [0, 99], got {self.thread_priority}")
         if self.lockstep and self.legacy_io:
             raise ValueError("lockstep needs legacy_io false (the physics thread takes the commands)")
         if self.lockstep and not 1 <= self.lockstep_steps <= 1000:
@@ -213,6 +219,15 @@ class SimBridge(Node):
 
     # -- physics thread ---------------------------------------------------------------------
     def _physics_loop(self) -> None:
+        promotion = promote_threads(self.thread_priority)
+        if promotion.refused:
+            self.get_logger().warning(f"{promotion.refused}: the physics runs with normal scheduling")
+        try:
+            self._physics_steps()
+        finally:
+            restore_threads(promotion)
+
+    def _physics_steps(self) -> None:
         dt = 1.0 / self.rate
         dt_ns = int(round(1e9 / self.rate))
         start = time.monotonic()

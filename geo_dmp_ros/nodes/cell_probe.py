@@ -1,0 +1,350 @@
+"""The ROS clients of ``geo-dmp bench cell``: the external stream subscriber and the pass driver.
+
+:func:`run_subscriber` is the *external subscriber*, a process of its own
+(``python -m geo_dmp_ros.nodes.cell_probe --out FILE``, domain from ``ROS_DOMAIN_ID``). It must
+not disturb what it measures, so no executor runs in it: it subscribes raw (serialized, never
+deserialized) to the 1 kHz streams ``joint_states``, ``ft_sensor/wrench``,
+``grind/desired_pose`` and to ``joint_commands``, ``clock`` and ``sim/real_time_factor``
+(best effort, deep histories), and every :data:`POLL_PERIOD` takes whatever waits, keeping the
+middleware's receive time of each message (``received_timestamp``, wall clock, set by the DDS
+thread on arrival, so a late take does not move it) and, for ``grind/desired_pose``, the
+publisher's source timestamp (which tells the bench's hover set-points from the stepper's). The
+simulated time of ``clock`` is read straight from its CDR bytes. On SIGTERM or SIGINT it writes
+everything to ``FILE`` (``.npz``) and exits 0.
+
+:class:`PassDriver` runs in the bench process: it waits until the cell is ready (stepper
+learned, recorder and subscriber subscribed), starts the recorder, brings the tool above the
+demonstration's first pose (:func:`~geo_dmp_ros.nodes.grind_client.hover_above`, as
+:func:`~geo_dmp_ros.nodes.grind_client.reproduce` does), starts the stepper, calls back at the
+pass's edges (its ``running`` and its ``done`` status) and stops the recorder.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import signal
+import struct
+import sys
+import time
+from array import array
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64, String
+from std_srvs.srv import Trigger
+
+from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
+
+#: What the external subscriber takes: topic -> message type (all taken raw).
+SUBSCRIBED = {
+    "joint_states": JointState,
+    "ft_sensor/wrench": WrenchStamped,
+    "grind/desired_pose": PoseStamped,
+    "joint_commands": JointState,
+    "clock": Clock,
+    "sim/real_time_factor": Float64,
+}
+#: Seconds between two takes (the histories below hold 1 s of a 1 kHz stream).
+POLL_PERIOD = 0.005
+SUBSCRIBER_NODE = "cell_subscriber"
+#: How long (s) the stepper has to end the pass itself once the controller reported a fault.
+FAULT_GRACE = 2.0
+_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
+                  durability=DurabilityPolicy.VOLATILE)
+_LATCHED = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _npz_key(topic: str) -> str:
+    return topic.replace("/", "__")
+
+
+def _cdr_fields(data: bytes, fmt: str) -> tuple:
+    """Unpack ``fmt`` (no byte order) from the start of a CDR payload (after its 4-byte header)."""
+    order = "<" if len(data) > 1 and data[1] & 1 else ">"
+    return struct.unpack_from(order + fmt, data, 4)
+
+
+def run_subscriber(out: Path, poll: float = POLL_PERIOD) -> int:
+    """The external subscriber's main loop (see the module doc); returns the exit code."""
+    stopping = [False]
+
+    def on_signal(_signo: int, _frame: object) -> None:
+        stopping[0] = True
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(SUBSCRIBER_NODE, enable_rosout=False, start_parameter_services=False)
+    subs = {t: node.create_subscription(cls, t, lambda _m: None, _QOS, raw=True) for t, cls in SUBSCRIBED.items()}
+    recv = {t: array("q") for t in subs}
+    source = array("q")  # grind/desired_pose only
+    sim_ns = array("q")  # clock only
+    rtf = array("d")  # sim/real_time_factor only
+    clock = time.time_ns
+    print(f"{SUBSCRIBER_NODE}: subscribed to {', '.join(subs)} (domain {node.context.get_domain_id()})", flush=True)
+
+    def take_all() -> int:
+        n = 0
+        for topic, sub in subs.items():
+            times = recv[topic]
+            handle, msg_type = sub.handle, sub.msg_type
+            while True:
+                with handle:
+                    taken = handle.take_message(msg_type, True)
+                if taken is None:
+                    break
+                data, info = taken
+                times.append(info.get("received_timestamp") or clock())
+                n += 1
+                if topic == "grind/desired_pose":
+                    source.append(info.get("source_timestamp") or times[-1])
+                elif topic == "clock":
+                    sec, nsec = _cdr_fields(data, "iI")
+                    sim_ns.append(sec * 1_000_000_000 + nsec)
+                elif topic == "sim/real_time_factor":
+                    rtf.append(_cdr_fields(data, "d")[0])
+        return n
+
+    try:
+        while not stopping[0]:
+            time.sleep(poll)
+            take_all()
+        take_all()
+    finally:
+        arrays = {_npz_key(t): np.frombuffer(a, dtype=np.int64) if len(a) else np.zeros(0, np.int64)
+                  for t, a in recv.items()}
+        arrays["desired_pose_source_ns"] = np.frombuffer(source, dtype=np.int64) if len(source) else np.zeros(0, np.int64)
+        arrays["clock_sim_ns"] = np.frombuffer(sim_ns, dtype=np.int64) if len(sim_ns) else np.zeros(0, np.int64)
+        arrays["rtf_reports"] = np.frombuffer(rtf, dtype=np.float64) if len(rtf) else np.zeros(0)
+        tmp = out.with_name(out.name + ".part.npz")
+        np.savez(tmp, **arrays)
+        os.replace(tmp, out)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    print(f"{SUBSCRIBER_NODE}: wrote {out}: " + ", ".join(f"{t} {len(a)}" for t, a in recv.items()), flush=True)
+    return 0
+
+
+def load_subscriber_record(path: Path) -> dict[str, np.ndarray]:
+    """What :func:`run_subscriber` wrote: receive times (ns, wall clock) per topic, plus
+    ``desired_pose_source_ns``, ``clock_sim_ns`` and ``rtf_reports``."""
+    with np.load(path) as z:
+        out = {k: z[k] for k in z.files}
+    for topic in SUBSCRIBED:
+        out[topic] = out.pop(_npz_key(topic), np.zeros(0, np.int64))
+    return out
+
+
+# -- the pass driver (bench process) ----------------------------------------------------------
+@dataclass
+class PassRecord:
+    """What the driver saw of one pass (wall clock ns unless said otherwise)."""
+
+    bag: str = ""
+    start_call_ns: int = 0
+    start_message: str = ""
+    final_status: str = ""
+    recorder_stop: str = ""
+    statuses: list[str] = field(default_factory=list)
+    hover_s: float = 0.0
+
+
+class PassFailed(RuntimeError):
+    """The pass could not be run or did not complete; the message says why. ``record`` is what
+    :meth:`PassDriver.run_pass` saw up to the failure (None before it began)."""
+
+    record: PassRecord | None = None
+
+
+class PassDriver:
+    """The bench's ROS client on ``domain`` (default context, no signal handlers).
+
+    ``alive()`` is polled while waiting: it returns "" while every node lives, else what died
+    (and its log); the driver then raises :class:`PassFailed` with that text.
+    """
+
+    def __init__(self, domain: int, alive: Callable[[], str], stepper: str = "dmp_stepper",
+                 recorder: str = "demo_recorder", controller: str = "impedance_controller") -> None:
+        rclpy.init(domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("cell_bench")
+        self.alive = alive
+        self.stepper, self.recorder, self.controller = stepper, recorder, controller
+        self.statuses: list[str] = []
+        self.controller_fault = ""  # the controller's latest fault ("state: reason"), "" while none
+        self._fault_since = 0.0
+        self.node.create_subscription(String, f"/{stepper}/status", lambda m: self.statuses.append(m.data), _LATCHED)
+        self.node.create_subscription(String, f"/{controller}/status", self._on_controller, CONTROLLER_STATUS_QOS)
+
+    def _on_controller(self, msg: String) -> None:
+        fault = controller_fault(msg.data)
+        if fault is None:
+            return
+        if fault[0] and not self.controller_fault:
+            self._fault_since = time.monotonic()
+        self.controller_fault = f"{fault[0]}: {fault[1]}" if fault[0] else ""
+
+    def _check_alive(self) -> None:
+        dead = self.alive()
+        if dead:
+            raise PassFailed(dead)
+
+    def _spin_until(self, cond: Callable[[], bool], timeout: float, what: str, step: float = 0.02) -> None:
+        end = time.monotonic() + timeout
+        next_check = 0.0
+        while not cond():
+            now = time.monotonic()
+            if now > end:
+                raise PassFailed(f"{what} within {timeout:.0f} s")
+            if now >= next_check:
+                self._check_alive()
+                next_check = now + 0.5
+            rclpy.spin_once(self.node, timeout_sec=step)
+
+    def call(self, service: str, timeout: float = 20.0) -> Trigger.Response:
+        client = self.node.create_client(Trigger, service)
+        try:
+            self._spin_until(client.service_is_ready, timeout, f"{service} did not appear")
+            future = client.call_async(Trigger.Request())
+            self._spin_until(future.done, timeout, f"{service} did not answer", step=0.005)
+            if future.result() is None:
+                raise PassFailed(f"{service} failed: {future.exception()}")
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def _subscribed(self, topics: Sequence[str], node_name: str) -> bool:
+        for t in topics:
+            names = {i.node_name for i in self.node.get_subscriptions_info_by_topic(t)}
+            if node_name not in names:
+                return False
+        return True
+
+    def wait_ready(self, recorded: Sequence[str], timeout: float = 120.0) -> str:
+        """Until the stepper has learned its skill and the recorder and the subscriber are
+        subscribed to their topics; returns the stepper's "learned" status."""
+        def learned() -> bool:
+            for s in self.statuses:
+                if s.startswith("refused:") and "failed" in s:
+                    raise PassFailed(f"{self.stepper} could not learn: {s}")
+            return any(s.startswith("idle:") and "learned" in s for s in self.statuses)
+
+        self._spin_until(learned, timeout, f"{self.stepper} learned no skill")
+        rec = ["/" + t.strip("/") for t in recorded]
+        self._spin_until(lambda: self._subscribed(rec, self.recorder), 30.0,
+                         f"{self.recorder} did not subscribe to all of {', '.join(rec)}", step=0.1)
+        sub = ["/" + t for t in SUBSCRIBED if t != "sim/real_time_factor"]
+        self._spin_until(lambda: self._subscribed(sub, SUBSCRIBER_NODE), 30.0,
+                         f"{SUBSCRIBER_NODE} did not subscribe to all of {', '.join(sub)}", step=0.1)
+        return next(s for s in reversed(self.statuses) if s.startswith("idle:"))
+
+    def hover(self, first: PoseStamped, tool_frame: str, lockstep: bool) -> None:
+        """Bring the tool just above ``first`` (a node of its own, destroyed afterwards, so
+        nothing of the approach keeps running during the pass); in ``lockstep`` the approach's
+        set-points are paced and stamped by the controller's cycles (simulated time)."""
+        from .grind_client import hover_above
+
+        node = rclpy.create_node("cell_bench_hover")
+        try:
+            why = hover_above(node, first, tool_frame, lockstep=lockstep)
+        finally:
+            node.destroy_node()
+        if why:
+            raise PassFailed(f"hover above the first pose: {why}")
+
+    def run_pass(self, first: PoseStamped, tool_frame: str, on_edge: Callable[[str], None],
+                 timeout: float = 600.0, lockstep: bool = False) -> PassRecord:
+        """Recorder start, hover, stepper start; ``on_edge('begin')`` when the stepper reports
+        the pass running, ``on_edge('end')`` when it reports how it ended; recorder stop.
+        Raises :class:`PassFailed` when a step fails (the recorder is stopped anyway)."""
+        rec = PassRecord()
+        try:
+            self._run_pass(rec, first, tool_frame, on_edge, timeout, lockstep)
+        except PassFailed as exc:
+            exc.record = rec
+            raise
+        return rec
+
+    def _run_pass(self, rec: PassRecord, first: PoseStamped, tool_frame: str, on_edge: Callable[[str], None],
+                  timeout: float, lockstep: bool) -> None:
+        resp = self.call(f"/{self.recorder}/start")
+        if not resp.success:
+            raise PassFailed(f"{self.recorder}/start refused: {resp.message}")
+        rec.bag = resp.message
+        try:
+            t0 = time.monotonic()
+            self.hover(first, tool_frame, lockstep)
+            rec.hover_s = time.monotonic() - t0
+            self._check_alive()
+            seen = len(self.statuses)
+            rec.start_call_ns = time.time_ns()
+            resp = self.call(f"/{self.stepper}/start")
+            rec.start_message = resp.message
+            if not resp.success:
+                raise PassFailed(f"{self.stepper}/start refused: {resp.message}")
+            number = re.match(r"started pass (\d+)", resp.message)
+            mine = f"pass {number.group(1)}:" if number else "pass "
+            began = [False]
+
+            def ended() -> bool:
+                nonlocal seen
+                while seen < len(self.statuses):
+                    s = self.statuses[seen]
+                    seen += 1
+                    state, _, rest = s.partition(": ")
+                    if not rest.startswith(mine):
+                        continue
+                    if state == "running" and not began[0]:
+                        began[0] = True
+                        on_edge("begin")
+                    elif state in ("done", "fault", "idle"):
+                        if not began[0]:
+                            raise PassFailed(f"the pass ended before it ran: {s}")
+                        on_edge("end")
+                        rec.final_status = s
+                        return True
+                # A stepper that does not watch the controller would wait for a retracted arm
+                # (phase stopping) until the timeout: give it FAULT_GRACE s to end the pass.
+                if self.controller_fault and time.monotonic() - self._fault_since > FAULT_GRACE:
+                    raise PassFailed(f"{self.controller} reported {self.controller_fault!r} and "
+                                     f"{self.stepper} did not end the pass within {FAULT_GRACE:g} s")
+                return False
+
+            # Each status wakes the spin at once: the long step only paces the liveness checks,
+            # and keeps this process idle during the pass.
+            self._spin_until(ended, timeout, "the pass did not end", step=0.1)
+            end = time.monotonic() + 0.3  # the final zero-force set-points reach the recorder
+            while time.monotonic() < end:
+                rclpy.spin_once(self.node, timeout_sec=0.05)
+        finally:
+            rec.statuses = list(self.statuses)
+            try:
+                rec.recorder_stop = self.call(f"/{self.recorder}/stop").message
+            except PassFailed as exc:
+                rec.recorder_stop = f"stop failed: {exc}"
+        if not rec.final_status.startswith("done:"):
+            raise PassFailed(f"the pass did not complete: {rec.final_status}")
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m geo_dmp_ros.nodes.cell_probe",
+                                 description="the external subscriber of geo-dmp bench cell")
+    ap.add_argument("--out", required=True, help=".npz file written on SIGTERM / SIGINT")
+    args = ap.parse_args(argv)
+    return run_subscriber(Path(args.out))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,71 @@
+"""``geo-dmp bench cell`` as a user runs it: one chamfer pass of the ``new`` variant in a cell of
+its own (ROS_DOMAIN_ID 64). A smoke test: every metric is there and finite, the pass completed,
+the recorder's completeness was computed, every process the bench started is gone. No
+load-dependent threshold (those are the bench's targets, read from its table)."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from geo_dmp_ros.cli.cell_bench import METRICS, NODES
+
+ROOT = Path(__file__).resolve().parents[1]
+GEO_DMP = str(Path(sys.executable).parent / "geo-dmp")
+DOMAIN = 64
+
+
+def _running(pid: int, name: str) -> bool:
+    """Process ``pid`` exists and is still ``name`` (not a reused PID)."""
+    try:
+        return name.encode() in Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return False
+
+
+@pytest.mark.skipif(not (ROOT / "bags" / "chamfer" / "edge").is_dir(), reason="bags/chamfer/edge not shipped")
+def test_bench_cell_smoke(tmp_path: Path) -> None:
+    out = tmp_path / "bench_cell.json"
+    work = tmp_path / "work"
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    # Half the demonstration's pace: at full pace the reproduced chamfer pass re-lands after the
+    # demonstration's force dip (~40 % of the path) and the controller faults (no contact within
+    # 30 mm), even on a quiet machine; at half pace it gets through.
+    r = subprocess.run([GEO_DMP, "bench", "cell", "--variants", "new", "--domains", str(DOMAIN), "--speed", "0.5",
+                        "--out", str(out), "--work", str(work)],
+                       capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    assert "passes completed" in r.stdout and "CPU the four nodes (cores)" in r.stdout
+    res = json.loads(out.read_text())
+    assert res["config"]["variants"] == ["new"] and res["config"]["domains"] == [DOMAIN]
+    summary = res["summary"]["new"]
+    assert summary["runs"] == summary["completed"] == 1
+    run = res["runs"][0]
+    assert run["completed"] and not run["failure"], run["failure"]
+    for m in METRICS:
+        value = run["metrics"].get(m.key)
+        assert isinstance(value, (int, float)) and math.isfinite(value), (m.key, value)
+        assert summary["metrics"][m.key]["n"] == 1
+    assert set(run["exit_codes"]) == {*NODES, "subscriber"}
+    # The pass: what the stepper published and what the recorder kept of it.
+    details = run["details"]
+    assert details["stepper_final_status"].startswith("done: pass 1:")
+    assert run["metrics"]["setpoints"] > 1000 and run["metrics"]["pass_s"] > 1.0
+    recorder = details["recorder"]
+    assert recorder["published"] == run["metrics"]["setpoints"] + 5  # plus the final zero-force set-points
+    assert 0 < recorder["desired_pose_in_bag_after_start"] <= recorder["published"]
+    assert 0 < run["metrics"]["recorder_completeness_pct"] <= 100.0
+    assert Path(recorder["bag"]).is_dir()
+    assert all(run["metrics"][f"cpu_{n}"] > 0 for n in NODES)
+    assert set(res["checks"]["new"]) >= {"passes_completed", "cpu_nodes_sum", "real_time_factor"}
+    # Every process the bench started has ended.
+    assert set(details["pids"]) == {*NODES, "subscriber"}
+    name_in_cmdline = {"subscriber": "cell_probe"}
+    assert not [n for n, pid in details["pids"].items() if _running(pid, name_in_cmdline.get(n, n))]
+    for name in (*NODES, "subscriber"):
+        assert (work / "new_1" / "logs" / f"{name}.log").is_file()
