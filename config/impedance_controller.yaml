@@ -25,6 +25,11 @@
     tangential_gain: 4.0       # 1/s, integral on tangential position error
     tangential_deadband: 0.00005  # m
     max_tangential_correction: 0.005  # m
+    # Fixed in the law (robot/control_law.py LawParams, not node parameters yet): the measured
+    # reaction across the tool axis (a contact normal off the axis: the pen on the chamfer,
+    # 0.58 fn) is fed forward with the force reference (lateral_ff_gain 1, low-pass 0.04 s,
+    # at most 1 N per N of fn, friction along the sliding velocity left out, held below
+    # 2 mm/s), and contact counts as lost only after 24 ms below release_force (release_time).
     # -- limits (breaking one starts a safe retract, latched until ~/reset_fault or ~/enable)
     max_offset: 0.03           # m beyond the desired pose without contact -> retract
     max_force: 60.0            # N measured -> retract; desired forces must be below it

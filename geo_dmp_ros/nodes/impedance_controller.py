@@ -110,8 +110,9 @@ PARAMETERS: tuple[_Param, ...] = (
            "an empty JointState the driver waits for", True),
     _Param("lockstep_wait", 0.3, 0.05, 30.0, "lockstep: wall-clock seconds a cycle waits for its "
            "set-point before taking the stream as ended", True),
-    _Param("thread_priority", 55, 0, 99, "SCHED_FIFO priority of the control thread where permitted "
-           "(0 = normal scheduling): below the simulation's physics (60), above the stepper (50)", True),
+    _Param("thread_priority", 45, 0, 99, "SCHED_FIFO priority of the control thread where permitted "
+           "(0 = normal scheduling): rate-monotonic, below the 1 kHz loops (the simulation's physics "
+           "60, the stepper 50: short steps every millisecond) and above the recorder (40)", True),
     _Param("world_frame", "world", None, None, "frame_id required on grind/desired_pose", True),
     _Param("tool_frame", "", None, None, "frame_id accepted on grind/desired_wrench besides 'tool' "
            "('' = the mounted tool's TCP frame, tool_<tool>_tcp)", True),

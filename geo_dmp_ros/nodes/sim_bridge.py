@@ -84,8 +84,9 @@ class SimBridge(Node):
         self.legacy_io = bool(p("legacy_io", False).value)
         self.lockstep = bool(p("lockstep", False).value)
         self.lockstep_steps = int(p("lockstep_steps", 8).value)
-        # The physics thread is the plant: SCHED_FIFO where permitted (0 = normal scheduling), above
-        # the controller (55) and the stepper (50), so other work on the machine cannot slow it.
+        # The physics thread is the plant: SCHED_FIFO where permitted (0 = normal scheduling), so
+        # other work on the machine cannot slow it; rate-monotonic with the cell's other loops:
+        # above the stepper (50, also 1 kHz) and the controller's 125 Hz cycle (45).
         self.thread_priority = int(p("thread_priority", 60).value)
         if not 0 <= self.thread_priority <= 99:
             raise ValueError(f"thread_priority must be in [0, 99], got {self.thread_priority}")

@@ -12,13 +12,26 @@ What one step does (period ``dt``, 125 Hz in the node):
    d offset/dt = clip(k_a (fn_d - fn), -v_approach, v_approach). Out of contact the error is
    fn_d, so the tool approaches at ``approach_speed``; in contact the offset settles where the
    measured force equals the desired one. Contact is detected at ``contact_force`` and lost
-   below ``release_force``.
+   after ``release_time`` below ``release_force`` (a dip shorter than that, e.g. the tip
+   crossing a facet edge, keeps the force reference and its feedforward: dropping them for one
+   cycle pulls the tool millimetres off the part and restarts the touch-down ramp).
 2. **Compliance compensation.** The arm is a spring (joint stiffness K): pressing with force F
    needs the set-point ahead of the joints by K^-1 J^T F. The force reference (ramped from the
    contact threshold to fn_d over ``ff_ramp_time`` after contact; the admittance regulates to
    the same ramp) is fed forward this way, so the tool is not deflected off the path by its
-   own pressing. (The measured force is not fed forward: during stick that is positive
-   feedback.)
+   own pressing. Where the surface normal is not along the tool axis (the pen, tilted 30
+   degrees from the chamfer's normal for reach) the part also pushes back across the axis,
+   tan(tilt) fn (0.58 fn on the chamfer), which the arm's lateral compliance (about 0.4 mm/N)
+   and the slow tangential integral alone turn into millimetres of sideways drift whenever the
+   force changes. So F also carries the measured reaction's direction across the tool axis:
+   F = fn_ref (z + c), c the measured across-axis force per newton of normal force (low-passed
+   over ``lateral_ff_time``, bounded by ``lateral_ff_max_ratio``). Friction is kept out of c:
+   the measured force's component along the measured sliding velocity (where kinetic friction
+   acts; the contact normal is across it) is removed, and c is only updated while the tool
+   slides faster than ``lateral_ff_min_speed`` and presses with at least ``contact_force``
+   (held otherwise: a static friction force fed forward would be positive feedback during
+   stick). The magnitude is the reference's, never the measured force's (fed forward along
+   the axis, that would be positive feedback too).
 3. **Tangential tracking.** An integral with a small dead band on the measured tangential
    position error removes what the model does not know (friction, damping lag).
 4. **Differential IK.** The kinematic reference ``q_ref`` moves towards the commanded pose
@@ -75,6 +88,9 @@ class LawParams:
         Largest offset speed (approach and release), m/s.
     contact_force, release_force : float
         Contact detection hysteresis on the measured normal force, N.
+    release_time : float
+        How long the measured force must stay below ``release_force`` before contact counts as
+        lost, s (0: at once).
     ff_ramp_time : float
         Time to ramp the force feedforward in after contact, s.
     tangential_gain : float
@@ -104,6 +120,17 @@ class LawParams:
         Damping of the least-squares step.
     posture_gain : float
         Null-space pull towards the posture per cycle (0..1).
+    lateral_ff_gain : float
+        Fraction (0..1) of the measured across-axis reaction direction fed forward with the
+        force reference (0: along the tool axis only).
+    lateral_ff_time : float
+        Low-pass time constant of that direction, s.
+    lateral_ff_max_ratio : float
+        Bound of the across-axis force per newton of normal force fed forward (the tangent of
+        the largest contact-normal tilt from the tool axis it compensates).
+    lateral_ff_min_speed : float
+        Measured TCP speed below which that direction is held (static friction), m/s; without
+        a measured velocity it is always updated.
     """
 
     dt: float = 0.008
@@ -112,6 +139,7 @@ class LawParams:
     approach_speed: float = 0.01
     contact_force: float = 2.0
     release_force: float = 0.5
+    release_time: float = 0.024
     ff_ramp_time: float = 0.3
     tangential_gain: float = 4.0
     tangential_deadband: float = 5e-5
@@ -127,6 +155,10 @@ class LawParams:
     lift_distance: float = 0.01
     ik_damping: float = 0.01
     posture_gain: float = 0.02
+    lateral_ff_gain: float = 1.0
+    lateral_ff_time: float = 0.04
+    lateral_ff_max_ratio: float = 1.0
+    lateral_ff_min_speed: float = 0.002
 
     def __post_init__(self) -> None:
         k = np.broadcast_to(np.asarray(self.stiffness, float), (7,)).copy()
@@ -145,6 +177,12 @@ class LawParams:
             raise ValueError("LawParams: posture_gain in [0, 1] and tangential_deadband >= 0")
         if not 0 <= self.lift_distance <= 0.1 or not 0 <= self.joint_margin < 0.5:
             raise ValueError("LawParams: lift_distance in [0, 0.1] m and joint_margin in [0, 0.5) rad")
+        if not 0 <= self.release_time <= 1.0:
+            raise ValueError("LawParams: release_time in [0, 1] s")
+        if (not 0 <= self.lateral_ff_gain <= 1 or not self.lateral_ff_time > 0
+                or not 0 <= self.lateral_ff_max_ratio <= 3 or self.lateral_ff_min_speed < 0):
+            raise ValueError("LawParams: need lateral_ff_gain in [0, 1], lateral_ff_time > 0 s, "
+                             "lateral_ff_max_ratio in [0, 3] and lateral_ff_min_speed >= 0 m/s")
 
 
 @dataclass(frozen=True)
@@ -162,6 +200,8 @@ class LawState:
     phase : Phase
     contact_time : float
         Time since contact was detected, s.
+    below_release : float
+        How long the measured force has been below ``release_force`` while in CONTACT, s.
     fault : str
         Why the law stopped ('' unless FAULT).
     ff_force : float
@@ -170,6 +210,9 @@ class LawState:
         ``ff_force`` when FAULT began (the retract ramps it out from there), N.
     lift : float
         How far the retract has lifted the reference so far, m.
+    lateral : ndarray, shape (3,)
+        The across-axis reaction direction fed forward: the force the arm pushes across the
+        tool axis per newton of normal force (filtered), world.
     """
 
     q_ref: Array
@@ -181,6 +224,8 @@ class LawState:
     ff_force: float = 0.0
     fault_ff: float = 0.0
     lift: float = 0.0
+    lateral: Array = field(default_factory=lambda: np.zeros(3))
+    below_release: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -331,7 +376,7 @@ def control_step(
 
     # 1. Phase and admittance.
     want_force = targets.fn > 0
-    phase, contact_time = s.phase, s.contact_time
+    phase, contact_time, below = s.phase, s.contact_time, 0.0
     if not want_force:
         phase, contact_time = Phase.FREE, 0.0
     elif fn >= params.contact_force:
@@ -339,6 +384,9 @@ def control_step(
         phase = Phase.CONTACT
     elif phase == Phase.CONTACT and fn >= params.release_force:
         contact_time += dt
+    elif phase == Phase.CONTACT and s.below_release + dt < params.release_time - 1e-9:
+        # A momentary dip (a facet edge, a bump, noise): still in contact.
+        contact_time, below = contact_time + dt, s.below_release + dt
     else:
         phase, contact_time = Phase.APPROACH, 0.0
     # Force reference: ramped in from the contact threshold after contact, so that the
@@ -356,13 +404,20 @@ def control_step(
         s = trip(s, f"no contact within {params.max_offset * 1e3:.0f} mm of the desired pose")
         return _fault_step(meas, s, params, q_min, q_max, fn, targets.fn)
 
-    # 2. Feedforward of the force reference through the joint compliance.
+    # 2. Feedforward of the force reference through the joint compliance: along the tool axis,
+    # and across it as the measured reaction's direction says (a contact normal off the axis).
     z_d = targets.rot[:, 2]
-    f_push = (fn_ref if phase == Phase.CONTACT else 0.0) * z_ref  # what the tool exerts on the part
+    lateral = _lateral_direction(meas, fn, phase, s.lateral, params)
+    ff = fn_ref if phase == Phase.CONTACT else 0.0
+    f_push = _push(ff, z_ref, lateral, params)  # what the tool exerts on the part
 
     # 3. Tangential correction from the measured position error; a dead band keeps static
-    # friction (stick) from winding the integral up into a hunting limit cycle.
-    tangential = s.tangential
+    # friction (stick) from winding the integral up into a hunting limit cycle. It stays across
+    # the current tool axis (the admittance owns the axis): the tool turns along the path (270
+    # degrees on the chamfer), and a correction kept in the world frame would tilt into the
+    # axis and lift the tool off the part (or press it in) while the admittance is not in
+    # charge (no force wanted, approaching).
+    tangential = s.tangential - (s.tangential @ z_d) * z_d
     if phase != Phase.APPROACH:
         e = targets.p - meas.p
         e_t = e - (e @ z_d) * z_d
@@ -400,9 +455,40 @@ def control_step(
 
     q_set = q_ref + (jac.T @ np.concatenate([f_push, np.zeros(3)])) / params.stiffness
     q_set = _safe_set_point(q_set, q_min, q_max, params.joint_margin)
-    ff = fn_ref if phase == Phase.CONTACT else 0.0
-    new = LawState(q_ref, offset, tangential, phase, contact_time, "", ff)
+    new = LawState(q_ref, offset, tangential, phase, contact_time, "", ff, lateral=lateral, below_release=below)
     return q_set, new, StepInfo(phase, targets.fn - fn if want_force else 0.0, offset, limited, "")
+
+
+def _push(ff: float, z: Array, lateral: Array, params: LawParams) -> Array:
+    # The force fed forward: ff along the tool axis z and ff times the reaction's direction
+    # across it (kept across the current axis: a direction held while the tool turned).
+    across = lateral - (lateral @ z) * z
+    return ff * (z + params.lateral_ff_gain * across)
+
+
+def _lateral_direction(meas: Measured, fn: float, phase: Phase, lateral: Array, params: LawParams) -> Array:
+    # The measured reaction across the tool axis per newton of normal force, as the arm must
+    # push it (minus the environment's force on the tool), without its part along the sliding
+    # velocity (kinetic friction), bounded and low-passed; held while not pressing with at
+    # least the contact threshold or while the tool does not slide (static friction).
+    if phase != Phase.CONTACT or fn < params.contact_force or params.lateral_ff_gain <= 0.0:
+        return lateral
+    push = -np.asarray(meas.force_world, float)
+    if meas.v is not None:
+        v = np.asarray(meas.v, float)
+        speed = float(np.sqrt(v @ v))
+        if speed < params.lateral_ff_min_speed:
+            return lateral
+        v = v / speed
+        push = push - (push @ v) * v
+    z_m = meas.rot[:, 2]
+    across = push - (push @ z_m) * z_m
+    ratio = across / fn
+    norm = float(np.sqrt(ratio @ ratio))
+    if norm > params.lateral_ff_max_ratio:
+        ratio = ratio * (params.lateral_ff_max_ratio / norm)
+    a = min(params.dt / params.lateral_ff_time, 1.0)
+    return lateral + a * (ratio - lateral)
 
 
 def _fault_step(meas: Measured, s: LawState, params: LawParams, q_min: Array, q_max: Array,
@@ -424,7 +510,8 @@ def _fault_step(meas: Measured, s: LawState, params: LawParams, q_min: Array, q_
         q_ref = q_ref + jac.T @ np.linalg.solve(jac @ jac.T + params.ik_damping**2 * np.eye(6), step)
         lift += dz
     q_ref = _safe_set_point(q_ref, q_min, q_max, 0.0)
-    q_set = q_ref + (jac.T @ np.concatenate([ff * z_ref, np.zeros(3)])) / params.stiffness
+    push = _push(ff, z_ref, s.lateral, params)  # ramped out as a whole: no jump
+    q_set = q_ref + (jac.T @ np.concatenate([push, np.zeros(3)])) / params.stiffness
     q_set = _safe_set_point(q_set, q_min, q_max, 0.0)
     new = replace(s, q_ref=q_ref, phase=Phase.FAULT, ff_force=ff, lift=lift)
     return q_set, new, StepInfo(Phase.FAULT, fn_d - fn, s.offset, False, s.fault)
