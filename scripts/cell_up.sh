@@ -6,19 +6,21 @@
 # The nodes run at niceness --nice (default -10, where permitted): the simulation and the
 # controllers are real-time loops, and a busy machine otherwise starves them.
 # --lockstep: simulated time advances only when the controller's command for the cycle has
-# come (and it waits for the stepper's set-points); every stamp is simulated time and the nodes
-# time everything by those stamps, so a grind gives the same result however busy the machine
-# is. start_node.sh follows it. (Not use_sim_time: each /clock subscription is an executor
-# callback at 125 Hz, 5-25 % of a core per node here, and nothing in the cell needs it.)
+# come (and it waits for the stepper's set-points); every stamp is simulated time and the
+# nodes time everything by those stamps, so a grind's result does not depend on the load.
 #
 # Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|chamfer] [--tool disc|pen]
 #          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]...
 #          [--record-topics T1,T2,...] [--nice N] [--timeout SECONDS] [--lockstep]
 # Stop it with scripts/cell_down.sh RUN_DIR.
+#
+# (start_node.sh follows --lockstep. The nodes do not get use_sim_time: a /clock subscription
+# is an executor callback at 125 Hz, which cost an idle stepper 6.8 % of a core against 0.8 %,
+# and nothing in the cell needs rclpy's clock.)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
-usage() { sed -n '2,12p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
+usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 
 [ $# -ge 1 ] && [[ $1 != -* ]] || usage
 run_dir=$1; shift
