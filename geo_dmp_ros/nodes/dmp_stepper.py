@@ -119,7 +119,19 @@ Parameters (doubles need a decimal point on the command line: ``-p rate_hz:=500.
     ``controller_status_topic`` (string, read-only, default ``/impedance_controller/status``:
     the controller status watched for faults, '' = do not watch), ``stall_timeout`` (s,
     double 0-600, default 3.0: a geo pass whose progress has not advanced for this long ends
-    with a fault; 0 = never; read at each ``~/start``).
+    with a fault; 0 = never; read at each ``~/start``; in lockstep counted in simulated time),
+    ``legacy_io`` (bool, read-only, default false: publish message objects and take tool_pose
+    deserialized, the design before the CDR path, for ``geo-dmp bench cell``), ``lockstep``
+    (bool, read-only, default false: see below), ``lockstep_timeout`` (s, default 5: lockstep
+    only, no new tool_pose for this long of wall time ends the pass with a fault).
+
+Lockstep (``lockstep`` true, in a cell started with ``scripts/cell_up.sh --lockstep``): the
+set-points are stamped and paced in simulated time instead of the wall clock. Each
+``tool_pose`` the controller publishes, stamped with its cycle's simulated time T, asks for the
+set-points up to T plus the controller's period (the gap between two tool_pose stamps, 8 ms
+until two have come); the stream thread then waits for the next one. The skill is fed that
+tool_pose for the cycle's set-points, nothing is ever late (no missed periods), and the pass
+gives the same result however busy the machine is (docs/robot_cell.md).
 """
 from __future__ import annotations
 
