@@ -176,6 +176,9 @@ MEASURED_NORM_TOL = 1e-2
 #: tool_pose: best effort (matches any publisher), only the newest sample is kept.
 FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)
+#: Lockstep: every tool_pose is kept until taken, in order (each is one control cycle).
+LOCKSTEP_FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
+                                   durability=DurabilityPolicy.VOLATILE)
 
 #: ``~/status``: reliable, transient local, the last 10 (a late subscriber sees the recent story).
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -369,6 +372,7 @@ class DmpStepper(Node):
         self._pose_writer = cdr.PoseWriter(self.frame_id)
         self._wrench_writer = cdr.WrenchWriter(self.tool_frame)
         self._measured_stamp_ns = -1  # header stamp of the newest valid tool_pose taken
+        self._took = False  # whether the last _take_measured found a message
         self._lock = threading.Lock()
         self._cv = threading.Condition(self._lock)
         self._learned: _Learned | None = None
@@ -418,7 +422,8 @@ class DmpStepper(Node):
         self._feedback_node = Node(f"{self.get_name()}_feedback", namespace=self.get_namespace(),
                                    context=self.context, start_parameter_services=False)
         self._feedback = self._feedback_node.create_subscription(PoseStamped, "tool_pose", lambda _m: None,
-                                                                 FEEDBACK_QOS, raw=not self.legacy_io)
+                                                                 LOCKSTEP_FEEDBACK_QOS if self.lockstep else FEEDBACK_QOS,
+                                                                 raw=not self.legacy_io)
         self._feedback_waiter = SubscriptionWaiter(self._feedback_node, [self._feedback])
         self._ignored_poses = 0
         self.create_service(Trigger, "~/start", self._on_start)
@@ -525,10 +530,12 @@ class DmpStepper(Node):
     def _take_measured(self) -> tuple[P3, Q4] | None:
         """The newest valid ``tool_pose`` (or the previous one if none arrived since); called by
         the stream thread only. Poses in another frame, non-finite or with a non-unit
-        quaternion are skipped and counted (reported when the stream ends)."""
+        quaternion are skipped and counted (reported when the stream ends). In lockstep the
+        subscription keeps every tool_pose and each call takes the oldest waiting one."""
         handle = self._feedback.handle
         with handle:
             taken = handle.take_message(PoseStamped, not self.legacy_io)
+        self._took = taken is not None
         if taken is None:
             return self._measured
         if self.legacy_io:
@@ -807,7 +814,11 @@ class DmpStepper(Node):
         lockstep = self.lockstep
         stamp = horizon = cycle = 0
         if lockstep:
-            outcome = self._await_cycle(-1, stop, run.lockstep_timeout)
+            # Start at the newest cycle; from then on every cycle is taken in order.
+            self._took = True
+            while self._took:
+                self._take_measured()
+            outcome = self._await_cycle(self._measured_stamp_ns, stop, run.lockstep_timeout)
             stamp = cycle = self._measured_stamp_ns
             horizon = cycle + DEFAULT_CYCLE_NS
             stamp += period_ns

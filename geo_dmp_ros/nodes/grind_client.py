@@ -144,9 +144,9 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
                 if len(stamps) == seen:
                     rclpy.spin_once(node, timeout_sec=0.01)
                     continue
-                seen = len(stamps)
-                gap = stamps[-1] - cycle
-                cycle = stamps[-1]
+                gap = stamps[seen] - cycle  # every cycle in order, each exactly once
+                cycle = stamps[seen]
+                seen += 1
                 period_ns = gap if 0 < gap <= 50_000_000 else 8_000_000
                 elapsed = period_ns * 1e-9
                 stamp = stamp_from_ns(cycle + period_ns)
@@ -175,7 +175,10 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
             pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
             if faults:
                 return f"the controller went into a fault during the approach ({faults[-1]})"
-            if not legs and np.linalg.norm(measured[-1][0] - touch) < tol:
+            # (In lockstep the pose of the cycle just served, so the approach ends on the same cycle
+            # however late this process reads.)
+            here = measured[seen - 1] if lockstep else measured[-1]
+            if not legs and np.linalg.norm(here[0] - touch) < tol:
                 return ""
         return (f"the tool did not reach the hover pose above the start in time "
                 f"({np.linalg.norm(measured[-1][0] - touch) * 1e3:.1f} mm away)")
