@@ -22,7 +22,9 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from geo_dmp_ros.nodes.realtime import promote_threads, restore_threads
 from geo_dmp_ros.nodes.spinning import spin_until
+from geo_dmp_ros.nodes.stream_monitor import make_light_executor
 
 VENV_BIN = Path(sys.executable).parent
 
@@ -101,6 +103,27 @@ class Probe:
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+PROBE_PRIORITY = 20  # SCHED_FIFO for this process while a light probe lives, below the stepper's 50
+
+
+class LightProbe(Probe):
+    """A probe that keeps up with 1 kHz streams on a loaded machine: the C++ EventsExecutor (a
+    1 kHz subscription costs rclpy's SingleThreadedExecutor ~40 % of a core) and, where
+    permitted, SCHED_FIFO :data:`PROBE_PRIORITY` for this process until :meth:`close`."""
+
+    def __init__(self, domain: int, name: str = "probe") -> None:
+        super().__init__(domain, name)
+        self.executor.remove_node(self.node)
+        self.executor.shutdown(timeout_sec=1.0)
+        self.executor = make_light_executor(self.context)
+        self.executor.add_node(self.node)
+        self._promotion = promote_threads(PROBE_PRIORITY)
+
+    def close(self) -> None:
+        restore_threads(self._promotion)
+        super().close()
 
 
 class StreamPublisher:

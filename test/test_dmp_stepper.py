@@ -24,15 +24,13 @@ from scipy.spatial import cKDTree  # noqa: E402
 from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 from std_msgs.msg import Float64, String  # noqa: E402
 
-from bag_ros_helpers import Probe, read_log, start_node, stop_process  # noqa: E402
+from bag_ros_helpers import LightProbe, read_log, start_node, stop_process  # noqa: E402
 from geo_dmp_ros.core.demonstration import Demonstration  # noqa: E402
 from geo_dmp_ros.experiments.chamfer import make_chamfer_demo  # noqa: E402
 from geo_dmp_ros.io.csv_io import write_demo_csv  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
 from geo_dmp_ros.core.skill import fit_skill  # noqa: E402
 from geo_dmp_ros.nodes.dmp_stepper import STATUS_QOS, _check_row, _TimeSource  # noqa: E402
-from geo_dmp_ros.nodes.realtime import promote_threads, restore_threads  # noqa: E402
-from geo_dmp_ros.nodes.stream_monitor import make_light_executor  # noqa: E402
 from geo_dmp_ros.nodes.reference_msgs import REFERENCE_FIELDS, REFERENCE_QOS, cloud_to_reference, reference_to_cloud  # noqa: E402
 
 STEPPER = "dmp_stepper"
@@ -132,24 +130,14 @@ def test_set_point_checks() -> None:
 
 # -- the node as its own process ----------------------------------------------------------------
 
-PROBE_PRIORITY = 20  # SCHED_FIFO for this process while a probe lives, below the stepper's 50
 
 
-class StepperProbe(Probe):
-    """The probe plus what the stepper publishes, and an echo of desired_pose into tool_pose.
-
-    Two things keep a probe from measuring its own starvation on a loaded machine: the C++
-    EventsExecutor (a 1 kHz subscription costs rclpy's SingleThreadedExecutor ~40 % of a core)
-    and, where permitted, SCHED_FIFO :data:`PROBE_PRIORITY` for this process until :meth:`close`.
-    """
+class StepperProbe(LightProbe):
+    """The probe plus what the stepper publishes, and an echo of desired_pose into tool_pose (a
+    :class:`LightProbe`: it keeps up with 1 kHz on a loaded machine)."""
 
     def __init__(self, domain: int) -> None:
         super().__init__(domain, "stepper_probe")
-        self.executor.remove_node(self.node)
-        self.executor.shutdown(timeout_sec=1.0)
-        self.executor = make_light_executor(self.context)
-        self.executor.add_node(self.node)
-        self._promotion = promote_threads(PROBE_PRIORITY)
         n = self.node
         self.status: list[str] = []
         self.poses: list[tuple[float, np.ndarray]] = []
@@ -174,10 +162,6 @@ class StepperProbe(Probe):
             self.pub_tool.publish(msg)
         elif self.hold_pose is not None:
             self.pub_tool.publish(self.hold_pose)
-
-    def close(self) -> None:
-        restore_threads(self._promotion)
-        super().close()
 
     def saw(self, prefix: str, contains: str = "", since: int = 0) -> bool:
         return any(s.startswith(prefix) and contains in s for s in self.status[since:])

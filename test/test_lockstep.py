@@ -70,7 +70,13 @@ def test_two_lockstep_grinds_give_the_same_errors_one_of_them_beside_a_cpu_hog(t
     hog = subprocess.Popen([sys.executable, "-c", HOG])
     try:
         os.sched_setaffinity(hog.pid, {0})  # one of the two cores, fully busy
-        time.sleep(0.5)
+        ticks = os.sysconf("SC_CLK_TCK")
+        end = time.monotonic() + 30.0
+        while time.monotonic() < end:  # the hog is up and burning (0.3 s of CPU), not still starting
+            with open(f"/proc/{hog.pid}/stat") as fh:
+                if int(fh.read().rsplit(")", 1)[1].split()[11]) / ticks > 0.3:
+                    break
+            time.sleep(0.05)
         busy = lockstep_grind(tmp_path / "busy")
     finally:
         hog.kill()

@@ -25,18 +25,16 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data  # noqa: E402
 from std_msgs.msg import Float64, String  # noqa: E402
 
-from bag_ros_helpers import Probe, read_log, ros_env, start_node, stop_process  # noqa: E402
+from bag_ros_helpers import LightProbe, read_log, ros_env, start_node, stop_process  # noqa: E402
 from geo_dmp_ros.experiments.chamfer import make_chamfer_demo  # noqa: E402
 from geo_dmp_ros.io.csv_io import write_demo_csv  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
-from geo_dmp_ros.nodes.dmp_stepper import CONTROLLER_STATUS_QOS, STATUS_QOS  # noqa: E402
-from geo_dmp_ros.nodes.realtime import promote_threads, restore_threads  # noqa: E402
-from geo_dmp_ros.nodes.stream_monitor import make_light_executor  # noqa: E402
+from geo_dmp_ros.nodes.controller_status import CONTROLLER_STATUS_QOS  # noqa: E402
+from geo_dmp_ros.nodes.dmp_stepper import STATUS_QOS  # noqa: E402
 
 STEPPER = "dmp_stepper"
 CONTROLLER_STATUS = "/impedance_controller/status"
 DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
-PROBE_PRIORITY = 20  # SCHED_FIFO for this process while a probe lives, below the stepper's 50
 #: A noise-free 60 mm/s chamfer pass (7 s at speed 1, pressing up to 22 N).
 DEMO = make_chamfer_demo(mean_speed=0.06, rest_s=0.4, noise_p=0.0, noise_deg=0.0, noise_f=0.0)[0]
 NO_CONTACT = {"state": "fault", "fault": "no contact within 30 mm", "phase": "FAULT", "enabled": True,
@@ -60,19 +58,12 @@ finally:
 """
 
 
-class PassProbe(Probe):
+class PassProbe(LightProbe):
     """The controller's status (latched, as the controller publishes it), the robot's tool_pose
     (an echo of every 4th set-point, or a fixed pose), and what the stepper publishes."""
 
     def __init__(self, domain: int) -> None:
         super().__init__(domain, "pass_ends_probe")
-        # The C++ EventsExecutor and SCHED_FIFO: a probe that receives 1 kHz keeps up (see
-        # test_dmp_stepper.StepperProbe).
-        self.executor.remove_node(self.node)
-        self.executor.shutdown(timeout_sec=1.0)
-        self.executor = make_light_executor(self.context)
-        self.executor.add_node(self.node)
-        self._promotion = promote_threads(PROBE_PRIORITY)
         n = self.node
         self.status: list[str] = []
         self.forces: list[float] = []
@@ -101,10 +92,6 @@ class PassProbe(Probe):
 
     def controller(self, status: dict) -> None:
         self.pub_ctl.publish(String(data=json.dumps(status)))
-
-    def close(self) -> None:
-        restore_threads(self._promotion)
-        super().close()
 
     def ended(self, since: int = 0) -> list[str]:
         return [s for s in self.status[since:] if re.match(r"(fault|done|idle): pass \d+:", s)]

@@ -22,6 +22,20 @@ from geo_dmp_ros.io.bag_writer import default_typestore
 TOPICS = ["/joint_states", "/ft_sensor/wrench", "/tool_pose"]
 
 
+def wait_recorded(probe: Probe, want: dict[str, int], timeout: float = 20.0) -> dict[str, int]:
+    """Ask the recorder's ~/status until the open bag holds ``want`` ({topic: count}) or the time
+    is up; returns the last counts (what arrived is taken by that call, not waited for blindly)."""
+    end = time.monotonic() + timeout
+    counts: dict[str, int] = {}
+    while True:
+        res = probe.call("/demo_recorder/status")
+        assert res.success, res.message
+        counts = {t: int(n) for t, n in (item.rsplit(" ", 1) for item in res.message.split(": ", 1)[1].split(", "))}
+        if counts == want or time.monotonic() > end:
+            return counts
+        probe.spin_until(lambda: False, 0.05)
+
+
 @pytest.fixture()
 def cell(request, tmp_path: Path):
     """A recorder process and a probe on the test's own domain; both ended afterwards."""
@@ -65,16 +79,16 @@ def test_start_stop_records_one_bag_each_with_every_message(cell) -> None:
     again = probe.call("/demo_recorder/start")
     assert not again.success and str(first) in again.message
     streams.publish(2500)  # 2.5 s of three 1 kHz streams
-    time.sleep(0.3)
+    want = {t: 2500 for t in TOPICS}
+    assert wait_recorded(probe, want) == want
     stopped = probe.call("/demo_recorder/stop")
     assert bag_path_of(stopped) == first
-    want = {t: 2500 for t in TOPICS}
 
     streams.publish(200)  # between demonstrations: dropped
     second = bag_path_of(probe.call("/demo_recorder/start"))
     assert second != first
     streams.publish(700)
-    time.sleep(0.3)
+    assert wait_recorded(probe, {t: 700 for t in TOPICS}) == {t: 700 for t in TOPICS}
     assert bag_path_of(probe.call("/demo_recorder/stop")) == second
 
     assert _counts_rosbags(first) == want, read_log(log)
@@ -100,7 +114,7 @@ def test_signal_closes_bag_completely(cell, sig: int) -> None:
     proc, probe, streams, log = cell
     bag = bag_path_of(probe.call("/demo_recorder/start"))
     streams.publish(1200)
-    time.sleep(0.3)
+    assert wait_recorded(probe, {t: 1200 for t in TOPICS}) == {t: 1200 for t in TOPICS}
     proc.send_signal(sig)
     code = wait_exit(proc, 15.0)
     assert code == 0, read_log(log)
@@ -116,7 +130,11 @@ def test_sigkill_loses_at_most_half_a_second(cell) -> None:
     proc, probe, streams, log = cell
     bag = bag_path_of(probe.call("/demo_recorder/start"))
     streams.start()
-    time.sleep(2.5)
+    # 2.5 s of streams at 1 kHz, by what was published (not by the clock: a loaded machine
+    # publishes slower).
+    end = time.monotonic() + 30.0
+    while min(streams.published.values(), default=0) < 2500 and time.monotonic() < end:
+        probe.spin_until(lambda: False, 0.05)
     proc.send_signal(signal.SIGKILL)
     kill_ns = time.time_ns()
     published = {"/" + t: n for t, n in streams.published.items()}
@@ -179,13 +197,21 @@ def test_auto_qos_follows_the_publishers(tmp_path: Path) -> None:
             time.sleep(0.001)
         be = probe.node.create_publisher(PoseStamped, "tool_pose", BEST_EFFORT)
         assert probe.spin_until(lambda: "best-effort publisher appeared" in read_log(log), 20.0), read_log(log)
-        assert probe.spin_until(lambda: be.get_subscription_count() >= 1 and rel.get_subscription_count() >= 1, 20.0)
-        time.sleep(0.5)
+        # The switch is done: the recorder's one subscription is the best-effort one (the reliable
+        # one is gone) and both publishers have matched it.
+        from rclpy.qos import ReliabilityPolicy
+
+        def switched() -> bool:
+            subs = probe.node.get_subscriptions_info_by_topic("/tool_pose")
+            return (len(subs) == 1 and subs[0].qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                    and be.get_subscription_count() == 1 and rel.get_subscription_count() == 1)
+
+        assert probe.spin_until(switched, 20.0), read_log(log)
         for i in range(300, 600):
             msg.pose.position.x = float(i)
             (rel if i % 2 else be).publish(msg)
             time.sleep(0.001)
-        time.sleep(0.3)
+        assert wait_recorded(probe, {"/tool_pose": 600}) == {"/tool_pose": 600}
         assert bag_path_of(probe.call("/demo_recorder/stop")) == bag
     finally:
         stop_process(proc)

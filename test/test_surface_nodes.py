@@ -3,7 +3,6 @@ refuse bad requests with reasons, keep the previous model when an encode fails."
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import pytest
@@ -106,6 +105,5 @@ def test_failed_encode_keeps_the_previous_model(cell, tmp_path):
     mcap.write_bytes(mcap.read_bytes()[:200])
     res = probe.call("/surface_encoder/encode", timeout=120)
     assert not res.success and "pass_0" in res.message
-    time.sleep(0.5)
     assert len(plan(probe, part.point(0.56, -0.05), part.point(0.64, 0.05)).poses) > 20
     assert all(p.poll() is None for p in cell["procs"])

@@ -141,22 +141,23 @@ def _read_header(data: bytes) -> tuple[int, int, str, int]:
     return sec, nanosec, data[16:end - 1].decode(errors="replace"), end - 4
 
 
-def read_pose(data: bytes) -> tuple[int, int, str, tuple[float, ...]]:
-    """(sec, nanosec, frame_id, (px, py, pz, qx, qy, qz, qw)) of a serialized PoseStamped."""
+def _read_stamped_doubles(data: bytes, what: str, values: struct.Struct) -> tuple[int, int, str, tuple[float, ...]]:
+    """(sec, nanosec, frame_id, doubles) of a stamped message whose body is ``values``."""
     sec, nanosec, frame, off = _read_header(data)
     off += _pad(off, 8)
-    if 4 + off + 56 > len(data):
-        raise ValueError(f"PoseStamped of {len(data)} bytes is too short")
-    return sec, nanosec, frame, _F64X7.unpack_from(data, 4 + off)
+    if 4 + off + values.size > len(data):
+        raise ValueError(f"{what} of {len(data)} bytes is too short")
+    return sec, nanosec, frame, values.unpack_from(data, 4 + off)
+
+
+def read_pose(data: bytes) -> tuple[int, int, str, tuple[float, ...]]:
+    """(sec, nanosec, frame_id, (px, py, pz, qx, qy, qz, qw)) of a serialized PoseStamped."""
+    return _read_stamped_doubles(data, "PoseStamped", _F64X7)
 
 
 def read_wrench(data: bytes) -> tuple[int, int, str, tuple[float, ...]]:
     """(sec, nanosec, frame_id, (fx, fy, fz, tx, ty, tz)) of a serialized WrenchStamped."""
-    sec, nanosec, frame, off = _read_header(data)
-    off += _pad(off, 8)
-    if 4 + off + 48 > len(data):
-        raise ValueError(f"WrenchStamped of {len(data)} bytes is too short")
-    return sec, nanosec, frame, _F64X6.unpack_from(data, 4 + off)
+    return _read_stamped_doubles(data, "WrenchStamped", _F64X6)
 
 
 def read_joint_state(data: bytes) -> tuple[int, int, list[str], tuple[float, ...], tuple[float, ...]]:

@@ -14,6 +14,7 @@ Services (std_srvs/Trigger)
     ``~/start``  open a new bag ``<output_dir>/<prefix>_<YYYYmmdd-HHMMSS>[_k]``; the response
                  message is the bag's absolute path.
     ``~/stop``   close it; the message is ``<path> closed: <topic> <count>, ...``.
+    ``~/status`` what the open bag holds so far: ``<path>: <topic> <count>, ...``.
 
 Parameters
     ``topics`` (string[], default joint_states, ft_sensor/wrench, tool_pose): each ``name`` or
@@ -188,6 +189,7 @@ class DemoRecorder(Node):
 
         self.create_service(Trigger, "~/start", self._on_start)
         self.create_service(Trigger, "~/stop", self._on_stop)
+        self.create_service(Trigger, "~/status", self._on_status)
         # Subscribes topics whose type or publishers are not known yet, adapts auto QoS; also
         # bounds how long a signal waits for the executor (below).
         self.create_timer(0.1, self._discover)
@@ -431,6 +433,20 @@ class DemoRecorder(Node):
     def _on_stop(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         resp.success, resp.message = self.stop_bag()
         self._log(resp.success, f"stop: {resp.message}")
+        return resp
+
+    def _on_status(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        """What the open bag holds so far: ``<path>: <topic> <count>, ...`` (after taking what has
+        arrived); success false when not recording."""
+        self._take_all()
+        with self._lock:
+            self._write_queued()
+            writer = self._writer
+            if writer is None:
+                resp.success, resp.message = False, "not recording"
+            else:
+                resp.success = True
+                resp.message = f"{writer.path}: " + ", ".join(f"{k} {v}" for k, v in writer.counts.items())
         return resp
 
     def _log(self, ok: bool, message: str) -> None:

@@ -295,6 +295,8 @@ class ImpedanceController(Node):
             self._in_wrench = RawIntake(self, WrenchStamped, "ft_sensor/wrench", batch, group)
             self._in_pose = RawIntake(self, PoseStamped, "grind/desired_pose", batch, group)
             self._in_force = RawIntake(self, WrenchStamped, "grind/desired_wrench", batch, group)
+            self._wrench_waiter = SubscriptionWaiter(self, [self._in_wrench])
+            self._setpoint_waiter = SubscriptionWaiter(self, [self._in_pose, self._in_force])
             self._thread = threading.Thread(target=self._control_loop, name="control", daemon=True)
             self._thread.start()
         self.create_timer(float(v["diagnostics_period"]), self._publish_diagnostics)
@@ -570,14 +572,14 @@ class ImpedanceController(Node):
         assert t_ns is not None
         tol = 500_000  # half a 1 kHz period
         stamps = self._stamp_ns
-        self._wait_for(lambda: stamps["wrench"] >= t_ns - tol, [self._in_wrench], 0.5)
+        self._wait_for(lambda: stamps["wrench"] >= t_ns - tol, self._wrench_waiter, 0.5)
         period_ns = int(1e9 / self.rate)
         on_time = stamps["pose"] >= t_ns - period_ns - tol and stamps["force"] >= t_ns - period_ns - tol
         if not on_time:
             self._stream_on = False
             return
         if self._wait_for(lambda: stamps["pose"] >= t_ns - tol and stamps["force"] >= t_ns - tol,
-                          [self._in_pose, self._in_force], self.lockstep_wait):
+                          self._setpoint_waiter, self.lockstep_wait):
             if not self._stream_on:
                 self.get_logger().info("lockstep: a set-point stream runs; each cycle waits for its set-point")
             self._stream_on = True
@@ -586,11 +588,10 @@ class ImpedanceController(Node):
             self.get_logger().info(f"lockstep: no set-point for t = {t_ns * 1e-9:.3f} s within "
                                    f"{self.lockstep_wait:g} s: the stream has ended")
 
-    def _wait_for(self, condition: Callable[[], bool], intakes: list[RawIntake], timeout: float) -> bool:
+    def _wait_for(self, condition: Callable[[], bool], waiter: SubscriptionWaiter, timeout: float) -> bool:
         """Take batches until ``condition`` holds (True) or ``timeout`` s of wall time passed."""
         if condition():
             return True
-        waiter = SubscriptionWaiter(self, intakes)
         end = time.monotonic() + timeout
         while True:
             self._take_batch(time.monotonic())
