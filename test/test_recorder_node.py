@@ -5,6 +5,7 @@ separately, with mcap + mcap_ros2. Domain ids 30-35.
 """
 from __future__ import annotations
 
+import re
 import signal
 import time
 from pathlib import Path
@@ -22,18 +23,34 @@ from geo_dmp_ros.io.bag_writer import default_typestore
 TOPICS = ["/joint_states", "/ft_sensor/wrench", "/tool_pose"]
 
 
+def recorder_status(probe: Probe) -> dict[str, tuple[int, int]]:
+    """The recorder's ~/status as {topic: (messages in the open bag, publishers matched)}."""
+    res = probe.call("/demo_recorder/status")
+    assert res.success, res.message
+    items = re.findall(r"(\S+) (\d+) \((\d+) publishers\)", res.message.split(": ", 1)[1])
+    return {t: (int(n), int(p)) for t, n, p in items}
+
+
 def wait_recorded(probe: Probe, want: dict[str, int], timeout: float = 20.0) -> dict[str, int]:
     """Ask the recorder's ~/status until the open bag holds ``want`` ({topic: count}) or the time
     is up; returns the last counts (what arrived is taken by that call, not waited for blindly)."""
     end = time.monotonic() + timeout
-    counts: dict[str, int] = {}
     while True:
-        res = probe.call("/demo_recorder/status")
-        assert res.success, res.message
-        counts = {t: int(n) for t, n in (item.rsplit(" ", 1) for item in res.message.split(": ", 1)[1].split(", "))}
+        counts = {t: n for t, (n, _) in recorder_status(probe).items()}
         if counts == want or time.monotonic() > end:
             return counts
         probe.spin_until(lambda: False, 0.05)
+
+
+def wait_matched_publishers(probe: Probe, topic: str, want: int, timeout: float = 20.0) -> bool:
+    """Wait until the recorder's subscription to ``topic`` has matched ``want`` publishers on its
+    own side (a publisher's matched count says only that the publisher has matched it)."""
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if recorder_status(probe).get(topic, (0, 0))[1] == want:
+            return True
+        probe.spin_until(lambda: False, 0.05)
+    return False
 
 
 @pytest.fixture()
@@ -207,6 +224,8 @@ def test_auto_qos_follows_the_publishers(tmp_path: Path) -> None:
                     and be.get_subscription_count() == 1 and rel.get_subscription_count() == 1)
 
         assert probe.spin_until(switched, 20.0), read_log(log)
+        # Best effort: a sample from a publisher the recorder's side has not matched yet is lost.
+        assert wait_matched_publishers(probe, "/tool_pose", 2), (recorder_status(probe), read_log(log))
         for i in range(300, 600):
             msg.pose.position.x = float(i)
             (rel if i % 2 else be).publish(msg)

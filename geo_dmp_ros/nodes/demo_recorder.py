@@ -14,7 +14,9 @@ Services (std_srvs/Trigger)
     ``~/start``  open a new bag ``<output_dir>/<prefix>_<YYYYmmdd-HHMMSS>[_k]``; the response
                  message is the bag's absolute path.
     ``~/stop``   close it; the message is ``<path> closed: <topic> <count>, ...``.
-    ``~/status`` what the open bag holds so far: ``<path>: <topic> <count>, ...``.
+    ``~/status`` what the open bag holds so far and how many publishers each subscription has
+                 matched: ``<path>: <topic> <count> (<n> publishers), ...`` (a best-effort
+                 sample from a publisher not yet matched on the recorder's side is lost).
 
 Parameters
     ``topics`` (string[], default joint_states, ft_sensor/wrench, tool_pose): each ``name`` or
@@ -436,9 +438,13 @@ class DemoRecorder(Node):
         return resp
 
     def _on_status(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
-        """What the open bag holds so far: ``<path>: <topic> <count>, ...`` (after taking what has
-        arrived); success false when not recording."""
+        """What the open bag holds so far: ``<path>: <topic> <count> (<n> publishers), ...`` (after
+        taking what has arrived; ``n`` matched on the recorder's side); success false when not
+        recording."""
         self._take_all()
+        with self._take_lock:
+            matched = {s.resolved: s.subscription.get_publisher_count()
+                       for s in self._streams if s.subscription is not None}
         with self._lock:
             self._write_queued()
             writer = self._writer
@@ -446,7 +452,8 @@ class DemoRecorder(Node):
                 resp.success, resp.message = False, "not recording"
             else:
                 resp.success = True
-                resp.message = f"{writer.path}: " + ", ".join(f"{k} {v}" for k, v in writer.counts.items())
+                resp.message = f"{writer.path}: " + ", ".join(
+                    f"{k} {v} ({matched.get(k, 0)} publishers)" for k, v in writer.counts.items())
         return resp
 
     def _log(self, ok: bool, message: str) -> None:
