@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import quaternion as quat
+from .coating import Coating
 
 Array = NDArray[np.float64]
 
@@ -40,6 +41,8 @@ class FreeFormPart:
         Design normal force in newtons, of local (x, y) arrays: the craftsman presses harder
         where the coating is thicker.
     description : str
+    coating : Coating, optional
+        Paint over putty (:mod:`~geo_dmp_ros.core.coating`); ``h`` is then the top of the paint.
     """
 
     name: str
@@ -48,6 +51,7 @@ class FreeFormPart:
     h: HeightFn
     f: HeightFn
     description: str
+    coating: Coating | None = None
 
     def _local(self, x: ArrayLike, y: ArrayLike) -> tuple[Array, Array]:
         return np.asarray(x, float) - self.center[0], np.asarray(y, float) - self.center[1]
@@ -128,6 +132,15 @@ def _ridge_f(x: Array, y: Array) -> Array:
     return 14.0 + 8.0 * np.exp(-(x**2) / (2 * 0.02**2)) - 4.0 * _sigmoid(y / 0.0075)
 
 
+def coated_part(base: FreeFormPart, coating: Coating, name: str = "coated") -> FreeFormPart:
+    """``base``'s shape under ``coating``, with the craftsman's force following the paint."""
+    return FreeFormPart(
+        name, base.center, base.half_size, base.h, coating.craftsman_force,
+        f"{base.name} shape, {coating.putty * 1000:.1f} mm putty, paint {coating.spec}; force follows the paint",
+        coating,
+    )
+
+
 FREEFORM_PARTS: dict[str, FreeFormPart] = {
     "gentle": FreeFormPart(
         "gentle", (0.6, 0.0, 0.20), (0.15, 0.15), _gentle_h, _gentle_f,
@@ -142,6 +155,12 @@ FREEFORM_PARTS: dict[str, FreeFormPart] = {
         "roof crease along y with a 25 mm fillet, 11 deg flanks; force peaks on the crease",
     ),
 }
+#: The paper's coated free-form part (Figs. 14, 17): the dome under 2.5 mm putty and paint 2 mm
+#: (left) / 1 mm (right); the craftsman presses 20 N over the thick half, 12 N over the thin one.
+FREEFORM_PARTS["coated"] = coated_part(FREEFORM_PARTS["curved"], Coating.from_spec())
+
+#: The parts of the offline surface experiment (the coated one has its own: removal).
+SURFACE_EXPERIMENT_PARTS = ("gentle", "curved", "ridge")
 
 
 def get_freeform_part(name: str) -> FreeFormPart:

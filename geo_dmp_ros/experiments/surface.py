@@ -31,7 +31,7 @@ from numpy.typing import NDArray
 
 from ..core import quaternion as quat
 from ..core.demonstration import Demonstration
-from ..core.parts import FREEFORM_PARTS, FreeFormPart, get_freeform_part
+from ..core.parts import FREEFORM_PARTS, SURFACE_EXPERIMENT_PARTS, FreeFormPart, get_freeform_part
 from ..core.surface_model import SurfaceModel, encode
 from ..core.surface_planner import plan_pass
 
@@ -282,7 +282,7 @@ def run_surface_experiment(out_dir: str | Path, seed: int = 1, parts: Sequence[s
     seed : int
         Seed of the craftsman's random imperfections.
     parts : sequence of str, optional
-        Built-in part names (all of :data:`~geo_dmp_ros.core.parts.FREEFORM_PARTS` by default).
+        Built-in part names (:data:`~geo_dmp_ros.core.parts.SURFACE_EXPERIMENT_PARTS` by default).
     quick : bool
         One demonstration per line recorded at 50 Hz and only the ``paper`` and ``default``
         methods: a smoke run of a few seconds.
@@ -298,7 +298,7 @@ def run_surface_experiment(out_dir: str | Path, seed: int = 1, parts: Sequence[s
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    names = list(parts) if parts else list(FREEFORM_PARTS)
+    names = list(parts) if parts else list(SURFACE_EXPERIMENT_PARTS)
     style = CraftsmanStyle(repeats=1, rate=50.0) if quick else CraftsmanStyle()
     if methods is None:
         methods = {k: METHODS[k] for k in ("paper", "default")} if quick else METHODS
