@@ -9,7 +9,7 @@
 # come (and it waits for the stepper's set-points); every stamp is simulated time and the
 # nodes time everything by those stamps, so a grind's result does not depend on the load.
 #
-# Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|chamfer] [--tool disc|pen]
+# Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|coated|chamfer] [--tool disc|pen]
 #          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]...
 #          [--record-topics T1,T2,...] [--nice N] [--timeout SECONDS] [--lockstep]
 # Stop it with scripts/cell_down.sh RUN_DIR.
@@ -42,7 +42,7 @@ while [ $# -gt 0 ]; do
   esac
   shift 2
 done
-case $part in gentle|curved|ridge|chamfer) ;; *) echo "cell_up: unknown part '$part'" >&2; exit 2 ;; esac
+case $part in gentle|curved|ridge|coated|chamfer) ;; *) echo "cell_up: unknown part '$part'" >&2; exit 2 ;; esac
 [ -n "$tool" ] || { [ "$part" = chamfer ] && tool=pen || tool=disc; }
 case $tool in disc|pen) ;; *) echo "cell_up: unknown tool '$tool' (disc or pen)" >&2; exit 2 ;; esac
 [[ $domain =~ ^[0-9]+$ ]] && [ "$domain" -le 101 ] || { echo "cell_up: --domain must be 0-101" >&2; exit 2; }

@@ -26,7 +26,7 @@ BENCH_DOMAIN_ID = 29
 
 # -- render -----------------------------------------------------------------------------------
 def _add_render_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--part", default="gentle", help="gentle | curved | ridge | chamfer")
+    p.add_argument("--part", default="gentle", help="gentle | curved | ridge | coated | chamfer")
     p.add_argument("--tool", default=None, help="disc | pen (default: pen on the chamfer, disc elsewhere)")
     p.add_argument("--out", required=True, help="PNG file to write")
     p.add_argument("--camera", default="cell", help="cell | closeup")

@@ -12,7 +12,9 @@ which is what the tool touches before grinding.
 
 Paint maps are given by a spec string (:func:`parse_paint_map`):
 
-- ``halves:LEFT_MM,RIGHT_MM``: LEFT_MM for x < 0, RIGHT_MM for x >= 0 (the paper: ``halves:2,1``);
+- ``halves:LEFT_MM,RIGHT_MM``: LEFT_MM on the left half as seen from the robot's base (local
+  y > 0), RIGHT_MM on the right (y < 0) (the paper: ``halves:2,1``). The boundary runs along x,
+  the way the robot reaches across the part, so every pass along y crosses it;
 - ``uniform:MM``;
 - a path to a ``.csv`` file with columns ``x_mm, y_mm, paint_mm`` on a regular grid (local
   coordinates), interpolated bilinearly and held constant beyond its edge.
@@ -46,8 +48,8 @@ FORCE_PER_MM = 8.0
 
 def _halves(left: float, right: float) -> ThicknessFn:
     def paint(x: Array, y: Array) -> Array:
-        w = 0.5 * (1.0 + np.tanh(np.asarray(x, float) / STEP_WIDTH))
-        return np.broadcast_to(left + (right - left) * w, np.broadcast(x, y).shape).copy()
+        w = 0.5 * (1.0 + np.tanh(np.asarray(y, float) / STEP_WIDTH))  # 1 on the left (y > 0)
+        return np.broadcast_to(right + (left - right) * w, np.broadcast(x, y).shape).copy()
     return paint
 
 
@@ -90,6 +92,8 @@ def parse_paint_map(spec: str) -> ThicknessFn:
     ValueError
         If the spec is not one of the forms, or a thickness is negative or not finite.
     """
+    if spec.endswith(".csv"):
+        return _grid_map(Path(spec))  # its own errors say what is wrong with the file
     kind, _, rest = spec.partition(":")
     try:
         if kind == "halves":
@@ -99,8 +103,6 @@ def parse_paint_map(spec: str) -> ThicknessFn:
         elif kind == "uniform":
             values = [float(rest)]
             fn = _uniform(values[0] / 1000.0)
-        elif spec.endswith(".csv"):
-            return _grid_map(Path(spec))
         else:
             raise ValueError
     except ValueError:

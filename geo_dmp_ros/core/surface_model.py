@@ -591,6 +591,51 @@ def choose_frame(kind: str, points: Array, outward: Array) -> ProjectionFrame:
     raise ValueError("; ".join(errors) if len(errors) == 1 else "no projection plane works: " + " | ".join(errors))
 
 
+def pressing_mask(f: ArrayLike, pass_id: ArrayLike, level: float = 0.9) -> NDArray[np.bool_]:
+    """Which points of each pass lie between the end of its press-on ramp and the start of its
+    release: from the first point whose force reaches ``level`` times the force the pass goes
+    on with (the median of its second twelfth) to the last point above ``level`` times the force
+    it ended with (the median of its second-last twelfth).
+
+    The touch-down and release are how the craftsman starts and ends a pass, not the force he
+    grinds with; a force field fitted through them falls off at every pass end (by 3-7 N on
+    the coated part), where a planned grind that starts near the edge of the support would then
+    press too lightly. The ramps take a few millimetres of a pass many centimetres long.
+
+    Parameters
+    ----------
+    f : array_like, shape (N,)
+        Normal force, N.
+    pass_id : array_like of int, shape (N,)
+        Pass of each point; the points of a pass in path order, about evenly spaced.
+    level : float
+        In (0, 1].
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+    """
+    f = np.asarray(f, float)
+    pass_id = np.asarray(pass_id)
+    keep = np.zeros(len(f), bool)
+    for k in np.unique(pass_id):
+        idx = np.flatnonzero(pass_id == k)
+        n = len(idx)
+        if n < 24:
+            keep[idx] = True
+            continue
+        fk = f[idx]
+        start = np.median(fk[n // 12: n // 6])
+        end = np.median(fk[n - n // 6: n - n // 12])
+        first = int(np.argmax(fk >= level * start))
+        last = n - 1 - int(np.argmax(fk[::-1] >= level * end))
+        if fk[first] < level * start or last < first:
+            keep[idx] = True
+            continue
+        keep[idx[first:last + 1]] = True
+    return keep
+
+
 def _rms(x: Array) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if len(x) else 0.0
 
@@ -613,6 +658,7 @@ def encode(
     pool_spacing: float = 0.0005,
     merge_repeats: bool = True,
     repeat_tol: float = 0.006,
+    trim_force_ramps: bool = True,
 ) -> SurfaceModel:
     """Encode several demonstrations of a free-form part into a :class:`SurfaceModel`.
 
@@ -653,6 +699,9 @@ def encode(
         sixth of the radius for "relative" when omitted.
     pool_spacing, merge_repeats, repeat_tol
         See :func:`pool_demonstrations`.
+    trim_force_ramps : bool
+        Fit the force field without each pass's press-on and release ramps
+        (:func:`pressing_mask`); the surface and orientation use every point.
 
     Returns
     -------
@@ -697,7 +746,12 @@ def encode(
     grid = make_grid(uv, k_step, width_factor, margin=float(np.ceil(r_support / k_step)) + 2.0)
     design = prepare_design(grid, uv)
     surf = fit_field(surface_method, grid, uv, h, s_len, design)
-    frc = fit_field(force_method, grid, uv, pts.f, f_len, design)
+    if trim_force_ramps:
+        pressing = pressing_mask(pts.f, pts.pass_id)
+        frc = fit_field(force_method, grid, uv[pressing], pts.f[pressing], f_len, prepare_design(grid, uv[pressing]))
+    else:
+        pressing = np.ones(len(pts), bool)
+        frc = fit_field(force_method, grid, uv, pts.f, f_len, design)
 
     if orientation_radius is not None:
         r_orient = orientation_radius
@@ -718,10 +772,11 @@ def encode(
     sup = Support.build(uv, r_support, r_edge)
 
     resid_h = h_fit - h
-    resid_f = frc(uv) - pts.f
+    resid_f = frc(uv[pressing]) - pts.f[pressing]
     tilt = np.degrees(np.arccos(np.clip(np.sum(normals * outward, axis=1), -1.0, 1.0)))
     info = {
         "points": int(len(pts)),
+        "force_points": int(pressing.sum()),
         "passes": int(pts.pass_id.max() + 1),
         "demonstrations": int(len(demos)),
         "methods": {"surface": surface_method, "force": force_method, "orientation": orientation_method},

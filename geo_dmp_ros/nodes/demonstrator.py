@@ -29,7 +29,7 @@ Services (std_srvs/Trigger)
   demonstrations, last result.
 
 Parameters (validated; changing one restarts the walk at ``pass_index``)
-- ``part`` (string, gentle): gentle | curved | ridge | chamfer, as the sim_bridge's
+- ``part`` (string, gentle): gentle | curved | ridge | coated | chamfer, as the sim_bridge's
 - ``pattern`` (string, auto): raster | chamfer | auto (raster on free-form parts)
 - ``pass_index`` (int, 0), ``n_passes`` (int, 5), ``step_over`` (double m, 0 = spread over the
   part), ``direction`` (x | y), ``margin`` (double m, 0.02): the raster (see

@@ -60,7 +60,7 @@ CHAMFER_END_MARGIN_DEG = 3.0
 #: x = 0.48-0.54 on the curved part's front slope, 6-8 degrees at x = 0.50 on the others);
 #: the ridge's far corners are beyond reach. Other parts use :data:`DEFAULT_RASTER_X_RANGE`.
 RASTER_X_RANGE: dict[str, tuple[float, float]] = {
-    "gentle": (0.52, 0.75), "curved": (0.56, 0.75), "ridge": (0.52, 0.71),
+    "gentle": (0.52, 0.75), "curved": (0.56, 0.75), "coated": (0.56, 0.75), "ridge": (0.52, 0.71),
 }
 DEFAULT_RASTER_X_RANGE = (0.54, 0.72)
 #: Segment names, in the order a pass (with an optional transfer first) plays them.

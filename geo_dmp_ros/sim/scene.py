@@ -180,7 +180,34 @@ def _add_freeform(spec: mujoco.MjSpec, part: FreeFormPart, contact: ContactParam
     _add_table(spec, base_bottom)
     geom = spec.worldbody.add_geom(name="part", type=mujoco.mjtGeom.mjGEOM_HFIELD, hfieldname="part_surface",
                                    pos=hf.pos.tolist(), rgba=[0.55, 0.60, 0.68, 1.0])
+    if part.coating is not None:
+        _add_coating_texture(spec, geom, part, hf)
     _part_geom_common(geom, contact)
+
+
+#: Colours of the coating in pictures: black paint (thicker is darker), grey putty beneath.
+PAINT_RGB = np.array([0.06, 0.06, 0.07])
+PUTTY_RGB = np.array([0.62, 0.62, 0.60])
+
+
+def _add_coating_texture(spec: mujoco.MjSpec, geom: mujoco.MjsGeom, part: FreeFormPart,
+                         hf: workpieces.HeightFieldData) -> None:
+    """Paint the hfield with the coating: putty grey where the paint is thin, black where thick
+    (MuJoCo stretches a 2D texture once over the whole hfield)."""
+    assert part.coating is not None
+    n = 256
+    rx, ry = hf.size[0], hf.size[1]
+    # MuJoCo lays a 2D texture on an hfield with its rows along +x and its columns along +y.
+    ly, lx = np.meshgrid(np.linspace(-ry, ry, n), np.linspace(-rx, rx, n))
+    paint_mm = 1000.0 * part.coating.paint_at(lx, ly)
+    cover = np.clip(paint_mm / 2.0, 0.0, 1.0)[..., None]  # 2 mm and more: full black
+    rgb = (PUTTY_RGB * (1.0 - cover) + PAINT_RGB * cover)
+    data = (255 * rgb).astype(np.uint8)
+    tex = spec.add_texture(name="coating", type=mujoco.mjtTexture.mjTEXTURE_2D, width=n, height=n, nchannel=3)
+    tex.data = data.tobytes()
+    spec.add_material(name="coating", textures=["", tex.name] + [""] * 8, texuniform=False, texrepeat=[1, 1])
+    geom.material = "coating"
+    geom.rgba = [1.0, 1.0, 1.0, 1.0]
 
 
 def _add_chamfer(spec: mujoco.MjSpec, part: ChamferPart, contact: ContactParams) -> None:

@@ -18,7 +18,7 @@ from typing import Sequence
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m geo_dmp_ros.tools.start_joints", description=__doc__.split("\n")[0])
-    parser.add_argument("--part", default="gentle", help="gentle | curved | ridge | chamfer")
+    parser.add_argument("--part", default="gentle", help="gentle | curved | ridge | coated | chamfer")
     parser.add_argument("--tool", choices=("disc", "pen"), default=None, help="default: pen on the chamfer, else disc")
     args = parser.parse_args(argv)
 
