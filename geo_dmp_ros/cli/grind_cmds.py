@@ -1,4 +1,5 @@
-"""``geo-dmp grind``: ask the running cell for a grind from A to B (a ROS client)."""
+"""``geo-dmp grind``: ask the running cell for a grind from A to B, or for a coverage of the
+demonstrated area (``--coverage``: passes at a step-over, run in sequence) (a ROS client)."""
 from __future__ import annotations
 
 import argparse
@@ -7,18 +8,68 @@ from .main import CliError, Command
 
 
 def _add(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "Z"), required=True, help="start on the part, m (world)")
-    p.add_argument("--goal", type=float, nargs=3, metavar=("X", "Y", "Z"), required=True, help="goal on the part, m (world)")
+    p.add_argument("--start", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+                   help="start on the part, m (world); with --coverage: the start of the first pass (optional)")
+    p.add_argument("--goal", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+                   help="goal on the part, m (world); with --coverage: the first pass runs towards it (optional)")
     p.add_argument("--frame", default="world")
-    p.add_argument("--no-wait", action="store_true", help="return once the stepper has started")
+    p.add_argument("--no-wait", action="store_true", help="return once the stepper has started (not with --coverage)")
     p.add_argument("--timeout", type=float, default=30.0, help="service timeout, s")
     p.add_argument("--tool-frame", default="tool_disc_tcp", help="frame of grind/desired_wrench")
-    p.add_argument("--no-hover", action="store_true", help="do not bring the tool above the start first")
+    p.add_argument("--no-hover", action="store_true", help="do not bring the tool above the start first (not with --coverage)")
+    p.add_argument("--coverage", action="store_true",
+                   help="cover the demonstrated area: the generator's plan_coverage passes, each planned and run in turn "
+                        "with lift, transit and touch-down between them")
+    p.add_argument("--step-over", type=float, default=0.0,
+                   help="with --coverage: distance between passes, m (default 0: half the generator's tool footprint)")
+    p.add_argument("--width", type=float, default=0.0,
+                   help="with --coverage, --start and --goal: cover only the rectangle with the edge start-goal and "
+                        "this extent to its left (negative: right), m (default 0: the whole support)")
+    p.add_argument("--lift", type=float, default=0.03, help="with --coverage: lift between and after passes, m")
+
+
+def _run_coverage(args: argparse.Namespace) -> int:
+    from ..nodes.grind_client import PassOutcome, request_coverage
+
+    if args.no_wait or args.no_hover:
+        raise CliError("--no-wait and --no-hover do not apply to --coverage (every pass is approached and awaited)")
+    if (args.start is None) != (args.goal is None):
+        raise CliError("--coverage: give both --start and --goal, or neither")
+    if args.width and args.start is None:
+        raise CliError("--width needs --start and --goal (one edge of the rectangle)")
+    if not args.step_over >= 0.0 or not args.lift > 0.0:
+        raise CliError(f"--step-over must be >= 0 and --lift > 0, got {args.step_over}, {args.lift}")
+
+    def report(out: PassOutcome, planned: int) -> None:
+        state = "done" if out.completed else "FAILED"
+        print(f"pass {out.index + 1}/{planned} {state} in {out.seconds:.1f} s: {out.samples} samples, progress "
+              f"{out.final_progress:.3f}; {out.message}", flush=True)
+
+    try:
+        out = request_coverage(args.step_over, args.start, args.goal, args.width, args.frame, timeout=args.timeout,
+                               tool_frame=args.tool_frame, lift=args.lift, on_pass=report)
+    except TimeoutError as exc:
+        raise CliError(str(exc)) from None
+    if not out.planned:
+        raise CliError(f"coverage refused: {out.message}")
+    done = sum(p.completed for p in out.passes)
+    print(f"coverage: {done}/{out.planned_passes} passes done in {sum(p.seconds for p in out.passes):.1f} s; "
+          f"lifted off: {'yes' if not out.lift_message else 'no (' + out.lift_message + ')'}; plan: {out.message}")
+    if not out.completed:
+        failed = next((p for p in out.passes if not p.completed), None)
+        why = (f"pass {failed.index + 1} failed: {failed.message}" if failed is not None
+               else f"the tool was not lifted off: {out.lift_message}")
+        raise CliError(f"the coverage did not run to its end ({done}/{out.planned_passes} passes): {why}")
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:
+    if args.coverage:
+        return _run_coverage(args)
     from ..nodes.grind_client import request_grind
 
+    if args.start is None or args.goal is None:
+        raise CliError("--start and --goal are required (or --coverage)")
     try:
         out = request_grind(args.start, args.goal, args.frame, wait=not args.no_wait, timeout=args.timeout,
                             tool_frame=args.tool_frame, hover=not args.no_hover)
@@ -32,4 +83,5 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
-COMMANDS = {"grind": Command("plan a grind between two points on the part and run it (needs the cell up)", _add, _run)}
+COMMANDS = {"grind": Command("plan a grind between two points on the part and run it, or (--coverage) cover the "
+                             "demonstrated area pass by pass (needs the cell up)", _add, _run)}

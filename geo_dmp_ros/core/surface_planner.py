@@ -8,6 +8,8 @@ skill re-times it anyway.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -122,6 +124,130 @@ def plan_pass(
     return Demonstration.from_arrays(s_out / feed, p, quat.make_continuous(q), f)
 
 
+@dataclass(frozen=True)
+class RasterLine:
+    """One line of a raster, clipped to the support (what :func:`raster_lines` decided).
+
+    Attributes
+    ----------
+    index : int
+        k: the line lies ``k * step_over`` from the first line, across the direction.
+    a, b : ndarray, shape (2,), or None
+        Plane parameters (u, v) of the ends of the pass on this line, in the line's direction;
+        None when the line is refused.
+    runs : int
+        Stretches of the line (within the span) inside the support; 0 = the line misses it.
+    trimmed : bool
+        Part of the line inside the span was given up because the support ends there: it
+        leaves the support and comes back (only the longest stretch is kept), or, with a span,
+        the support ends before the span does.
+    reason : str
+        Why the line was refused or trimmed ("" when it was neither).
+    """
+
+    index: int
+    a: Array | None
+    b: Array | None
+    runs: int
+    trimmed: bool
+    reason: str
+
+    @property
+    def refused(self) -> bool:
+        return self.a is None
+
+
+def raster_lines(
+    model: SurfaceModel,
+    origin: ArrayLike,
+    direction: ArrayLike,
+    step_over: float,
+    step: float = DEFAULT_STEP,
+    edge_margin: float | None = None,
+    min_length: float = 0.02,
+    offsets: range | None = None,
+    span: tuple[float, float] | None = None,
+) -> list[RasterLine]:
+    """The lines of a raster over the support, each clipped to its longest stretch inside it.
+
+    Parameters
+    ----------
+    model : SurfaceModel
+    origin : array_like, shape (2,)
+        Plane parameters (u, v) of a point on the first line (k = 0).
+    direction : array_like, shape (2,)
+        Direction of the passes in the plane (any length > 0).
+    step_over : float
+        Distance between neighbouring lines in the plane, metres (> 0).
+    step : float
+        Sample spacing of the passes, metres; the support is probed at half of it along each line
+        (the resolution of :func:`plan_pass`'s check, so a clipped pass always passes it).
+    edge_margin : float, optional
+        How much a pass stops short of the support's edge, metres; a quarter of the support
+        radius when omitted. Not applied at the ends of ``span``.
+    min_length : float
+        Stretches shorter than this (after the margin) are refused, metres.
+    offsets : range, optional
+        The line indices k; by default every line that can meet the demonstration points.
+    span : (float, float), optional
+        Only the part of each line between these distances from ``origin`` along the
+        direction, metres; by default the whole line.
+
+    Returns
+    -------
+    list of RasterLine
+        One per k in increasing order (lines that miss the support too), ends in the direction
+        given (no boustrophedon here).
+    """
+    if not (np.isfinite(step_over) and step_over > 0):
+        raise ValueError(f"step_over must be positive, got {step_over}")
+    scale = model.frame.scale
+    d = np.asarray(direction, float) / scale
+    d /= np.linalg.norm(d)
+    normal = np.array([-d[1], d[0]])
+    margin = 0.25 * model.support.radius if edge_margin is None else edge_margin
+    sup_uv = model.support.uv / scale
+    origin_m = np.asarray(origin, float) / scale
+    along = (sup_uv - origin_m) @ d
+    across = (sup_uv - origin_m) @ normal
+    if offsets is None:
+        offsets = range(int(np.floor(across.min() / step_over)), int(np.ceil(across.max() / step_over)) + 1)
+    res = 0.5 * step
+    if span is None:
+        s = np.arange(along.min() - model.support.radius, along.max() + model.support.radius, res)
+    else:
+        s = np.arange(span[0], span[1] + 0.5 * res, res)
+    trim = int(np.ceil(margin / res))
+    out: list[RasterLine] = []
+    for k in offsets:
+        line = origin_m + k * step_over * normal + s[:, None] * d
+        inside = model.support.contains(line * scale)
+        if not inside.any():
+            out.append(RasterLine(k, None, None, 0, False, "the line misses the demonstrated region"))
+            continue
+        # Longest run of consecutive inside samples, shortened by the margin at the support's edges.
+        edges = np.diff(np.concatenate([[0], inside.astype(int), [0]]))
+        begins, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
+        best = int(np.argmax(ends - begins))
+        lo_cut = span is None or begins[best] > 0  # the support (not the span) ends the stretch
+        hi_cut = span is None or ends[best] < len(s)
+        i0 = begins[best] + (trim if lo_cut else 0)
+        i1 = ends[best] - 1 - (trim if hi_cut else 0)
+        why = []
+        if len(begins) > 1:
+            why.append(f"leaves the demonstrated region and comes back: kept the longest of {len(begins)} stretches")
+        if span is not None and (lo_cut or hi_cut):
+            why.append("the demonstrated region ends before the requested span")
+        if (i1 - i0) * res < min_length:
+            out.append(RasterLine(k, None, None, len(begins), False,
+                                  f"its longest stretch inside the demonstrated region, {1000 * max(i1 - i0, 0) * res:.1f} mm "
+                                  f"after the {1000 * margin:.1f} mm edge margin, is shorter than "
+                                  f"{1000 * min_length:.1f} mm"))
+            continue
+        out.append(RasterLine(k, line[i0] * scale, line[i1] * scale, len(begins), bool(why), "; ".join(why)))
+    return out
+
+
 def plan_raster(
     model: SurfaceModel,
     start: ArrayLike,
@@ -138,8 +264,8 @@ def plan_raster(
     The first pass runs along the line through ``start`` and ``goal``; further passes are
     parallel to it, offset by multiples of ``step_over`` on both sides in the projection plane.
     Each covers the longest stretch of its line inside the support, shortened by
-    ``edge_margin`` at both ends. Passes alternate direction (boustrophedon), ordered across
-    the part.
+    ``edge_margin`` at both ends (:func:`raster_lines`). Passes alternate direction
+    (boustrophedon), ordered across the part.
 
     Parameters
     ----------
@@ -165,38 +291,14 @@ def plan_raster(
         raise ValueError(f"step_over must be positive, got {step_over}")
     uv_a = locate(model, start, "start", max_offset)
     uv_b = locate(model, goal, "goal", max_offset)
-    d = (uv_b - uv_a) / model.frame.scale
-    if np.linalg.norm(d) < 2 * step:
+    if np.linalg.norm((uv_b - uv_a) / model.frame.scale) < 2 * step:
         raise ValueError("start and goal (nearly) coincide: the raster direction is undefined")
-    d /= np.linalg.norm(d)
-    normal = np.array([-d[1], d[0]])
-    margin = 0.25 * model.support.radius if edge_margin is None else edge_margin
-    sup_uv = model.support.uv / model.frame.scale
-    origin = uv_a / model.frame.scale
-    along = (sup_uv - origin) @ d
-    across = (sup_uv - origin) @ normal
-    k_lo = int(np.floor(across.min() / step_over))
-    k_hi = int(np.ceil(across.max() / step_over))
     passes: list[Demonstration] = []
-    # The same resolution as the support check of plan_pass, so a clipped pass always passes it.
-    res = 0.5 * step
-    for k in range(k_lo, k_hi + 1):
-        s = np.arange(along.min() - model.support.radius, along.max() + model.support.radius, res)
-        line = origin + k * step_over * normal + s[:, None] * d
-        inside = model.support.contains(line * model.frame.scale)
-        if not inside.any():
+    for ln in raster_lines(model, uv_a, uv_b - uv_a, step_over, step=step, edge_margin=edge_margin,
+                           min_length=min_length):
+        if ln.a is None or ln.b is None:
             continue
-        # Longest run of consecutive inside samples, shortened by the margin at both ends.
-        edges = np.diff(np.concatenate([[0], inside.astype(int), [0]]))
-        begins, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-        best = int(np.argmax(ends - begins))
-        trim = int(np.ceil(margin / res))
-        i0, i1 = begins[best] + trim, ends[best] - 1 - trim
-        if (i1 - i0) * res < min_length:
-            continue
-        a_uv, b_uv = line[i0] * model.frame.scale, line[i1] * model.frame.scale
-        if len(passes) % 2:
-            a_uv, b_uv = b_uv, a_uv
+        a_uv, b_uv = (ln.b, ln.a) if len(passes) % 2 else (ln.a, ln.b)
         pa, _ = model.lift(a_uv[None])
         pb, _ = model.lift(b_uv[None])
         passes.append(plan_pass(model, pa[0], pb[0], step=step, feed=feed, max_offset=max_offset))

@@ -12,13 +12,16 @@ from __future__ import annotations
 import os
 import re
 import time
-from dataclasses import dataclass
-from typing import Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Callable, Iterator, Sequence
 
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from nav_msgs.srv import GetPlan
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Float64, String
@@ -90,7 +93,39 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     z_tool = quat.rotate(q, np.array([0.0, 0.0, 1.0]))
     hover = p - clearance * z_tool
     touch = p - standoff * z_tool
-    frame = pose.header.frame_id or "world"
+
+    def legs(at_p: np.ndarray, at_q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+        return _waypoints(at_p, at_q, hover, q, lift, speed) + [(touch, q, touch_speed)]
+
+    return follow_legs(node, legs, pose.header.frame_id or "world", tool_frame, tol, timeout, turn_rate, rate_hz,
+                       priority, controller, lockstep, "the hover pose above the start")
+
+
+def lift_off(node: Node, tool_frame: str, lift: float = 0.03, speed: float = 0.02, frame: str = "world",
+             tol: float = 0.002, timeout: float = 30.0, turn_rate: float = 0.5, rate_hz: float = 100.0,
+             priority: int = 40, controller: str = "/impedance_controller", lockstep: bool | None = None) -> str:
+    """Lift the tool ``lift`` (m) straight up (world z) from where it is, with zero force, at
+    ``speed`` (m/s): the end of a pass, or the safe state after a failed one. Returns "" once
+    there, else why not (as :func:`hover_above`)."""
+    def legs(at_p: np.ndarray, at_q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
+        return [(at_p + np.array([0.0, 0.0, lift]), at_q, speed)]
+
+    return follow_legs(node, legs, frame, tool_frame, tol, timeout, turn_rate, rate_hz, priority, controller,
+                       lockstep, f"the pose {1000 * lift:.0f} mm above the part")
+
+
+Legs = list[tuple[np.ndarray, np.ndarray, float]]
+
+
+def follow_legs(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], frame: str, tool_frame: str,
+                tol: float, timeout: float, turn_rate: float, rate_hz: float, priority: int, controller: str,
+                lockstep: bool | None, what: str) -> str:
+    """Stream zero-force set-points on ``grind/desired_pose`` / ``grind/desired_wrench`` that
+    move the target through ``make_legs(measured p, q)``: (position m, orientation, speed m/s)
+    corners, each reached at its speed and ``turn_rate`` (rad/s). Returns "" once the tool is
+    within ``tol`` (m) of the last corner, else why not (``what`` names it). See
+    :func:`hover_above` for pacing, lockstep, priority and the timeout. The publishers and
+    subscriptions it makes on ``node`` are destroyed before it returns."""
     pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
     pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
     if lockstep is None:
@@ -102,7 +137,6 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
         measured.append(pose_from_msg(m.pose))
         stamps.append(stamp_to_ns(m.header.stamp))
 
-    node.create_subscription(PoseStamped, "tool_pose", on_pose, qos_profile_sensor_data)
     faults: list[str] = []
 
     def on_status(m: String) -> None:
@@ -114,7 +148,21 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
         else:
             faults.clear()
 
-    node.create_subscription(String, f"{controller}/status", on_status, CONTROLLER_STATUS_QOS)
+    subs = [node.create_subscription(PoseStamped, "tool_pose", on_pose, qos_profile_sensor_data),
+            node.create_subscription(String, f"{controller}/status", on_status, CONTROLLER_STATUS_QOS)]
+    try:
+        return _follow(node, make_legs, frame, tool_frame, tol, timeout, turn_rate, rate_hz, priority, controller,
+                       lockstep, what, pub_pose, pub_wrench, measured, stamps, faults)
+    finally:
+        # A client that moves several times (coverage) must not pile up callbacks on its node.
+        for sub in subs:
+            node.destroy_subscription(sub)
+        node.destroy_publisher(pub_pose)
+        node.destroy_publisher(pub_wrench)
+
+
+def _follow(node, make_legs, frame, tool_frame, tol, timeout, turn_rate, rate_hz, priority, controller, lockstep,
+            what, pub_pose, pub_wrench, measured, stamps, faults) -> str:
     end = time.monotonic() + timeout
     while not measured and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -123,7 +171,8 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     if faults:
         return f"the controller is in a fault ({faults[-1]}): clear it with {controller}/reset_fault first"
     target_p, target_q = measured[-1]
-    legs = _waypoints(target_p, target_q, hover, q, lift, speed) + [(touch, q, touch_speed)]
+    legs = make_legs(target_p, target_q)
+    touch = legs[-1][0]
     # The time the legs take at their speeds: a long transit is not cut off by ``timeout``.
     planned, at_p, at_q = 0.0, target_p, target_q
     for goal_p, goal_q, leg_speed in legs:
@@ -174,22 +223,44 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
             pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
             pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
             if faults:
-                return f"the controller went into a fault during the approach ({faults[-1]})"
+                return f"the controller went into a fault on the way to {what} ({faults[-1]})"
             # (In lockstep the pose of the cycle just served, so the approach ends on the same cycle
             # however late this process reads.)
             here = measured[seen - 1] if lockstep else measured[-1]
             if not legs and np.linalg.norm(here[0] - touch) < tol:
                 return ""
-        return (f"the tool did not reach the hover pose above the start in time "
+        return (f"the tool did not reach {what} in time "
                 f"({np.linalg.norm(measured[-1][0] - touch) * 1e3:.1f} mm away)")
     finally:
         restore_threads(promotion)
 
 
 
+@contextmanager
+def _scoped(node: Node) -> Iterator[None]:
+    """Destroy the subscriptions and clients made on ``node`` inside the block when it ends: a
+    client that runs several passes (coverage) must not pile up callbacks."""
+    subs, clients = set(node.subscriptions), set(node.clients)
+    try:
+        yield
+    finally:
+        for sub in [x for x in node.subscriptions if x not in subs]:
+            node.destroy_subscription(sub)
+        for cli in [x for x in node.clients if x not in clients]:
+            node.destroy_client(cli)
+
+
 def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float,
                    silence_timeout: float = 5.0, controller: str = "/impedance_controller",
                    fault_grace: float = 0.5) -> tuple[bool, str, float]:
+    """See :func:`_start_and_wait` (this wrapper removes what it subscribed to afterwards)."""
+    with _scoped(node):
+        return _start_and_wait(node, stepper, wait, timeout, done_timeout, silence_timeout, controller, fault_grace)
+
+
+def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float,
+                    silence_timeout: float = 5.0, controller: str = "/impedance_controller",
+                    fault_grace: float = 0.5) -> tuple[bool, str, float]:
     """Trigger ``stepper``/start (retrying while it has not learned the latched reference yet)
     and, with ``wait``, spin until ``grind/progress`` reaches 1. Returns (ok, message, final
     progress); not ok when the pass faulted, ``done_timeout`` (s) passed, the stepper went
@@ -275,6 +346,16 @@ def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_ti
     return True, res.message, progress[0]
 
 
+def _plan_request(start: Sequence[float], goal: Sequence[float], frame_id: str, tolerance: float = 0.0) -> GetPlan.Request:
+    req = GetPlan.Request()
+    for pose, xyz in ((req.start, start), (req.goal, goal)):
+        pose.header.frame_id = frame_id
+        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in xyz)
+        pose.pose.orientation.w = 1.0
+    req.tolerance = float(tolerance)
+    return req
+
+
 def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str = "world",
                   generator: str = "/trajectory_generator", stepper: str = "/dmp_stepper",
                   wait: bool = True, timeout: float = 30.0, done_timeout: float = 600.0,
@@ -286,11 +367,7 @@ def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str =
     rclpy.init()
     node = rclpy.create_node("geo_dmp_grind_client")
     try:
-        req = GetPlan.Request()
-        for pose, xyz in ((req.start, start), (req.goal, goal)):
-            pose.header.frame_id = frame_id
-            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in xyz)
-            pose.pose.orientation.w = 1.0
+        req = _plan_request(start, goal, frame_id)
         status: list[str] = []
         node.create_subscription(String, f"{generator}/status", lambda m: status.append(m.data), 10)
         plan = _call(node, node.create_client(GetPlan, f"{generator}/plan_grind"), req, timeout)
@@ -305,6 +382,141 @@ def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str =
             return GrindOutcome(True, n, False, why, 0.0)
         started, message, progress = start_and_wait(node, stepper, wait, timeout, done_timeout)
         return GrindOutcome(True, n, started, message, progress)
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+@dataclass(frozen=True)
+class PassOutcome:
+    """One pass of a coverage run: its place in the sequence, its ends (world, m), what came of it."""
+
+    index: int
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+    samples: int
+    completed: bool
+    message: str
+    final_progress: float
+    seconds: float
+
+
+@dataclass(frozen=True)
+class CoverageOutcome:
+    """What a coverage run came to: the generator's plan (or refusal), each pass run, the lift."""
+
+    planned: bool
+    message: str
+    planned_passes: int
+    passes: list[PassOutcome] = field(default_factory=list)
+    lift_message: str = ""
+
+    @property
+    def completed(self) -> bool:
+        """Every planned pass ran to its end and the tool was lifted off afterwards."""
+        return (self.planned and len(self.passes) == self.planned_passes and all(p.completed for p in self.passes)
+                and not self.lift_message)
+
+
+def _set_double(node: Node, target: str, name: str, value: float, timeout: float) -> None:
+    """Set a double parameter of node ``target`` (its standard set_parameters service)."""
+    req = SetParameters.Request()
+    req.parameters = [Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                                 double_value=float(value)))]
+    with _scoped(node):
+        res = _call(node, node.create_client(SetParameters, f"{target}/set_parameters"), req, timeout)
+    if not res.results or not res.results[0].successful:
+        why = res.results[0].reason if res.results else "no answer"
+        raise ValueError(f"{target} refused {name} = {value}: {why}")
+
+
+def _wait_learned(node: Node, status: list[str], since: int, samples: int, timeout: float) -> str:
+    """Wait until the stepper's status (messages after index ``since``) says it learned the
+    reference of ``samples`` samples just planned: "" then, else why not."""
+    tag = f"grind/reference ({samples} samples)"
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        for m in status[since:]:
+            if tag in m and m.startswith("idle"):
+                return ""
+            if tag in m and m.startswith("refused"):
+                return f"the stepper could not learn the pass: {m}"
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return f"the stepper did not learn the planned pass ({tag}) within {timeout:.0f} s"
+
+
+def request_coverage(step_over: float, start: Sequence[float] | None = None, goal: Sequence[float] | None = None,
+                     width: float = 0.0, frame_id: str = "world", generator: str = "/trajectory_generator",
+                     stepper: str = "/dmp_stepper", timeout: float = 30.0, done_timeout: float = 600.0,
+                     tool_frame: str = "tool_disc_tcp", lift: float = 0.03,
+                     on_pass: Callable[[PassOutcome, int], None] | None = None) -> CoverageOutcome:
+    """Cover the demonstrated area: ask ``generator``/plan_coverage for the passes (step-over
+    ``step_over`` m; first pass from ``start`` towards ``goal``, or the generator's choice when
+    both are None; ``width`` m > 0 limits it to that rectangle, see the generator's
+    ``coverage_width``), then run them in order. Each pass: ``plan_grind`` its start and goal
+    (the stepper learns the new ``grind/reference``), :func:`hover_above` its first pose (lift
+    from where the tool is to a safe height, transit, touch down), wait until the stepper has
+    learned that very reference, start it and wait for the end (:func:`start_and_wait`).
+    ``on_pass(outcome, planned)`` is called after each pass. The first pass that fails (refused,
+    approach failed, fault, timeout) ends the sequence; in every case the tool is then lifted
+    ``lift`` m off the part (:func:`lift_off`), unless the controller is in a fault (its safe
+    retract has lifted it already; the lift's message says so)."""
+    if (start is None) != (goal is None):
+        raise ValueError("give both start and goal, or neither")
+    rclpy.init()
+    node = rclpy.create_node("geo_dmp_coverage_client")
+    try:
+        gen_status: list[str] = []
+        step_status: list[str] = []
+        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        node.create_subscription(String, f"{generator}/status", lambda m: gen_status.append(m.data), latched)
+        node.create_subscription(String, f"{stepper}/status", lambda m: step_status.append(m.data), latched)
+        # The stepper's latched history first, so it is not mistaken for news about a new pass.
+        end = time.monotonic() + 3.0
+        while not step_status and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        _set_double(node, generator, "coverage_width", width if start is not None else 0.0, timeout)
+        n_gen = len(gen_status)
+        zero = (0.0, 0.0, 0.0)
+        req = _plan_request(start if start is not None else zero, goal if goal is not None else zero, frame_id,
+                            step_over)
+        plan = _call(node, node.create_client(GetPlan, f"{generator}/plan_coverage"), req, timeout)
+        end = time.monotonic() + 2.0
+        while not any("coverage" in m for m in gen_status[n_gen:]) and time.monotonic() < end:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        said = next((m for m in reversed(gen_status[n_gen:]) if "coverage" in m), "")
+        if not plan.plan.poses:
+            return CoverageOutcome(False, said or "refused (see the generator's log)", 0)
+        pairs = [(plan.plan.poses[k], plan.plan.poses[k + 1]) for k in range(0, len(plan.plan.poses) - 1, 2)]
+        grind_client = node.create_client(GetPlan, f"{generator}/plan_grind")
+        outcomes: list[PassOutcome] = []
+        for k, (a, b) in enumerate(pairs):
+            t0 = time.monotonic()
+            xyz = [(m.pose.position.x, m.pose.position.y, m.pose.position.z) for m in (a, b)]
+            since, n_gen = len(step_status), len(gen_status)
+            ref = _call(node, grind_client, _plan_request(xyz[0], xyz[1], frame_id), timeout)
+            n = len(ref.plan.poses)
+            why = ""
+            if not n:
+                end = time.monotonic() + 1.0
+                while len(gen_status) == n_gen and time.monotonic() < end:
+                    rclpy.spin_once(node, timeout_sec=0.05)
+                why = f"plan refused: {gen_status[-1] if len(gen_status) > n_gen else 'see the generator log'}"
+            if not why:
+                why = hover_above(node, ref.plan.poses[0], tool_frame, lift=lift)
+            if not why:
+                why = _wait_learned(node, step_status, since, n, timeout)
+            ok, message, progress = False, why, 0.0
+            if not why:
+                ok, message, progress = start_and_wait(node, stepper, True, timeout, done_timeout)
+            out = PassOutcome(k, xyz[0], xyz[1], n, ok, message, progress, time.monotonic() - t0)
+            outcomes.append(out)
+            if on_pass is not None:
+                on_pass(out, len(pairs))
+            if not ok:
+                break
+        lifted = lift_off(node, tool_frame, lift=lift, frame=frame_id)
+        return CoverageOutcome(True, said, len(pairs), outcomes, lifted)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -326,4 +538,5 @@ def reproduce(first_pose: PoseStamped, stepper: str = "/dmp_stepper", tool_frame
         rclpy.try_shutdown()
 
 
-__all__ = ["GrindOutcome", "hover_above", "reproduce", "request_grind", "start_and_wait"]
+__all__ = ["CoverageOutcome", "GrindOutcome", "PassOutcome", "follow_legs", "hover_above", "lift_off", "reproduce",
+           "request_coverage", "request_grind", "start_and_wait"]

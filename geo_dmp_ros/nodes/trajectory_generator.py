@@ -7,11 +7,28 @@ Services
     ``~/plan_grind`` (nav_msgs/srv/GetPlan): start and goal poses on the part (only their
     positions are used; the tool orientation comes from the encoded orientation field). Answers
     the Path; an empty Path means refused, with the reason logged and published on ``~/status``.
+    ``~/plan_coverage`` (nav_msgs/srv/GetPlan, reused: no custom services in this package):
+    passes that tile the demonstrated support (:func:`geo_dmp_ros.core.coverage.plan_coverage`).
+    Request: ``tolerance`` = step-over, m (0 = half the tool footprint); ``start`` and ``goal``
+    = the first pass and its direction, or both positions (0, 0, 0) to let the generator run
+    the passes along the support's narrowest direction. Answer: a Path of 2 N poses, the start
+    and goal of each pass in execution order (pass k = poses[2k], poses[2k + 1]; orientation =
+    the planned tool orientation there), each a valid ``~/plan_grind`` request; empty = refused
+    (reason on ``~/status``). It does not publish ``grind/reference``: a client plans each pass
+    with ``~/plan_grind`` when it runs it (``geo-dmp grind --coverage``).
 Publishes (reliable, transient local)
     ``grind/reference`` (sensor_msgs/PointCloud2, fields t, x, y, z, qw, qx, qy, qz, fn: see
-    ``reference_msgs``), ``grind/reference_path`` (nav_msgs/Path, for viewers), ``~/status``.
+    ``reference_msgs``), ``grind/reference_path`` (nav_msgs/Path, for viewers), ``grind/coverage``
+    (nav_msgs/Path, the latest coverage's start/goal pairs as answered), ``~/status`` (a
+    coverage's summary: passes, length, coverage fraction, trimmed passes, refused lines).
 Parameters
-    ``feed`` (m/s, (0, 0.5]), ``step`` (m, (0, 0.01]), ``frame_id`` (world), ``model_path``.
+    ``feed`` (m/s, (0, 0.5]), ``step`` (m, (0, 0.01]), ``frame_id`` (world), ``model_path``;
+    for coverage ``tool`` (disc or pen: the default footprint, ``core.coverage.TOOL_FOOTPRINT_WIDTH``),
+    ``footprint_width`` (m, 0 = the tool's), ``coverage_width`` (m, 0 = the whole support;
+    otherwise only the rectangle with the edge start-goal and this extent to its left, negative
+    to its right, as ``plan_coverage``'s ``width``), ``edge_margin`` (m, -1 = a quarter of the
+    support radius), ``min_pass_length`` (m). Read at each request (``ros2 param set`` or the
+    SetParameters service between requests).
 """
 from __future__ import annotations
 
@@ -27,6 +44,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
 
+from ..core.coverage import footprint_of, plan_coverage
 from ..core.surface_planner import plan_pass
 from .conversions import pose_stamped
 from .reference_msgs import reference_to_cloud
@@ -49,12 +67,21 @@ class TrajectoryGenerator(Node):
         self.declare_parameter("step", 0.001, _range(1e-4, 0.01, "sample spacing of the reference, m"))
         self.declare_parameter("frame_id", "world")
         self.declare_parameter("model_path", "")
+        self.declare_parameter("tool", "disc", ParameterDescriptor(description="tool whose footprint coverage uses: disc or pen"))
+        self.declare_parameter("footprint_width", 0.0, _range(0.0, 0.2, "coverage: tool footprint width, m (0 = the tool's)"))
+        self.declare_parameter("coverage_width", 0.0, _range(-2.0, 2.0, "coverage: rectangle extent across start-goal, m "
+                                                                      "(0 = the whole support)"))
+        self.declare_parameter("edge_margin", -1.0, _range(-1.0, 0.2, "coverage: passes stop this short of the support's "
+                                                                    "edge, m (-1 = a quarter of the support radius)"))
+        self.declare_parameter("min_pass_length", 0.02, _range(0.0, 2.0, "coverage: shortest pass kept, m"))
         self._model = None
         self._ref_pub = self.create_publisher(PointCloud2, "grind/reference", LATCHED)
         self._path_pub = self.create_publisher(PathMsg, "grind/reference_path", LATCHED)
+        self._coverage_pub = self.create_publisher(PathMsg, "grind/coverage", LATCHED)
         self._status_pub = self.create_publisher(String, "~/status", LATCHED)
         self.create_subscription(UInt8MultiArray, "surface/model", self._on_model, LATCHED)
         self.create_service(GetPlan, "~/plan_grind", self._on_plan)
+        self.create_service(GetPlan, "~/plan_coverage", self._on_coverage)
         path = self.get_parameter("model_path").value
         if path:
             try:
@@ -99,6 +126,48 @@ class TrajectoryGenerator(Node):
         self._path_pub.publish(resp.plan)
         self._status(f"planned {len(ref)} samples, {ref.path_length() * 1000:.1f} mm, {ref.duration:.1f} s")
         return resp
+
+    def _on_coverage(self, req: GetPlan.Request, resp: GetPlan.Response) -> GetPlan.Response:
+        frame = self.get_parameter("frame_id").value
+        gp = self._param  # read at each request: a parameter set between requests applies to the next
+        resp.plan.header.frame_id = frame
+        resp.plan.header.stamp = self.get_clock().now().to_msg()
+        try:
+            start, goal = self._point(req.start, "start", frame), self._point(req.goal, "goal", frame)
+            if self._model is None:
+                raise ValueError("no surface model yet (encode the part first)")
+            tool = str(gp("tool"))
+            fw = float(gp("footprint_width"))
+            footprint = footprint_of(tool, fw if fw > 0 else None)
+            step_over = float(req.tolerance) if req.tolerance > 0 else 0.5 * footprint
+            auto = not np.any(start) and not np.any(goal)
+            width = float(gp("coverage_width"))
+            if auto and width != 0.0:
+                raise ValueError(f"coverage_width {width} m needs a start and goal (the rectangle's first edge)")
+            margin = float(gp("edge_margin"))
+            cov = plan_coverage(self._model, step_over, footprint_width=footprint, tool=tool,
+                                start=None if auto else start, goal=None if auto else goal,
+                                width=width if width != 0.0 else None, step=float(gp("step")),
+                                feed=float(gp("feed")), edge_margin=margin if margin >= 0 else None,
+                                min_length=float(gp("min_pass_length")))
+        except ValueError as exc:
+            self._status(f"refused: coverage: {exc}")
+            return resp
+        stamp = resp.plan.header.stamp
+        for cp in cov.passes:
+            resp.plan.poses.append(pose_stamped(cp.start, cp.plan.q[0], frame, stamp))
+            resp.plan.poses.append(pose_stamped(cp.goal, cp.plan.q[-1], frame, stamp))
+        self._coverage_pub.publish(resp.plan)
+        total = sum(cp.length for cp in cov.passes)
+        refused = "; ".join(f"line {k}: {why}" for k, why in cov.refused) or "none"
+        self._status(f"planned coverage: {len(cov.passes)} passes, {total:.3f} m, "
+                     f"{sum(cp.plan.duration for cp in cov.passes):.1f} s at step-over {1000 * step_over:.1f} mm "
+                     f"(footprint {1000 * footprint:.1f} mm), covering {100 * cov.fraction:.1f} % of "
+                     f"{1e4 * cov.area:.0f} cm^2; trimmed passes {cov.trimmed or 'none'}; refused lines: {refused}")
+        return resp
+
+    def _param(self, name: str):
+        return self.get_parameter(name).value
 
     @staticmethod
     def _point(pose, what: str, frame: str) -> np.ndarray:
