@@ -92,3 +92,28 @@ def test_force_ramps_left_out_of_the_fit(crossing_demos: list) -> None:
     without = measure_step(encode(crossing_demos), part, crossing_demos)
     # Through the ramps the field falls off at every pass end (seen 14.9 N max against the design).
     assert with_ramps.design_error_max > 3 * without.design_error_max, (with_ramps.to_dict(), without.to_dict())
+
+
+def test_the_force_field_takes_the_paint_off_where_one_constant_force_does_not(crossing_demos: list) -> None:
+    """Planned coverage of the demonstrated area, ground as if tracked perfectly (the removal
+    model): with the encoded force the paint comes off both halves; with the demonstrations'
+    mean force the thick half keeps paint (the failure the paper's force field avoids)."""
+    from geo_dmp_ros.core.coverage import plan_coverage
+    from geo_dmp_ros.core.removal import DISC, KP_DEFAULT
+    from geo_dmp_ros.experiments import removal as rx
+
+    model = encode(crossing_demos)
+    results = {}
+    for mode, force in (("field", None), ("mean", model.mean_force())):
+        cov = plan_coverage(model, 0.015, edge_margin=0.0, constant_force=force)
+        hmap = rx.removal_map("coated", cell=0.001)
+        rx.grind_all([rx.planned_samples(cp.plan, f"pass {k}") for k, cp in enumerate(cov.passes)], hmap, DISC, KP_DEFAULT)
+        results[mode] = rx.region_stats(hmap, rx.support_region(hmap, model, DISC.patch_radius))
+    field, mean = results["field"], results["mean"]
+    # Seen (1 mm cells, 13 passes): field 96.8 % of the paint off (thick half 95.1 %), putty cut 1.66 mm at
+    # most; mean force (16 N) 84.3 % (thick half 69.0 %).
+    assert field["paint_removed_fraction"] >= 0.93, results
+    assert field["putty_worn_through_fraction"] <= 0.01 and mean["putty_worn_through_fraction"] <= 0.01, results
+    thick = lambda r: r["paint_removed_fraction_by_paint_mm"]["2.0"]  # noqa: E731
+    assert thick(field) >= 0.9 and thick(mean) <= 0.8, results
+    assert thick(field) - thick(mean) >= 0.15, results

@@ -177,6 +177,34 @@ def test_cli_writes_passes_summary_and_picture(model_file, tmp_path, capsys) -> 
     assert f"{summary['passes']} passes" in text and "% of" in text
 
 
+def test_constant_force_baseline_plans_the_same_path(model, model_file, tmp_path, capsys) -> None:
+    """force mode 'mean' (the baseline): the same passes, pressing the field's mean all along."""
+    from geo_dmp_ros.core.surface_planner import constant_force_of, plan_pass
+
+    a, b = _local(-0.08, -0.05), _local(0.08, 0.05)
+    field, flat = plan_pass(model, a, b), plan_pass(model, a, b, constant_force=14.0)
+    np.testing.assert_array_equal(field.p, flat.p)
+    assert np.ptp(field.fn) > 2.0 and np.all(flat.fn == 14.0)
+    mean = model.mean_force()
+    # The gentle part's design force is 12-20 N over its halves.
+    assert 12.0 < mean < 20.0 and constant_force_of(model, "mean") == mean
+    assert constant_force_of(model, "field") is None and constant_force_of(model, "9.5") == 9.5
+    for bad in ("-3", "0", "strong"):
+        with pytest.raises(ValueError, match="force mode"):
+            constant_force_of(model, bad)
+    for mode, out in (("field", tmp_path / "field"), ("mean", tmp_path / "mean")):
+        assert main(["coverage", "--model", str(model_file), "--step-over", "0.03", "--out", str(out),
+                     "--force", mode, "--no-plot"]) == 0
+    capsys.readouterr()
+    f_field, f_mean = (read_demo_csv(tmp_path / m / "pass_000.csv") for m in ("field", "mean"))
+    np.testing.assert_allclose(f_field.p, f_mean.p)
+    assert np.allclose(f_mean.fn, mean, atol=1e-6) and np.ptp(f_field.fn) > 1.0
+    assert json.loads((tmp_path / "mean" / "coverage.json").read_text())["force"] == "mean"
+    assert main(["coverage", "--model", str(model_file), "--step-over", "0.03", "--out", str(tmp_path / "x"),
+                 "--force", "strong"]) == 2
+    assert "force mode 'strong': give 'field', 'mean' or a force in newtons" in capsys.readouterr().err
+
+
 @pytest.mark.parametrize("args, message", [
     (["--step-over", "0.05"], "step-over 50.00 mm is larger than the tool footprint 30.00 mm"),
     (["--step-over", "0.002", "--tool", "pen", "--footprint", "0.001"], "larger than the tool footprint 1.00 mm"),

@@ -303,3 +303,26 @@ def test_removal_command_refuses_bad_input(tmp_path: Path, capsys) -> None:
     rc, _, err = _run(["removal", "--out", str(tmp_path / "f")], capsys)
     assert rc == 2 and "nothing to grind" in err
     assert not any((tmp_path / d).exists() for d in "abcdef")
+
+
+def test_region_stats_count_inside_the_region_only() -> None:
+    from geo_dmp_ros.experiments.removal import region_stats
+
+    flat = rm.HeightMap.from_part(_flat(paint_mm=1.0, putty_mm=1.0), cell=0.0005)
+    i = j = 60
+    centre_rate = KP * DISC5.peak_pressure(20.0) * DISC5.speed
+    _hold(flat, DISC5, _centre(flat, i, j), 20.0, 0.0015 / centre_rate)  # 1.5 mm at the centre
+    gone = flat.removed >= 0.001 - rm.GONE_TOL
+    assert gone.any() and not gone.all()
+    # The region is where the paint went, plus as much again where it did not: half is removed.
+    region = gone.copy()
+    rest = np.flatnonzero(~gone.ravel())[: int(gone.sum())]
+    region.ravel()[rest] = True
+    area = flat.area
+    stats = region_stats(flat, region)
+    assert stats["paint_removed_fraction"] == pytest.approx(area[gone].sum() / area[region].sum())
+    assert 0.3 < stats["paint_removed_fraction"] < 0.7
+    assert stats["putty_worn_through_fraction"] == 0.0 and stats["max_putty_depth_mm"] == pytest.approx(0.5, rel=0.02)
+    assert stats["paint_removed_fraction_by_paint_mm"] == {"1.0": pytest.approx(stats["paint_removed_fraction"])}
+    with pytest.raises(ValueError, match="the region holds no cell"):
+        region_stats(flat, np.zeros(flat.shape, bool))

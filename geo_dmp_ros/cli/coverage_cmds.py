@@ -41,10 +41,14 @@ def _add(p: argparse.ArgumentParser) -> None:
                    help="passes stop this short of the support's edge, m (default: a quarter of the support radius)")
     p.add_argument("--min-length", type=float, default=0.02, help="shortest pass kept, m (default 0.02)")
     p.add_argument("--no-plot", action="store_true", help="skip coverage.png")
+    p.add_argument("--force", default="field", metavar="MODE",
+                   help="field (the encoded force, default), mean (one constant force: the field's mean over the "
+                        "demonstrations, the baseline) or a constant force in newtons")
 
 
 def _run(args: argparse.Namespace) -> int:
     from ..core.coverage import plan_coverage
+    from ..core.surface_planner import constant_force_of
     from ..io.atomic_file import write_text_atomic
     from ..io.csv_io import write_demo_csv
     from ..io.surface_model_file import load_surface_model
@@ -60,14 +64,15 @@ def _run(args: argparse.Namespace) -> int:
     model = load_surface_model(args.model)
     cov = plan_coverage(model, args.step_over, footprint_width=args.footprint, tool=args.tool, start=args.start,
                         goal=args.goal, width=args.width, step=args.step, feed=args.feed,
-                        edge_margin=args.edge_margin, min_length=args.min_length)
+                        edge_margin=args.edge_margin, min_length=args.min_length,
+                        constant_force=constant_force_of(model, args.force))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     for old in out.glob("pass_[0-9][0-9][0-9].csv"):  # a previous, larger coverage must not linger
         old.unlink()
     for k, cp in enumerate(cov.passes):
         write_demo_csv(out / f"pass_{k:03d}.csv", cp.plan)
-    summary = {"model": str(args.model), **cov.summary()}
+    summary = {"model": str(args.model), "force": args.force, **cov.summary()}
     write_text_atomic(out / "coverage.json", json.dumps(summary, indent=2))
     if not args.no_plot:
         plot_coverage(out / "coverage.png", model, cov)

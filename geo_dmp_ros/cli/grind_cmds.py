@@ -26,6 +26,9 @@ def _add(p: argparse.ArgumentParser) -> None:
                    help="with --coverage, --start and --goal: cover only the rectangle with the edge start-goal and "
                         "this extent to its left (negative: right), m (default 0: the whole support)")
     p.add_argument("--lift", type=float, default=0.03, help="with --coverage: lift between and after passes, m")
+    p.add_argument("--force", default=None, metavar="MODE",
+                   help="with --coverage: the generator's force_mode for the passes: field (the encoded force), "
+                        "mean (one constant force, the field's mean: the baseline) or newtons (default: as set)")
 
 
 def _run_coverage(args: argparse.Namespace) -> int:
@@ -47,8 +50,8 @@ def _run_coverage(args: argparse.Namespace) -> int:
 
     try:
         out = request_coverage(args.step_over, args.start, args.goal, args.width, args.frame, timeout=args.timeout,
-                               tool_frame=args.tool_frame, lift=args.lift, on_pass=report)
-    except TimeoutError as exc:
+                               tool_frame=args.tool_frame, lift=args.lift, on_pass=report, force_mode=args.force)
+    except (TimeoutError, ValueError) as exc:
         raise CliError(str(exc)) from None
     if not out.planned:
         raise CliError(f"coverage refused: {out.message}")

@@ -30,6 +30,9 @@ def _add(p: argparse.ArgumentParser) -> None:
                    help="grind the bags' set-points (grind/desired_pose, grind/desired_wrench) as if tracked perfectly, "
                         "instead of their ground truth")
     p.add_argument("--part", default="coated", help="built-in part with layers (default coated)")
+    p.add_argument("--model", default=None,
+                   help="an encoded model of the part: also report what is left in the demonstrated area (its "
+                        "support, within the tool's patch radius of a demonstration point), under 'region'")
     p.add_argument("--out", required=True, help="output folder (removal.json, paint_before/paint_after/putty_depth PNGs)")
     p.add_argument("--kp", type=float, default=KP_DEFAULT,
                    help=f"Preston coefficient, 1/Pa (default {KP_DEFAULT:.3g}: calibrated on the craftsman, docs/removal.md)")
@@ -61,7 +64,14 @@ def _run(args: argparse.Namespace) -> int:
     else:
         read = rx.read_setpoints if args.setpoints else rx.read_ground_truth
         samples = [read(bag) for bag in args.bags]
-    result = rx.removal_report(samples, hmap, args.out, kp=args.kp, tool=args.tool, contact_n=args.contact_n)
+    region = None
+    if args.model:
+        from ..core.removal import FOOTPRINTS
+        from ..io.surface_model_file import load_surface_model
+
+        region = rx.support_region(hmap, load_surface_model(args.model), FOOTPRINTS[args.tool].patch_radius)
+    result = rx.removal_report(samples, hmap, args.out, kp=args.kp, tool=args.tool, contact_n=args.contact_n,
+                               region=region)
     elapsed = time.perf_counter() - t_start
     m = result["model"]
     source = ", ".join(result["sources"])
@@ -83,6 +93,12 @@ def _run(args: argparse.Namespace) -> int:
         print(f"  over {mm} mm of paint: touched {100 * cls['touched_fraction']:.1f} %, paint removed from "
               f"{100 * cls['paint_removed_fraction_of_touched']:.1f} % of that, putty cut up to "
               f"{cls['max_putty_depth_mm']:.2f} mm (mean {cls['mean_putty_depth_mm']:.2f} mm where cut)")
+    if "region" in result:
+        r = result["region"]
+        by = ", ".join(f"{mm} mm {100 * v:.1f} %" for mm, v in r["paint_removed_fraction_by_paint_mm"].items())
+        print(f"in the model's support ({r['area_cm2']:.0f} cm^2): paint removed from {100 * r['paint_removed_fraction']:.1f} % "
+              f"({by}); putty worn through on {100 * r['putty_worn_through_fraction']:.2f} %, "
+              f"max depth into it {r['max_putty_depth_mm']:.2f} mm")
     print(f"-> {Path(args.out) / 'removal.json'}, {', '.join(result['maps'].values())} ({elapsed:.1f} s)")
     return 0
 

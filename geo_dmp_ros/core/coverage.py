@@ -188,6 +188,7 @@ def plan_coverage(
     edge_margin: float | None = None,
     min_length: float = 0.02,
     max_offset: float = DEFAULT_MAX_OFFSET,
+    constant_force: float | None = None,
 ) -> Coverage:
     """Passes at ``step_over`` that tile the demonstrated support (or a rectangle of it).
 
@@ -212,7 +213,7 @@ def plan_coverage(
         across it, metres (positive: to the left of start->goal seen from the tool's side,
         negative: to the right). Its lines are k = 0 .. floor(|width| / step_over), each
         clipped to the start-goal span. Without it the whole support is tiled.
-    step, feed, max_offset
+    step, feed, max_offset, constant_force
         As in :func:`geo_dmp_ros.core.surface_planner.plan_pass`.
     edge_margin : float, optional
         How far passes stop short of the support's edge, metres (default: a quarter of the
@@ -286,7 +287,8 @@ def plan_coverage(
         pa, _ = model.lift(a_uv[None])
         pb, _ = model.lift(b_uv[None])
         try:
-            ref = plan_pass(model, pa[0], pb[0], step=step, feed=feed, max_offset=max_offset)
+            ref = plan_pass(model, pa[0], pb[0], step=step, feed=feed, max_offset=max_offset,
+                            constant_force=constant_force)
         except ValueError as exc:
             refused.append((ln.index, str(exc)))
             continue

@@ -453,6 +453,11 @@ class SurfaceModel:
     support: Support
     info: dict[str, Any]
 
+    def mean_force(self) -> float:
+        """The encoded force averaged over the demonstration points of the support, N: the one
+        constant force a grind without the force field would press with (the baseline)."""
+        return float(np.mean(self.force(self.support.uv)))
+
     # -- geometry ------------------------------------------------------------------------------
     def project(self, points: ArrayLike) -> tuple[Array, Array]:
         """World points (Q, 3) -> plane parameters uv (Q, 2) and offset above the encoded

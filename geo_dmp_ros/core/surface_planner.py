@@ -67,6 +67,32 @@ def locate(model: SurfaceModel, point: ArrayLike, what: str, max_offset: float =
     return uv[0]
 
 
+FORCE_MODES = ("field", "mean")
+
+
+def constant_force_of(model: SurfaceModel, mode: str) -> float | None:
+    """The constant force (N) a plan presses with for ``mode``: None for "field" (the encoded
+    force field), :meth:`SurfaceModel.mean_force` for "mean" (the baseline), or a number of
+    newtons given as text.
+
+    Raises
+    ------
+    ValueError
+        If ``mode`` is none of these, or the number is not positive.
+    """
+    if mode == "field":
+        return None
+    if mode == "mean":
+        return model.mean_force()
+    try:
+        value = float(mode)
+    except ValueError:
+        raise ValueError(f"force mode {mode!r}: give 'field', 'mean' or a force in newtons") from None
+    if not (np.isfinite(value) and value > 0):
+        raise ValueError(f"force mode {mode!r}: a constant force must be positive newtons")
+    return value
+
+
 def plan_pass(
     model: SurfaceModel,
     start: ArrayLike,
@@ -74,6 +100,7 @@ def plan_pass(
     step: float = DEFAULT_STEP,
     feed: float = DEFAULT_FEED,
     max_offset: float = DEFAULT_MAX_OFFSET,
+    constant_force: float | None = None,
 ) -> Demonstration:
     """A position-orientation-force reference from ``start`` to ``goal`` over the surface.
 
@@ -88,6 +115,9 @@ def plan_pass(
         Feed rate, m/s (> 0): t = arc length / feed.
     max_offset : float
         See :func:`locate`.
+    constant_force : float, optional
+        Press with this force (N, > 0) all along instead of the encoded force field: the
+        baseline that shows what the field buys (e.g. ``model.mean_force()``).
 
     Returns
     -------
@@ -100,7 +130,8 @@ def plan_pass(
         If start or goal is off the part, the straight path leaves the demonstrated region,
         start and goal (nearly) coincide, or a parameter is not positive.
     """
-    for name, val in (("step", step), ("feed", feed), ("max_offset", max_offset)):
+    for name, val in (("step", step), ("feed", feed), ("max_offset", max_offset)) + (
+            (("constant_force", constant_force),) if constant_force is not None else ()):
         if not (np.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be positive, got {val}")
     uv_a = locate(model, start, "start", max_offset)
@@ -121,6 +152,8 @@ def plan_pass(
     t_out = np.interp(s_out, s_dense, t_dense)
     uv = uv_a + t_out[:, None] * (uv_b - uv_a)
     p, q, f, _ = model.query(uv, check=False)
+    if constant_force is not None:
+        f = np.full_like(f, constant_force)
     return Demonstration.from_arrays(s_out / feed, p, quat.make_continuous(q), f)
 
 

@@ -307,6 +307,46 @@ def summarize(hmap: HeightMap, runs: Sequence[RemovalRun], samples: Sequence[Too
     }
 
 
+def support_region(hmap: HeightMap, model: Any, reach: float) -> NDArray[np.bool_]:
+    """The demonstrated area on ``hmap``: cells whose surface point lies in an encoded model's
+    support (a :class:`~geo_dmp_ros.core.surface_model.SurfaceModel` of the same part) and within
+    ``reach`` (m; the tool's patch radius: where the craftsman's tool touched) of a
+    demonstration point. Where a coverage is asked to take the paint off. Shape (ny, nx)."""
+    xc, yc, _ = hmap.part.center
+    xx, yy = np.meshgrid(xc + hmap.x, yc + hmap.y)
+    pts = hmap.part.point(xx.ravel(), yy.ravel())
+    uv, _ = model.frame.to_uvh(pts)
+    from scipy.spatial import cKDTree
+
+    # In metres: the plane coordinates are scaled per axis (ProjectionFrame.scale).
+    near = cKDTree(model.support.uv / model.frame.scale).query(uv / model.frame.scale, distance_upper_bound=reach)[0] <= reach
+    return (model.support.contains(uv) & near).reshape(hmap.shape)
+
+
+def region_stats(hmap: HeightMap, region: NDArray[np.bool_]) -> dict[str, float]:
+    """What the grind left inside ``region`` (cells, shape (ny, nx)), area-weighted:
+    ``area_cm2``, ``paint_removed_fraction`` (all paint gone), ``putty_exposed_fraction``,
+    ``putty_worn_through_fraction`` (the part shows), ``max_putty_depth_mm``, and per paint
+    thickness (mm, to 0.1) the fraction of its area with paint removed."""
+    if not region.any():
+        raise ValueError("the region holds no cell of the map (is the model of this part?)")
+    depth = hmap.depth_per_layer()
+    paint, putty = hmap.initial[..., 0], hmap.initial[..., 1]
+    paint_gone = hmap.removed >= paint - GONE_TOL
+    putty_gone = hmap.removed >= paint + putty - GONE_TOL
+    paint0 = np.round(paint * 1e4) / 10.0
+    by = {f"{mm:.1f}": _frac(paint_gone, hmap.area, region & (paint0 == mm))
+          for mm in np.unique(paint0[region]) if hmap.area[region & (paint0 == mm)].sum() > 0.01 * hmap.area[region].sum()}
+    return {
+        "area_cm2": float(hmap.area[region].sum() * 1e4),
+        "paint_removed_fraction": _frac(paint_gone, hmap.area, region),
+        "putty_exposed_fraction": _frac(paint_gone & ~putty_gone, hmap.area, region),
+        "putty_worn_through_fraction": _frac(putty_gone, hmap.area, region),
+        "max_putty_depth_mm": float(depth[..., 1][region].max() * 1e3),
+        "paint_removed_fraction_by_paint_mm": by,
+    }
+
+
 def write_maps(out_dir: Path, hmap: HeightMap, runs: Sequence[RemovalRun]) -> dict[str, str]:
     """PNG maps of the paint before and after and of the depth ground into the putty; the
     contact path over the after-maps. Returns {map: file name}."""
@@ -363,9 +403,11 @@ def removal_map(part: str, cell: float = DEFAULT_CELL) -> HeightMap:
 
 
 def removal_report(samples: Sequence[ToolSamples], hmap: HeightMap, out_dir: str | Path, kp: float = KP_DEFAULT,
-                   tool: str = "disc", contact_n: float = DEFAULT_CONTACT_N) -> dict[str, Any]:
+                   tool: str = "disc", contact_n: float = DEFAULT_CONTACT_N,
+                   region: NDArray[np.bool_] | None = None) -> dict[str, Any]:
     """Grind ``samples`` into ``hmap`` (in place); write ``removal.json`` and the PNG maps into
-    ``out_dir``; return the JSON's content.
+    ``out_dir``; return the JSON's content. With ``region`` (:func:`support_region`), the JSON
+    also has ``region``: :func:`region_stats` over it.
 
     Raises
     ------
@@ -381,10 +423,12 @@ def removal_report(samples: Sequence[ToolSamples], hmap: HeightMap, out_dir: str
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     result = summarize(hmap, runs, samples, footprint, kp, contact_n)
+    if region is not None:
+        result["region"] = region_stats(hmap, region)
     result["maps"] = write_maps(out, hmap, runs)
     (out / "removal.json").write_text(json.dumps(result, indent=2) + "\n")
     return result
 
 
 __all__ = ["BAG_MAX_GAP", "GROUND_TRUTH_TOPICS", "MAP_FILES", "SETPOINT_TOPICS", "ToolSamples", "by_paint", "grind_all", "layer_stats",
-           "planned_samples", "read_ground_truth", "read_setpoints", "removal_map", "removal_report", "summarize", "write_maps"]
+           "planned_samples", "read_ground_truth", "read_setpoints", "region_stats", "removal_map", "removal_report", "summarize", "support_region", "write_maps"]

@@ -418,11 +418,14 @@ class CoverageOutcome:
                 and not self.lift_message)
 
 
-def _set_double(node: Node, target: str, name: str, value: float, timeout: float) -> None:
-    """Set a double parameter of node ``target`` (its standard set_parameters service)."""
+def _set_parameter(node: Node, target: str, name: str, value: float | str, timeout: float) -> None:
+    """Set a double or string parameter of node ``target`` (its standard set_parameters service)."""
     req = SetParameters.Request()
-    req.parameters = [Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
-                                                                 double_value=float(value)))]
+    if isinstance(value, str):
+        pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
+    else:
+        pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
+    req.parameters = [Parameter(name=name, value=pv)]
     with _scoped(node):
         res = _call(node, node.create_client(SetParameters, f"{target}/set_parameters"), req, timeout)
     if not res.results or not res.results[0].successful:
@@ -449,7 +452,8 @@ def request_coverage(step_over: float, start: Sequence[float] | None = None, goa
                      width: float = 0.0, frame_id: str = "world", generator: str = "/trajectory_generator",
                      stepper: str = "/dmp_stepper", timeout: float = 30.0, done_timeout: float = 600.0,
                      tool_frame: str = "tool_disc_tcp", lift: float = 0.03,
-                     on_pass: Callable[[PassOutcome, int], None] | None = None) -> CoverageOutcome:
+                     on_pass: Callable[[PassOutcome, int], None] | None = None,
+                     force_mode: str | None = None) -> CoverageOutcome:
     """Cover the demonstrated area: ask ``generator``/plan_coverage for the passes (step-over
     ``step_over`` m; first pass from ``start`` towards ``goal``, or the generator's choice when
     both are None; ``width`` m > 0 limits it to that rectangle, see the generator's
@@ -460,7 +464,8 @@ def request_coverage(step_over: float, start: Sequence[float] | None = None, goa
     ``on_pass(outcome, planned)`` is called after each pass. The first pass that fails (refused,
     approach failed, fault, timeout) ends the sequence; in every case the tool is then lifted
     ``lift`` m off the part (:func:`lift_off`), unless the controller is in a fault (its safe
-    retract has lifted it already; the lift's message says so)."""
+    retract has lifted it already; the lift's message says so). ``force_mode`` (field, mean or
+    newtons) sets the generator's ``force_mode`` first; None leaves it as it is."""
     if (start is None) != (goal is None):
         raise ValueError("give both start and goal, or neither")
     rclpy.init()
@@ -475,7 +480,9 @@ def request_coverage(step_over: float, start: Sequence[float] | None = None, goa
         end = time.monotonic() + 3.0
         while not step_status and time.monotonic() < end:
             rclpy.spin_once(node, timeout_sec=0.05)
-        _set_double(node, generator, "coverage_width", width if start is not None else 0.0, timeout)
+        _set_parameter(node, generator, "coverage_width", width if start is not None else 0.0, timeout)
+        if force_mode is not None:
+            _set_parameter(node, generator, "force_mode", force_mode, timeout)
         n_gen = len(gen_status)
         zero = (0.0, 0.0, 0.0)
         req = _plan_request(start if start is not None else zero, goal if goal is not None else zero, frame_id,

@@ -27,7 +27,10 @@ Parameters
     ``footprint_width`` (m, 0 = the tool's), ``coverage_width`` (m, 0 = the whole support;
     otherwise only the rectangle with the edge start-goal and this extent to its left, negative
     to its right, as ``plan_coverage``'s ``width``), ``edge_margin`` (m, -1 = a quarter of the
-    support radius), ``min_pass_length`` (m). Read at each request (``ros2 param set`` or the
+    support radius), ``min_pass_length`` (m); ``force_mode`` (``field``: the encoded force
+    field, default; ``mean``: one constant force, the field's mean over the demonstrations, the
+    baseline that shows what the field buys; or a constant force in newtons, as text), for
+    ``~/plan_grind`` and the coverage alike. Read at each request (``ros2 param set`` or the
     SetParameters service between requests).
 """
 from __future__ import annotations
@@ -45,7 +48,7 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
 
 from ..core.coverage import footprint_of, plan_coverage
-from ..core.surface_planner import plan_pass
+from ..core.surface_planner import constant_force_of, plan_pass
 from .conversions import pose_stamped
 from .reference_msgs import reference_to_cloud
 from .runner import run_node
@@ -74,6 +77,8 @@ class TrajectoryGenerator(Node):
         self.declare_parameter("edge_margin", -1.0, _range(-1.0, 0.2, "coverage: passes stop this short of the support's "
                                                                     "edge, m (-1 = a quarter of the support radius)"))
         self.declare_parameter("min_pass_length", 0.02, _range(0.0, 2.0, "coverage: shortest pass kept, m"))
+        self.declare_parameter("force_mode", "field", ParameterDescriptor(
+            description="field (the encoded force), mean (one constant force: the field's mean) or newtons"))
         self._model = None
         self._ref_pub = self.create_publisher(PointCloud2, "grind/reference", LATCHED)
         self._path_pub = self.create_publisher(PathMsg, "grind/reference_path", LATCHED)
@@ -116,7 +121,8 @@ class TrajectoryGenerator(Node):
             if self._model is None:
                 raise ValueError("no surface model yet (encode the part first)")
             ref = plan_pass(self._model, start, goal, step=self.get_parameter("step").value,
-                            feed=self.get_parameter("feed").value)
+                            feed=self.get_parameter("feed").value,
+                            constant_force=constant_force_of(self._model, str(self._param("force_mode"))))
         except ValueError as exc:
             self._status(f"refused: {exc}")
             return resp
@@ -149,7 +155,8 @@ class TrajectoryGenerator(Node):
                                 start=None if auto else start, goal=None if auto else goal,
                                 width=width if width != 0.0 else None, step=float(gp("step")),
                                 feed=float(gp("feed")), edge_margin=margin if margin >= 0 else None,
-                                min_length=float(gp("min_pass_length")))
+                                min_length=float(gp("min_pass_length")),
+                                constant_force=constant_force_of(self._model, str(gp("force_mode"))))
         except ValueError as exc:
             self._status(f"refused: coverage: {exc}")
             return resp
