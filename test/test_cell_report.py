@@ -224,3 +224,37 @@ def test_report_lists_failed_grinds_and_flags_unrepresentative_ones(slow_bag, tm
     assert main(["report", "--out", str(tmp_path / "none"), "--failed", "across=did not complete"]) == 0
     assert "| across | - |" in (tmp_path / "none" / "report.md").read_text()
     assert main(["report", "--out", str(tmp_path / "bad"), "--failed", "no-reason-separator"]) == 2
+
+
+def test_report_shows_what_the_grinds_removed_and_the_chamfer_quality(tmp_path, capsys) -> None:
+    """--removal NAME=DIR and --chamfer-quality DIR: their figures in report.md and report.json."""
+    from geo_dmp_ros.cli.main import main
+    from geo_dmp_ros.core.demonstration import Demonstration
+    from geo_dmp_ros.core.parts import get_freeform_part
+    from geo_dmp_ros.experiments import removal as rx
+
+    part = get_freeform_part("coated")
+    xc, yc, _ = part.center
+    y = np.linspace(-0.1, 0.1, 400)  # one pass across both halves at 20 mm/s, 18 N
+    pts = part.point(np.full_like(y, xc + 0.05), yc + y)
+    demo = Demonstration.from_arrays(np.arange(len(y)) * 0.0005 / 0.02, pts,
+                                     part.design_orientation(pts[:, 0], pts[:, 1], (0.0, 1.0, 0.0)), np.full(len(y), 18.0))
+    hmap = rx.removal_map("coated", cell=0.002)
+    box = rx.box_region(hmap, xc + 0.045, yc - 0.09, xc + 0.055, yc + 0.09)
+    rx.removal_report([rx.planned_samples(demo, "line")], hmap, tmp_path / "rm", region=box)
+    quality = tmp_path / "cq"
+    quality.mkdir()
+    (quality / "chamfer_quality.md").write_text("# Chamfer quality\n\n| method | angle |\n|---|---|\n| geo | 45.0 |\n")
+    out = tmp_path / "report"
+    assert main(["report", "--out", str(out), "--removal", f"line={tmp_path / 'rm'}",
+                 "--chamfer-quality", str(quality)]) == 0
+    md = (out / "report.md").read_text()
+    row = next(line for line in md.splitlines() if line.startswith("| line |"))
+    stats = json.loads((out / "report.json").read_text())["removal"]["line"]["region"]
+    assert f"{100 * stats['paint_removed_fraction']:.1f} %" in row and "planned" in row
+    assert stats["paint_removed_fraction"] > 0.5  # the box is the pass's own track
+    assert "](../rm/paint_after.png)" in row
+    assert "## Chamfer quality" in md and "| geo | 45.0 |" in md
+    capsys.readouterr()
+    assert main(["report", "--out", str(out), "--removal", f"x={tmp_path / 'nothing'}"]) == 2
+    assert "removal.json not found" in capsys.readouterr().err

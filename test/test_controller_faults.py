@@ -60,7 +60,7 @@ class Loop:
         fn_d = self.target[2] if self.target is not None else 0.0
         pressing = fn_d > 0 or c.normal_force() > ctl.params.release_force or (
             ctl.state is not None and ctl.state.phase in (law.Phase.APPROACH, law.Phase.CONTACT))
-        d = sup.tick(t, pressing)
+        d = sup.tick(t, pressing, force_asked=fn_d > 0)
         cmd = None
         if d.command:
             if sup.needs_reset:
@@ -141,6 +141,27 @@ def test_setpoint_stream_stopping_while_pressing_retracts_within_100_ms(cell: Ce
     assert loop.sup.reset(cell.t) == ""
     loop.press(15.0)  # usable again without a restart
     assert loop.sup.mode == safety.Mode.RUNNING and loop.sup.events["setpoint_lost_retracts"] == 1
+
+
+@pytest.mark.parametrize("force_asked, mode", [(True, safety.Mode.FAULT), (False, safety.Mode.HOLDING)])
+def test_a_stream_that_asked_for_no_force_ends_rather_than_is_lost(force_asked: bool, mode: safety.Mode) -> None:
+    """Contact felt throughout; the stream goes silent. Asking for force, that is a lost stream:
+    retract. Asking for 0 N (a pass's unloaded end, a hover stream lifting off the part), it is
+    an end: hold (seen in a coverage: the next pass's lift-off stalled 0.3 s with the tool still
+    on the part, and the controller retracted, 'no grind/desired_pose for 305 ms while pressing')."""
+    sup = safety.Supervisor(safety.SafetyParams())
+    for k in range(200):
+        t = k * DT
+        sup.on_joint_state(t)
+        sup.on_wrench(t)
+        if k < 100:  # the stream runs for 0.1 s, then stops
+            sup.on_desired_pose(t)
+            sup.on_desired_wrench(t)
+        sup.tick(t, pressing=True, force_asked=force_asked)
+    assert sup.mode == mode, (sup.mode, sup.fault)
+    assert sup.events["setpoint_lost_retracts"] == int(force_asked)
+    assert sup.events["setpoint_stream_ends"] == int(not force_asked)
+    assert ("set-point stream lost" in sup.fault) == force_asked
 
 
 def test_setpoint_stream_ending_in_free_space_holds_the_pose(cell: Cell) -> None:

@@ -324,5 +324,11 @@ def test_region_stats_count_inside_the_region_only() -> None:
     assert 0.3 < stats["paint_removed_fraction"] < 0.7
     assert stats["putty_worn_through_fraction"] == 0.0 and stats["max_putty_depth_mm"] == pytest.approx(0.5, rel=0.02)
     assert stats["paint_removed_fraction_by_paint_mm"] == {"1.0": pytest.approx(stats["paint_removed_fraction"])}
+    from geo_dmp_ros.experiments.removal import box_region
+
+    box = box_region(flat, -0.01, -0.02, 0.0, 0.02)  # local = world here: x in [-10, 0] mm
+    assert box.any() and np.all(flat.x[box.any(axis=0)] <= 0.0) and np.all(flat.x[box.any(axis=0)] >= -0.01)
+    with pytest.raises(ValueError, match="need x0 < x1"):
+        box_region(flat, 0.0, 0.0, -0.01, 0.01)
     with pytest.raises(ValueError, match="the region holds no cell"):
         region_stats(flat, np.zeros(flat.shape, bool))

@@ -33,6 +33,9 @@ def _add(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", default=None,
                    help="an encoded model of the part: also report what is left in the demonstrated area (its "
                         "support, within the tool's patch radius of a demonstration point), under 'region'")
+    p.add_argument("--box", type=float, nargs=4, default=None, metavar=("X0", "Y0", "X1", "Y1"),
+                   help="with --model: only the part of the demonstrated area inside this world rectangle, m "
+                        "(the area a partial coverage was asked to grind)")
     p.add_argument("--out", required=True, help="output folder (removal.json, paint_before/paint_after/putty_depth PNGs)")
     p.add_argument("--kp", type=float, default=KP_DEFAULT,
                    help=f"Preston coefficient, 1/Pa (default {KP_DEFAULT:.3g}: calibrated on the craftsman, docs/removal.md)")
@@ -65,11 +68,15 @@ def _run(args: argparse.Namespace) -> int:
         read = rx.read_setpoints if args.setpoints else rx.read_ground_truth
         samples = [read(bag) for bag in args.bags]
     region = None
+    if args.box is not None and not args.model:
+        raise CliError("--box needs --model (it narrows the demonstrated area)")
     if args.model:
         from ..core.removal import FOOTPRINTS
         from ..io.surface_model_file import load_surface_model
 
         region = rx.support_region(hmap, load_surface_model(args.model), FOOTPRINTS[args.tool].patch_radius)
+        if args.box is not None:
+            region &= rx.box_region(hmap, *args.box)
     result = rx.removal_report(samples, hmap, args.out, kp=args.kp, tool=args.tool, contact_n=args.contact_n,
                                region=region)
     elapsed = time.perf_counter() - t_start

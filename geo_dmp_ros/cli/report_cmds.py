@@ -14,6 +14,10 @@ def _add(p: argparse.ArgumentParser) -> None:
     p.add_argument("--part", default="curved", help="the free-form part of --grinds")
     p.add_argument("--chamfer", nargs="*", default=[], help="execution bags on the chamfer part")
     p.add_argument("--chamfer-experiment", help="results.json of geo-dmp experiment chamfer, summarized too")
+    p.add_argument("--removal", action="append", default=[], metavar="NAME=DIR",
+                   help="a `geo-dmp removal` output folder to summarize (repeatable): paint removed, putty worn, maps")
+    p.add_argument("--chamfer-quality", default=None, metavar="DIR",
+                   help="a `geo-dmp chamfer-quality` output folder: its table goes into the report")
     p.add_argument("--failed", action="append", default=[], metavar="NAME=REASON",
                    help="a grind that did not complete and why (repeatable): listed in the report instead of left out")
 
@@ -29,12 +33,28 @@ def parse_failed(items: list[str]) -> dict[str, str]:
     return out
 
 
+def parse_removal(items: list[str]) -> dict[str, dict]:
+    """``NAME=DIR`` strings -> {name: removal.json's content, with ``dir``}; a folder without
+    removal.json is a CliError."""
+    out: dict[str, dict] = {}
+    for item in items:
+        name, sep, folder = item.partition("=")
+        path = Path(folder) / "removal.json"
+        if not sep or not name.strip():
+            raise CliError(f"--removal {item!r}: expected NAME=DIR")
+        if not path.is_file():
+            raise CliError(f"--removal {item!r}: {path} not found (write it with geo-dmp removal)")
+        out[name.strip()] = {**json.loads(path.read_text()), "dir": str(Path(folder).resolve())}
+    return out
+
+
 def _run(args: argparse.Namespace) -> int:
     from ..experiments.cell_report import grind_metrics, write_report
 
     failed = parse_failed(args.failed)
-    if not args.grinds and not args.chamfer and not failed:
-        raise CliError("no bags given (--grinds and/or --chamfer) and no --failed grinds")
+    removal = parse_removal(args.removal)
+    if not args.grinds and not args.chamfer and not failed and not removal:
+        raise CliError("no bags given (--grinds and/or --chamfer), no --removal results and no --failed grinds")
     results = []
     for bag, part in [(b, args.part) for b in args.grinds] + [(b, "chamfer") for b in args.chamfer]:
         m, streams = grind_metrics(bag, part)
@@ -52,7 +72,13 @@ def _run(args: argparse.Namespace) -> int:
             if other != "geo" and m["orientation_error_deg"]["max"] > 0:
                 extra[f"chamfer in the cell, max orientation error geo/{other}"] = round(
                     cell["geo"]["orientation_error_deg"]["max"] / m["orientation_error_deg"]["max"], 3)
-    path = write_report(args.out, results, extra, failed)
+    quality = None
+    if args.chamfer_quality:
+        qpath = Path(args.chamfer_quality) / "chamfer_quality.md"
+        if not qpath.is_file():
+            raise CliError(f"--chamfer-quality {args.chamfer_quality}: {qpath} not found (write it with geo-dmp chamfer-quality)")
+        quality = qpath.read_text()
+    path = write_report(args.out, results, extra, failed, removal, quality)
     print(path.read_text())
     return 0
 

@@ -320,10 +320,38 @@ def summary_table(results: list[tuple[str, dict[str, Any], Streams]], failed: di
     return lines
 
 
+def removal_table(removal: dict[str, dict[str, Any]], out_dir: Path) -> list[str]:
+    """Markdown lines: what each removal result (``geo-dmp removal``'s JSON by name) left, over
+    the demonstrated area where it has one (``region``), else over the whole part; maps linked
+    relative to ``out_dir``."""
+    import os
+
+    lines = ["| grind | source | over | paint removed | by paint thickness | putty worn through | deepest into the putty (mm) | map |",
+             "|---|---|---|---|---|---|---|---|"]
+    for name, r in removal.items():
+        reg = r.get("region")
+        if reg is not None:
+            over, paint, worn, deep = (f"demonstrated area, {reg['area_cm2']:.0f} cm^2", reg["paint_removed_fraction"],
+                                       reg["putty_worn_through_fraction"], reg["max_putty_depth_mm"])
+            by = ", ".join(f"{mm} mm: {100 * v:.1f} %" for mm, v in reg["paint_removed_fraction_by_paint_mm"].items())
+        else:
+            over, paint, worn, deep = ("whole part", r["paint_removed_fraction"], r["layers"]["part"]["exposed_fraction"],
+                                       r["max_putty_depth_mm"])
+            by = ", ".join(f"{mm} mm: {100 * v['paint_removed_fraction_of_touched']:.1f} % of touched"
+                           for mm, v in r["by_paint_mm"].items())
+        after = os.path.relpath(Path(r.get("dir", ".")) / r.get("maps", {}).get("paint_after", "paint_after.png"), out_dir)
+        lines.append(f"| {name} | {', '.join(r.get('sources', []))} | {over} | {100 * paint:.1f} % | {by} | "
+                     f"{100 * worn:.2f} % | {deep:.2f} | [paint left]({after}) |")
+    return lines
+
+
 def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], Streams]], extra: dict[str, Any] | None = None,
-                 failed: dict[str, str] | None = None) -> Path:
+                 failed: dict[str, str] | None = None, removal: dict[str, dict[str, Any]] | None = None,
+                 chamfer_quality: str | None = None) -> Path:
     """Markdown + JSON + PNGs for a list of (name, metrics, streams); ``failed`` maps the grinds
-    that did not complete (no bag to measure) to the reason, listed in the markdown and JSON."""
+    that did not complete (no bag to measure) to the reason, listed in the markdown and JSON;
+    ``removal`` maps names to ``geo-dmp removal`` results (paint removed, putty worn);
+    ``chamfer_quality`` is the markdown of ``geo-dmp chamfer-quality``, included as it is."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -379,11 +407,19 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
                "in stamp order (the stepper's DMP reproduces the planned reference to within ~0.05 mm). Lateral is "
                "positive to the right of the feed seen from behind the tool; along the tool axis, positive is into "
                f"the part. Target (issue 10): lateral RMS <= {pm.LATERAL_RMS_TARGET_MM:g} mm.\n")
+    if removal:
+        md += ("\n## What the grinds removed (Preston's law over the coating: docs/removal.md)\n\n"
+               + "\n".join(removal_table(removal, out)) + "\n")
+    if chamfer_quality:
+        # Its own headings one level down.
+        md += "\n" + "\n".join("#" + line if line.startswith("#") else line for line in chamfer_quality.splitlines()) + "\n"
     if extra:
         md += "\n" + "\n".join(f"- {k}: {v}" for k, v in extra.items()) + "\n"
     (out / "report.md").write_text(md)
-    (out / "report.json").write_text(json.dumps({"grinds": {n: m for n, m, _ in results}, "failed": failed, **(extra or {})},
-                                                indent=2, default=float))
+    (out / "report.json").write_text(json.dumps({"grinds": {n: m for n, m, _ in results}, "failed": failed,
+                                                 "removal": {n: {k: v for k, v in r.items() if k != "inputs"}
+                                                             for n, r in (removal or {}).items()},
+                                                 **(extra or {})}, indent=2, default=float))
     for name, m, s in results:
         fig, axes = plt.subplots(2, 2, figsize=(11, 8))
         ax = axes[0, 0]

@@ -323,6 +323,15 @@ def support_region(hmap: HeightMap, model: Any, reach: float) -> NDArray[np.bool
     return (model.support.contains(uv) & near).reshape(hmap.shape)
 
 
+def box_region(hmap: HeightMap, x0: float, y0: float, x1: float, y1: float) -> NDArray[np.bool_]:
+    """The cells of ``hmap`` inside the world rectangle [x0, x1] x [y0, y1] (m), shape (ny, nx)."""
+    if not (x1 > x0 and y1 > y0):
+        raise ValueError(f"box ({x0}, {y0}) - ({x1}, {y1}): need x0 < x1 and y0 < y1")
+    xc, yc, _ = hmap.part.center
+    xx, yy = np.meshgrid(xc + hmap.x, yc + hmap.y)
+    return (xx >= x0) & (xx <= x1) & (yy >= y0) & (yy <= y1)
+
+
 def region_stats(hmap: HeightMap, region: NDArray[np.bool_]) -> dict[str, float]:
     """What the grind left inside ``region`` (cells, shape (ny, nx)), area-weighted:
     ``area_cm2``, ``paint_removed_fraction`` (all paint gone), ``putty_exposed_fraction``,
@@ -431,4 +440,4 @@ def removal_report(samples: Sequence[ToolSamples], hmap: HeightMap, out_dir: str
 
 
 __all__ = ["BAG_MAX_GAP", "GROUND_TRUTH_TOPICS", "MAP_FILES", "SETPOINT_TOPICS", "ToolSamples", "by_paint", "grind_all", "layer_stats",
-           "planned_samples", "read_ground_truth", "read_setpoints", "region_stats", "removal_map", "removal_report", "summarize", "support_region", "write_maps"]
+           "planned_samples", "read_ground_truth", "read_setpoints", "box_region", "region_stats", "removal_map", "removal_report", "summarize", "support_region", "write_maps"]

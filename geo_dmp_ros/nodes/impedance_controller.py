@@ -673,7 +673,7 @@ class ImpedanceController(Node):
         sup, ctl = self.supervisor, self.controller
         now = self._sup_now()
         self._last_tick = time.monotonic()
-        decision = sup.tick(now, self._pressing())
+        decision = sup.tick(now, self._pressing(), force_asked=self._fn_target > 0.0)
         q = self._q
         stamp_ns = self._stamp_out_ns()
         if q is not None and sup.joints.age(now) <= sup.params.sensor_timeout:

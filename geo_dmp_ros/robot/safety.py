@@ -20,8 +20,10 @@ Watchdogs (:class:`Supervisor`, one call of :meth:`Supervisor.tick` per control 
 - **Set-points** (``grind/desired_pose``, ``grind/desired_wrench``): a stream is watched once
   two messages arrived within ``setpoint_timeout`` of each other. Stale for more than
   ``setpoint_timeout`` while the controller presses (a force is wanted, or contact is felt)
-  -> a safe retract (:func:`geo_dmp_ros.robot.control_law.trip`), FAULT, latched. Stale while
-  not pressing -> HOLDING: the last pose is held, a new stream takes over again.
+  and the stream's latest desired wrench asks for a force -> a safe retract
+  (:func:`geo_dmp_ros.robot.control_law.trip`), FAULT, latched. Stale while not pressing, or
+  after the stream asked for 0 N (a pass that ended unloaded, its tool still resting on the
+  part) -> HOLDING: the last pose is held, a new stream takes over again.
 - **Set-point speed**: a desired pose stream moving faster than ``max_cartesian_speed``
   (over ``speed_window``) trips a safe retract too (:class:`SpeedMonitor`).
 
@@ -453,7 +455,7 @@ class Supervisor:
                 worst = max(worst, watch.age(t))
         return worst
 
-    def tick(self, t: float, pressing: bool) -> Decision:
+    def tick(self, t: float, pressing: bool, force_asked: bool = True) -> Decision:
         """Decide this control cycle.
 
         Parameters
@@ -462,6 +464,11 @@ class Supervisor:
             Now, s (same clock as the inputs' arrival times).
         pressing : bool
             Whether the controller presses or wants to (a force is wanted, contact is felt).
+        force_asked : bool
+            Whether the latest desired wrench asks for a force. A set-point stream that goes
+            silent after asking for none ended unloaded (a stepper's pass ends with 0 N set-points,
+            and the tool may still rest on the part): hold, do not retract. Only a stream lost
+            while it asks for force retracts.
         """
         p = self.params
         if not self.enabled:
@@ -528,7 +535,7 @@ class Supervisor:
                 self._setpoint_ticks = 0
                 which = "grind/desired_pose" if self.pose.armed and self.pose.age(t) > p.setpoint_timeout \
                     else "grind/desired_wrench"
-                if pressing:
+                if pressing and force_asked:
                     trip = (f"set-point stream lost: no {which} for {age * 1e3:.0f} ms while pressing "
                             f"(limit {p.setpoint_timeout * 1e3:.0f} ms): retracting")
                     self.mode, self.fault = Mode.FAULT, trip
