@@ -1,14 +1,17 @@
 #!/usr/bin/env bash
 # The main job, headless, on the simulated cell. Sets up .venv if needed, then:
 #   1. the chamfer experiment offline (all methods, all scenarios)      -> OUT/chamfer/
-#   2. the free-form cell: a craftsman demonstrates raster passes over the curved part while
-#      the recorder records one bag per pass; the surface encoder encodes them; grinds between
-#      start-goal pairs that cross the demonstrated passes run in closed loop (1 kHz stepper,
-#      125 Hz impedance controller), each recorded to an execution bag  -> OUT/surface_cell/
+#   2. the free-form cell: a craftsman demonstrates raster passes over the coated part (paint
+#      2 mm on the left half, 1 mm on the right, over putty; he presses harder on the thick
+#      paint) while the recorder records one bag per pass; the surface encoder encodes them;
+#      grinds between start-goal pairs that cross the demonstrated passes run in closed loop
+#      (1 kHz stepper, 125 Hz impedance controller), each recorded to an execution bag; then a
+#      coverage of a band across both halves with the encoded force and with one constant force
+#      (the baseline), and what each removed (Preston's law)       -> OUT/surface_cell/
 #   3. the chamfer cell: one demonstration of the edge, reproduced with geo and with quat
 #                                                                        -> OUT/chamfer_cell/
 #   4. the report: markdown + JSON + PNGs                                -> OUT/report/
-# Usage: scripts/demo.sh [OUT] [--passes N] [--skip-offline] [--skip-surface] [--lockstep]
+# Usage: scripts/demo.sh [OUT] [--passes N] [--coverage-width M] [--skip-offline] [--skip-surface] [--lockstep]
 # --lockstep runs every cell in lockstep (simulated time waits for the controller: the grinds'
 # results do not depend on the machine's load; see scripts/cell_up.sh). The default is real
 # time, as a real arm runs.
@@ -16,11 +19,12 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
 source "$root/scripts/env.sh"
-out="$root/out/demo" passes=5 offline=1 surface=1 lockstep=()
+out="$root/out/demo" passes=7 cov_width=0.045 offline=1 surface=1 lockstep=()
 while [ $# -gt 0 ]; do
   case $1 in
     --lockstep) lockstep=(--lockstep); shift ;;
     --passes) passes=$2; shift 2 ;;
+    --coverage-width) cov_width=$2; shift 2 ;;
     --skip-offline) offline=0; shift ;;
     --skip-surface) surface=0; shift ;;
     -*) echo "demo: unknown option $1" >&2; exit 2 ;;
@@ -48,13 +52,15 @@ if [ "$offline" = 1 ]; then
 fi
 
 if [ "$surface" = 1 ]; then
-say "2/4 free-form cell: curved part, disc tool"
+say "2/4 free-form cell: coated part, disc tool"
 cell="$out/surface_cell"
 rm -rf "$cell"
 cells+=("$cell")
-"$s/cell_up.sh" "$cell" --part curved --tool disc --domain "$domain" --record-topics "$topics" "${lockstep[@]}"
+# The craftsman's passes run along y, across the boundary between the paint halves.
+"$s/cell_up.sh" "$cell" --part coated --tool disc --domain "$domain" --record-topics "$topics" "${lockstep[@]}" \
+  --demo-param "n_passes:=$passes" --demo-param "direction:='y'"
 "$s/start_node.sh" "$cell" surface_encoder -p "demo_dir:=$cell/demos" -p "model_path:=$cell/surface_model.npz"
-"$s/start_node.sh" "$cell" trajectory_generator
+"$s/start_node.sh" "$cell" trajectory_generator -p edge_margin:=0.0
 "$s/start_node.sh" "$cell" dmp_stepper -p method:=geo -p tool_frame:=tool_disc_tcp
 ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.wait_for --quiet --timeout 60 \
     --services /surface_encoder/encode /trajectory_generator/plan_grind /dmp_stepper/start )
@@ -63,19 +69,27 @@ mkdir -p "$cell/demos"
 "$s/record_demos.sh" "$cell" --passes "$passes" --retries 2 | while read -r bag; do mv "$bag" "$cell/demos/"; echo "   $(basename "$bag")" >&2; done
 say "   encoding"
 ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /surface_encoder/encode --timeout 300 >&2 )
-mkdir -p "$cell/grinds"
-# Start-goal pairs in part-local (x, y), m: across the demonstrated passes and diagonal.
-python - "$cell/pairs.txt" <<'EOF'
+mkdir -p "$cell/grinds" "$cell/coverage" "$cell/removal"
+# Start-goal pairs in part-local (x, y), m, and the coverage band's first pass and box.
+python - "$cell/pairs.txt" "$cell/band.txt" "$cov_width" <<'EOF'
 import sys
 from geo_dmp_ros.core.parts import get_freeform_part
-part = get_freeform_part("curved")
+part = get_freeform_part("coated")
 xc, yc, _ = part.center
+w = float(sys.argv[3])
 with open(sys.argv[1], "w") as fh:
-    # The raster lines run along x at y = 0, +-65, +-130 mm, x = 0.56-0.73 m (the arm's reach).
-    for name, a, b in (("across", (0.05, -0.09), (0.05, 0.09)), ("diagonal", (-0.02, -0.08), (0.11, 0.08)),
-                       ("between_lines", (0.0, 0.0325), (0.12, 0.0325))):
+    # The raster lines run along y at x = -40, -12, 17, 45, 73, 102, 130 mm (7 passes; the arm
+    # reaches x = 0.56-0.73 m), y = -130-130 mm; the paint steps at y = 0.
+    for name, a, b in (("across", (-0.03, 0.05), (0.12, 0.05)), ("diagonal", (-0.02, -0.08), (0.11, 0.08)),
+                       ("between_lines", (0.031, -0.09), (0.031, 0.09))):
         pa, pb = part.point(xc + a[0], yc + a[1]), part.point(xc + b[0], yc + b[1])
         fh.write(name + " " + " ".join(f"{v:.5f}" for v in (*pa, *pb)) + "\n")
+with open(sys.argv[2], "w") as fh:
+    # The band: passes along +y at x = 75 mm, then every 15 mm towards -x (the left of +y) over
+    # w, across both halves; and its box (world) for the removal figures.
+    pa, pb = part.point(xc + 0.075, yc - 0.12), part.point(xc + 0.075, yc + 0.12)
+    box = (xc + 0.075 - w, yc - 0.12, xc + 0.075, yc + 0.12)
+    fh.write(" ".join(f"{v:.5f}" for v in (*pa, *pb)) + "\n" + " ".join(f"{v:.5f}" for v in box) + "\n")
 EOF
 while read -r name x0 y0 z0 x1 y1 z1; do
   say "   grind $name"
@@ -90,6 +104,27 @@ while read -r name x0 y0 z0 x1 y1 z1; do
     ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /impedance_controller/reset_fault >&2 ) || true
   fi
 done < "$cell/pairs.txt"
+read -r bx0 by0 bz0 bx1 by1 bz1 < <(sed -n 1p "$cell/band.txt")
+read -r box_x0 box_y0 box_x1 box_y1 < <(sed -n 2p "$cell/band.txt")
+for mode in field mean; do
+  say "   coverage of a $cov_width m band across both halves, force: $mode"
+  log="$cell/logs/coverage_$mode.log"
+  if ( source "$cell/env.sh"
+       call() { python -m geo_dmp_ros.tools.call_trigger "$@"; }
+       bag=$(call /demo_recorder/start --timeout 10)
+       trap 'call /demo_recorder/stop --timeout 10 > /dev/null || true' EXIT
+       echo "$bag" > "$cell/coverage/$mode.path"
+       geo-dmp grind --coverage --step-over 0.015 --start "$bx0" "$by0" "$bz0" --goal "$bx1" "$by1" "$bz1" \
+         --width "$cov_width" --force "$mode" --tool-frame tool_disc_tcp < /dev/null > "$log" 2>&1 ); then
+    mv "$(cat "$cell/coverage/$mode.path")" "$cell/coverage/$mode"
+    geo-dmp removal "$cell/coverage/$mode" --part coated --model "$cell/surface_model.npz" \
+      --box "$box_x0" "$box_y0" "$box_x1" "$box_y1" --out "$cell/removal/$mode" > "$cell/logs/removal_$mode.log"
+  else
+    failed+=(--failed "coverage_$mode=$(reason_of "$log")")
+    say "   the $mode coverage did not complete (see $log); going on"
+    ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /impedance_controller/reset_fault >&2 ) || true
+  fi
+done
 "$s/cell_down.sh" "$cell"
 fi
 
@@ -132,8 +167,18 @@ for m in geo quat; do [ ! -d "$ccell/grinds/$m" ] || chamfer_bags+=("$ccell/grin
 surface_bags=()
 # (Only bags that exist: with every surface grind failed, the glob would stay a literal pattern.)
 [ "$surface" = 0 ] || for b in "$cell"/grinds/*; do [ ! -d "$b" ] || surface_bags+=("$b"); done
+removal=() quality=()
+[ "$surface" = 0 ] || for m in field mean; do
+  [ ! -f "$cell/removal/$m/removal.json" ] || removal+=(--removal "coverage_$m=$cell/removal/$m")
+done
+if [ -d "$ccell/grinds/geo" ] && [ -d "$ccell/grinds/quat" ]; then
+  geo-dmp chamfer-quality --geo "$ccell/grinds/geo" --quat "$ccell/grinds/quat" --out "$out/chamfer_quality" \
+    > "$ccell/logs/chamfer_quality.log" 2>&1 && quality=(--chamfer-quality "$out/chamfer_quality") \
+    || say "   chamfer quality failed (see $ccell/logs/chamfer_quality.log)"
+fi
 geo-dmp report --out "$out/report" \
-  --grinds "${surface_bags[@]}" --part curved \
+  --grinds "${surface_bags[@]}" --part coated \
+  "${removal[@]}" "${quality[@]}" \
   --chamfer "${chamfer_bags[@]}" \
   --chamfer-experiment "$out/chamfer/results.json" \
   "${failed[@]}"

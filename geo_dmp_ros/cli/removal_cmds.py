@@ -74,9 +74,8 @@ def _run(args: argparse.Namespace) -> int:
         from ..core.removal import FOOTPRINTS
         from ..io.surface_model_file import load_surface_model
 
-        region = rx.support_region(hmap, load_surface_model(args.model), FOOTPRINTS[args.tool].patch_radius)
-        if args.box is not None:
-            region &= rx.box_region(hmap, *args.box)
+        box = rx.box_region(hmap, *args.box) if args.box is not None else None
+        region = rx.support_region(hmap, load_surface_model(args.model), FOOTPRINTS[args.tool].patch_radius, box)
     result = rx.removal_report(samples, hmap, args.out, kp=args.kp, tool=args.tool, contact_n=args.contact_n,
                                region=region)
     elapsed = time.perf_counter() - t_start
@@ -103,7 +102,7 @@ def _run(args: argparse.Namespace) -> int:
     if "region" in result:
         r = result["region"]
         by = ", ".join(f"{mm} mm {100 * v:.1f} %" for mm, v in r["paint_removed_fraction_by_paint_mm"].items())
-        print(f"in the model's support ({r['area_cm2']:.0f} cm^2): paint removed from {100 * r['paint_removed_fraction']:.1f} % "
+        print(f"in the demonstrated area ({r['area_cm2']:.0f} cm^2): paint removed from {100 * r['paint_removed_fraction']:.1f} % "
               f"({by}); putty worn through on {100 * r['putty_worn_through_fraction']:.2f} %, "
               f"max depth into it {r['max_putty_depth_mm']:.2f} mm")
     print(f"-> {Path(args.out) / 'removal.json'}, {', '.join(result['maps'].values())} ({elapsed:.1f} s)")

@@ -307,20 +307,27 @@ def summarize(hmap: HeightMap, runs: Sequence[RemovalRun], samples: Sequence[Too
     }
 
 
-def support_region(hmap: HeightMap, model: Any, reach: float) -> NDArray[np.bool_]:
+def support_region(hmap: HeightMap, model: Any, reach: float, within: NDArray[np.bool_] | None = None
+                   ) -> NDArray[np.bool_]:
     """The demonstrated area on ``hmap``: cells whose surface point lies in an encoded model's
     support (a :class:`~geo_dmp_ros.core.surface_model.SurfaceModel` of the same part) and within
     ``reach`` (m; the tool's patch radius: where the craftsman's tool touched) of a
-    demonstration point. Where a coverage is asked to take the paint off. Shape (ny, nx)."""
+    demonstration point, and in ``within`` (cells, e.g. :func:`box_region`) if given. Where a
+    coverage is asked to take the paint off. Shape (ny, nx)."""
+    from scipy.spatial import cKDTree
+
     xc, yc, _ = hmap.part.center
     xx, yy = np.meshgrid(xc + hmap.x, yc + hmap.y)
     pts = hmap.part.point(xx.ravel(), yy.ravel())
     uv, _ = model.frame.to_uvh(pts)
-    from scipy.spatial import cKDTree
-
-    # In metres: the plane coordinates are scaled per axis (ProjectionFrame.scale).
+    # In metres: the plane coordinates are scaled per axis (ProjectionFrame.scale). The cheap
+    # distance test first; the support's own (enclosure) test only on the cells it leaves.
     near = cKDTree(model.support.uv / model.frame.scale).query(uv / model.frame.scale, distance_upper_bound=reach)[0] <= reach
-    return (model.support.contains(uv) & near).reshape(hmap.shape)
+    if within is not None:
+        near &= within.ravel()
+    region = np.zeros(len(uv), bool)
+    region[near] = model.support.contains(uv[near])
+    return region.reshape(hmap.shape)
 
 
 def box_region(hmap: HeightMap, x0: float, y0: float, x1: float, y1: float) -> NDArray[np.bool_]:
