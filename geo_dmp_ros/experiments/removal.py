@@ -363,6 +363,10 @@ def region_stats(hmap: HeightMap, region: NDArray[np.bool_]) -> dict[str, float]
     }
 
 
+#: Top of the colour scale of the paint-left map, mm.
+PAINT_LEFT_SCALE_MM = 0.5
+
+
 def write_maps(out_dir: Path, hmap: HeightMap, runs: Sequence[RemovalRun]) -> dict[str, str]:
     """PNG maps of the paint before and after and of the depth ground into the putty; the
     contact path over the after-maps. Returns {map: file name}."""
@@ -377,7 +381,10 @@ def write_maps(out_dir: Path, hmap: HeightMap, runs: Sequence[RemovalRun]) -> di
     depth = hmap.depth_per_layer()
     maps = {
         "paint_before": (paint0, "paint before, mm", "viridis", 0.0, max(float(paint0.max()), 1e-3)),
-        "paint_after": (hmap.remaining()[..., 0] * 1e3, "paint left, mm", "viridis", 0.0, max(float(paint0.max()), 1e-3)),
+        # Scaled to PAINT_LEFT_SCALE_MM: a thin residue (what a too-light grind leaves) shows
+        # instead of passing for bare putty on the full thickness's scale.
+        "paint_after": (hmap.remaining()[..., 0] * 1e3, f"paint left, mm ({PAINT_LEFT_SCALE_MM:g} and more: yellow)",
+                        "viridis", 0.0, PAINT_LEFT_SCALE_MM),
         "putty_depth": (depth[..., 1] * 1e3, "depth into the putty, mm", "magma", 0.0, max(putty0, 1e-3)),
     }
     written = {}
