@@ -19,3 +19,4 @@
     legacy_io: false          # true: message objects, one executor callback per command (for comparison)
     lockstep: false           # true: every lockstep_steps steps wait for the controller's command (sim time)
     lockstep_steps: 8         # physics steps per control cycle in lockstep (1 kHz / 125 Hz)
+    lockstep_timeout: 5.0     # lockstep: wall s without the cycle's command before running free (controller gone)

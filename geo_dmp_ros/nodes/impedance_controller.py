@@ -78,6 +78,8 @@ from .runner import run_node
 #: Lockstep: joint_states silent this long (wall clock, s) means the driver is gone, not waiting
 #: for this controller's command: the watchdogs then count wall time.
 LOCKSTEP_BACKSTOP = 1.0
+#: Lockstep: wall-clock seconds a cycle waits for the set-points of a stream that asks for force.
+LOCKSTEP_PRESSING_WAIT = 3.0
 #: After a cycle the control thread sleeps this fraction of the period before it waits for the
 #: joint_states that make the next one due (one wake-up per driver message otherwise).
 REST_FRACTION = 0.7
@@ -109,7 +111,8 @@ PARAMETERS: tuple[_Param, ...] = (
            "watchdogs run on those stamps (simulated time), and every cycle answers with a command or "
            "an empty JointState the driver waits for", True),
     _Param("lockstep_wait", 0.3, 0.05, 30.0, "lockstep: wall-clock seconds a cycle waits for its "
-           "set-point before taking the stream as ended", True),
+           "set-point before taking the stream as ended (at least LOCKSTEP_PRESSING_WAIT, 3 s, while "
+           "the stream asks for force)", True),
     _Param("thread_priority", 45, 0, 99, "SCHED_FIFO priority of the control thread where permitted "
            "(0 = normal scheduling): rate-monotonic, below the 1 kHz loops (the simulation's physics "
            "60, the stepper 50: short steps every millisecond) and above the recorder (40)", True),
@@ -532,6 +535,9 @@ class ImpedanceController(Node):
         if due:
             if self.lockstep:
                 self._await_cycle_inputs()
+                # The driver waited for this cycle's command while we waited for its inputs: that
+                # silence is ours, not a driver gone (the backstop of _sup_now).
+                self._sim_seen = time.monotonic()
             self._take_batch(time.monotonic())
             self._tick()
             return
@@ -578,15 +584,19 @@ class ImpedanceController(Node):
         if not on_time:
             self._stream_on = False
             return
+        # A stream that asks for force waits longer: its end would be a retract (a stepper starved
+        # for 0.3 s beside two other cells ended a coverage pass that way); one that asks for 0 N
+        # (a pass's unloaded end) ends at the usual wait.
+        wait = self.lockstep_wait if self._fn_target <= 0.0 else max(self.lockstep_wait, LOCKSTEP_PRESSING_WAIT)
         if self._wait_for(lambda: stamps["pose"] >= t_ns - tol and stamps["force"] >= t_ns - tol,
-                          self._setpoint_waiter, self.lockstep_wait):
+                          self._setpoint_waiter, wait):
             if not self._stream_on:
                 self.get_logger().info("lockstep: a set-point stream runs; each cycle waits for its set-point")
             self._stream_on = True
         elif self._stream_on:
             self._stream_on = False
             self.get_logger().info(f"lockstep: no set-point for t = {t_ns * 1e-9:.3f} s within "
-                                   f"{self.lockstep_wait:g} s: the stream has ended")
+                                   f"{wait:g} s: the stream has ended")
 
     def _wait_for(self, condition: Callable[[], bool], waiter: SubscriptionWaiter, timeout: float) -> bool:
         """Take batches until ``condition`` holds (True) or ``timeout`` s of wall time passed."""

@@ -84,6 +84,9 @@ class SimBridge(Node):
         self.legacy_io = bool(p("legacy_io", False).value)
         self.lockstep = bool(p("lockstep", False).value)
         self.lockstep_steps = int(p("lockstep_steps", 8).value)
+        # Longer than the controller waits for a starved stepper's set-points (3 s while
+        # pressing): a cycle that waits for its inputs must not see the simulation run free.
+        self.lockstep_timeout = float(p("lockstep_timeout", 5.0).value)
         # The physics thread is the plant: SCHED_FIFO where permitted (0 = normal scheduling), so
         # other work on the machine cannot slow it; rate-monotonic with the cell's other loops:
         # above the stepper (50, also 1 kHz) and the controller's 125 Hz cycle (45).
@@ -92,6 +95,8 @@ class SimBridge(Node):
             raise ValueError(f"thread_priority must be in [0, 99], got {self.thread_priority}")
         if self.lockstep and self.legacy_io:
             raise ValueError("lockstep needs legacy_io false (the physics thread takes the commands)")
+        if not 0.05 <= self.lockstep_timeout <= 60.0:
+            raise ValueError(f"lockstep_timeout must be in [0.05, 60] s, got {self.lockstep_timeout}")
         if self.lockstep and not 1 <= self.lockstep_steps <= 1000:
             raise ValueError(f"lockstep_steps must be in [1, 1000], got {self.lockstep_steps}")
         if self.rate <= 0 or 1.0 / self.rate > 0.005:
@@ -188,7 +193,7 @@ class SimBridge(Node):
 
     def _await_command(self, stamp_ns: int) -> None:
         """Lockstep: hold the simulation until the command for the cycle stamped ``stamp_ns``
-        (or later) has come. Before the first command, and after ``command_timeout`` s of wall
+        (or later) has come. Before the first command, and after ``lockstep_timeout`` s of wall
         time without one (the controller is gone), the simulation runs free, paced, until
         commands come again."""
         if not self._locked:
@@ -196,7 +201,7 @@ class SimBridge(Node):
                 self._locked = True
                 self.get_logger().info("lockstep: commands are coming; each cycle waits for its command")
             return
-        end = time.monotonic() + max(self.command_timeout, 0.05)
+        end = time.monotonic() + self.lockstep_timeout
         while not self._stop.is_set():
             if self._take_commands() >= stamp_ns:
                 return
@@ -205,7 +210,7 @@ class SimBridge(Node):
                 self._locked = False
                 self._lockstep_waits += 1
                 self.get_logger().warn(f"lockstep: no joint_commands for the cycle at t = {stamp_ns * 1e-9:.3f} s "
-                                       f"within {self.command_timeout:g} s: running free until they come")
+                                       f"within {self.lockstep_timeout:g} s: running free until they come")
                 return
             self._cmd_waiter.wait(min(left, 0.05))
 
