@@ -44,6 +44,7 @@ setup(
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "test": [
             "pytest>=7",
+            "ruff",
             "movement-primitives==0.9.1",
             "pytransform3d>=3.6",
             "colcon-common-extensions",
