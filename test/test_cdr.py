@@ -89,3 +89,11 @@ def test_clock_and_truncated_input() -> None:
             cdr.read_pose(data[:cut])
     with pytest.raises(ValueError):
         cdr.read_joint_state(cdr.JointStateWriter(NAMES).pack(0, 0, [0.0] * 7)[:-5] + b"\x07\x00")
+
+
+def test_float64_read_back_from_rclpy() -> None:
+    from std_msgs.msg import Float64
+
+    assert cdr.read_float64(serialize_message(Float64(data=0.987))) == 0.987
+    with pytest.raises(ValueError, match="too short"):
+        cdr.read_float64(serialize_message(Float64(data=1.0))[:8])

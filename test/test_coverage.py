@@ -21,6 +21,7 @@ from geo_dmp_ros.core.surface_model import Support, encode
 from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrations
 from geo_dmp_ros.io.csv_io import read_demo_csv
 from geo_dmp_ros.io.surface_model_file import save_surface_model
+from surface_helpers import outer_thirds
 
 ROOT = Path(__file__).resolve().parents[1]
 PART = get_freeform_part("gentle")  # 14 demonstrated lines 20 mm apart along x, 0.29 m x 0.26 m
@@ -106,13 +107,7 @@ def test_lines_beyond_the_support_are_refused_and_reported(model) -> None:
 
 def test_passes_across_a_gap_are_trimmed(demos) -> None:
     # Only the two outer thirds of every pass demonstrated: each line leaves the support and comes back.
-    pieces = []
-    for d in demos:
-        lx = d.p[:, 0] - PART.center[0]
-        for mask in (lx < -0.05, lx > 0.05):
-            idx = np.flatnonzero(mask)
-            pieces.append(d.slice(int(idx[0]), int(idx[-1]) + 1))
-    gap_model = encode(pieces)
+    gap_model = encode(outer_thirds(demos, PART.center[0]))
     cov = plan_coverage(gap_model, 0.5 * FOOT, start=_local(-0.12, 0.0), goal=_local(-0.08, 0.0))
     assert len(cov.trimmed) >= 15 and len(cov.trimmed) >= len(cov.passes) - 2
     assert all("comes back" in cov.passes[i].note for i in cov.trimmed)

@@ -11,6 +11,7 @@ from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.core.surface_model import (encode, find_repeats, pool_demonstrations, thin_by_arc_length)
 from geo_dmp_ros.core.surface_planner import plan_pass, plan_raster
 from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrations, craftsman_pass, pass_errors
+from surface_helpers import outer_thirds
 
 QUICK = CraftsmanStyle(repeats=1, rate=50.0)
 PART = get_freeform_part("gentle")
@@ -106,13 +107,7 @@ def test_start_or_goal_off_the_part_is_refused(model) -> None:
 
 def test_path_across_an_undemonstrated_gap_is_refused(demos) -> None:
     # Keep only the two outer thirds of every pass: nothing was demonstrated in between.
-    pieces = []
-    for d in demos:
-        lx = d.p[:, 0] - PART.center[0]
-        for mask in (lx < -0.05, lx > 0.05):
-            idx = np.flatnonzero(mask)
-            pieces.append(d.slice(int(idx[0]), int(idx[-1]) + 1))
-    gap_model = encode(pieces)
+    gap_model = encode(outer_thirds(demos, PART.center[0]))
     plan_pass(gap_model, _local(-0.12, 0.0), _local(-0.07, 0.05))  # inside one patch: fine
     with pytest.raises(ValueError, match="straight path from start to goal .* outside the demonstrated region"):
         plan_pass(gap_model, _local(-0.1, 0.0), _local(0.1, 0.0))

@@ -57,11 +57,19 @@ from .main import CliError, Command
 from .node_cmds import cpu_seconds, steal_seconds, stream_stats
 
 ROOT = Path(__file__).resolve().parents[2]
-#: Extra arguments of each variant for sim_bridge, impedance_controller and dmp_stepper. The
-#: baseline is the design before the CDR path and the control thread, with its scheduling: the
-#: bridge's physics at normal priority (the stepper's SCHED_FIFO 50 was already there).
-VARIANTS: dict[str, list[str]] = {"baseline": ["-p", "legacy_io:=true", "-p", "thread_priority:=0"], "new": []}
+_LEGACY = ["-p", "legacy_io:=true"]
+#: Extra arguments of each variant, per node. The baseline is the design before the CDR path and
+#: the control thread, with its scheduling: the bridge's physics at normal priority (the
+#: stepper's SCHED_FIFO 50, its default, was already there; the legacy controller has no control
+#: thread to schedule).
+VARIANTS: dict[str, dict[str, list[str]]] = {
+    "baseline": {"sim_bridge": [*_LEGACY, "-p", "thread_priority:=0"], "impedance_controller": _LEGACY,
+                 "dmp_stepper": _LEGACY},
+    "new": {},
+}
 LOCKSTEP_ARGS = ["-p", "lockstep:=true"]
+#: The nodes that take the variant's and lockstep's arguments.
+CELL_NODES = ("sim_bridge", "impedance_controller", "dmp_stepper")
 NODES = ("sim_bridge", "impedance_controller", "dmp_stepper", "demo_recorder")
 RECORDED_TOPICS = ("joint_states", "ft_sensor/wrench", "tool_pose", "sim/tool_pose", "grind/desired_pose",
                    "grind/desired_wrench", "joint_commands", "clock")
@@ -207,13 +215,18 @@ def stop_children(children: Sequence[Child], timeout: float = 15.0) -> None:
 
 
 # -- one run ------------------------------------------------------------------------------------
+def variant_args(variant: str, extra: list[str]) -> dict[str, list[str]]:
+    """The extra ``--ros-args`` of each of CELL_NODES in ``variant``, ``extra`` (lockstep) after."""
+    return {n: VARIANTS[variant].get(n, []) + extra for n in CELL_NODES}
+
+
 @dataclass
 class RunSpec:
     variant: str
     index: int
     domain: int
     folder: Path
-    ros_extra: list[str]
+    ros_extra: dict[str, list[str]]  # per node (CELL_NODES)
 
 
 @dataclass
@@ -349,15 +362,15 @@ def run_once(spec: RunSpec, q0: str, method: str, speed: float, nice: list[str],
     env = dict(os.environ, ROS_DOMAIN_ID=str(spec.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
     config = ROOT / "config"
-    x = spec.ros_extra
+    x = {n: spec.ros_extra.get(n, []) for n in CELL_NODES}
     commands = {
         "sim_bridge": [*nice, str(binary / "sim_bridge"), "--ros-args", "--params-file", str(config / "sim_bridge.yaml"),
-                       "-p", "part:=chamfer", "-p", "tool:=pen", "-p", f"initial_joints:={q0}", *x],
+                       "-p", "part:=chamfer", "-p", "tool:=pen", "-p", f"initial_joints:={q0}", *x["sim_bridge"]],
         "impedance_controller": [*nice, str(binary / "impedance_controller"), "--ros-args", "--params-file",
-                                 str(config / "impedance_controller.yaml"), "-p", "tool:=pen", *x],
+                                 str(config / "impedance_controller.yaml"), "-p", "tool:=pen", *x["impedance_controller"]],
         "dmp_stepper": [*nice, str(binary / "dmp_stepper"), "--ros-args", "-p", f"demo_bag:={ROOT / 'bags/chamfer/edge'}",
-                        "-p", "tool_frame:=tool_pen_tcp", "-p", f"method:={method}", "-p", f"speed:={float(speed)}", *x,
-                        "-p", "thread_priority:=50"],  # the stepper's SCHED_FIFO 50 in both designs
+                        "-p", "tool_frame:=tool_pen_tcp", "-p", f"method:={method}", "-p", f"speed:={float(speed)}",
+                        *x["dmp_stepper"]],
         "demo_recorder": [*nice, str(binary / "demo_recorder"), "--ros-args",
                           "-p", f"topics:=[{','.join(RECORDED_TOPICS)}]", "-p", f"output_dir:={bags}"],
         "subscriber": [sys.executable, "-m", "geo_dmp_ros.nodes.cell_probe", "--out", str(sub_file)],
@@ -400,7 +413,7 @@ def run_once(spec: RunSpec, q0: str, method: str, speed: float, nice: list[str],
     if res.failure and "read " not in res.failure:
         res.failure += f" (logs in {logs})"
     # A node that did not stop cleanly is noted with its log.
-    bad = [f"{n} exited with code {c.code}: read {c.log}" for n, c in children.items() if c.code not in (0, None)]
+    bad = [c.dead() for c in children.values() if c.code not in (0, None)]
     if bad:
         res.details["unclean_exits"] = bad
     if rec is not None and "begin" in edges and "end" in edges:
@@ -458,22 +471,19 @@ def table_rows(summary: dict[str, dict[str, Any]], variants: Sequence[str], runs
     width = {v: max(len(v), *(len(c) for c in cols[v])) for v in variants}
     header = "  ".join(f"{v:>{width[v]}}" for v in variants)
     rows = [("metric" + (" (median [min-max])" if spread else ""), header, "target" + (f" ({judged})" if judged else ""))]
-    labels = [("passes completed", "all", None)] + [(mt.label, mt.target, mt) for mt in METRICS]
-    for i, (label, target, mt) in enumerate(labels):
+    labels = [("passes completed", "all", "passes_completed")] + [(mt.label, mt.target, mt.key) for mt in METRICS]
+    checks = checks_of(summary, judged) if judged is not None else {}
+    for i, (label, target, key) in enumerate(labels):
         value = "  ".join(f"{cols[v][i]:>{width[v]}}" for v in variants)
         verdict = target
-        if judged is not None:
-            if mt is None:
-                ok = summary[judged]["completed"] == summary[judged]["runs"] > 0
-                verdict += ": " + ("ok" if ok else "MISSED")
-            elif mt.check is not None:
-                stat = summary[judged]["metrics"][mt.key]
-                verdict += ": " + ("?" if stat is None else "ok" if mt.check(stat["median"]) else "MISSED")
+        if key in checks:
+            verdict += ": " + {None: "?", True: "ok", False: "MISSED"}[checks[key]]
         rows.append((label, value, verdict))
     return rows, len(header)
 
 
 def checks_of(summary: dict[str, dict[str, Any]], variant: str) -> dict[str, bool | None]:
+    """Per judged metric (and ``passes_completed``): met, missed, or None (not measured)."""
     out: dict[str, bool | None] = {"passes_completed": summary[variant]["completed"] == summary[variant]["runs"] > 0}
     for mt in METRICS:
         if mt.check is not None:
@@ -528,7 +538,7 @@ def _run(args: argparse.Namespace) -> int:
     for k in range(args.runs):
         for v in variants:
             i = len(specs)
-            specs.append(RunSpec(v, k + 1, domains[i % len(domains)], work / f"{v}_{k + 1}", VARIANTS[v] + extra))
+            specs.append(RunSpec(v, k + 1, domains[i % len(domains)], work / f"{v}_{k + 1}", variant_args(v, extra)))
     print(f"bench cell: {len(specs)} run(s) ({', '.join(f'{s.variant} {s.index}' for s in specs)}), method "
           f"{args.method}, speed {args.speed:g}{', lockstep' if args.lockstep else ''}, nodes "
           f"{'at niceness ' + str(args.nice) if nice else 'at normal niceness'}; work folder {work}", flush=True)
@@ -570,7 +580,7 @@ def _run(args: argparse.Namespace) -> int:
         "machine": {"cpus": os.cpu_count(), "load_avg_end": list(os.getloadavg())},
         "config": {"variants": variants, "runs": args.runs, "method": args.method, "speed": args.speed,
                    "lockstep": args.lockstep, "domains": domains, "nice": args.nice if nice else 0,
-                   "variant_args": {v: VARIANTS[v] + extra for v in variants}, "initial_joints": q0,
+                   "variant_args": {v: variant_args(v, extra) for v in variants}, "initial_joints": q0,
                    "demo_bag": str(demo_bag), "recorded_topics": list(RECORDED_TOPICS)},
         "seconds": time.monotonic() - t_start,
         "work": str(work) if keep or any(not r.completed for r in results) else None,

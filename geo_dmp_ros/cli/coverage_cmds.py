@@ -72,11 +72,10 @@ def _run(args: argparse.Namespace) -> int:
         old.unlink()
     for k, cp in enumerate(cov.passes):
         write_demo_csv(out / f"pass_{k:03d}.csv", cp.plan)
-    summary = {"model": str(args.model), "force": args.force, **cov.summary()}
-    write_text_atomic(out / "coverage.json", json.dumps(summary, indent=2))
+    s = cov.summary()
+    write_text_atomic(out / "coverage.json", json.dumps({"model": str(args.model), "force": args.force, **s}, indent=2))
     if not args.no_plot:
         plot_coverage(out / "coverage.png", model, cov)
-    s = cov.summary()
     print(f"{s['passes']} passes, {s['total_length_m']:.3f} m, {s['total_duration_s']:.1f} s at {args.feed} m/s; "
           f"step-over {1000 * cov.step_over:.1f} mm, footprint {1000 * cov.footprint_width:.1f} mm: "
           f"{100 * cov.fraction:.1f} % of {1e4 * cov.area:.0f} cm^2 within half a footprint of a pass")
@@ -91,10 +90,9 @@ def _run(args: argparse.Namespace) -> int:
 def plot_coverage(path: Path, model, cov) -> None:
     """The support (its points), each pass's footprint strip and centre line, numbered, in the
     projection plane (mm)."""
-    import matplotlib
+    from ..experiments.plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     scale = model.frame.scale
     sup = 1000 * model.support.uv / scale

@@ -60,6 +60,8 @@ def _run(args: argparse.Namespace) -> int:
         raise CliError(f"--kp must be > 0 1/Pa, got {args.kp}")
     if not (np.isfinite(args.contact_n) and args.contact_n > 0):
         raise CliError(f"--contact-n must be > 0 N, got {args.contact_n}")
+    if args.box is not None and not args.model:
+        raise CliError("--box needs --model (it narrows the demonstrated area)")
     t_start = time.perf_counter()
     hmap = rx.removal_map(args.part, args.cell * 1e-3)  # an unknown part or one without layers fails here
     if args.planned:
@@ -68,14 +70,12 @@ def _run(args: argparse.Namespace) -> int:
         read = rx.read_setpoints if args.setpoints else rx.read_ground_truth
         samples = [read(bag) for bag in args.bags]
     region = None
-    if args.box is not None and not args.model:
-        raise CliError("--box needs --model (it narrows the demonstrated area)")
     if args.model:
-        from ..core.removal import FOOTPRINTS
+        from ..core.removal import get_footprint
         from ..io.surface_model_file import load_surface_model
 
         box = rx.box_region(hmap, *args.box) if args.box is not None else None
-        region = rx.support_region(hmap, load_surface_model(args.model), FOOTPRINTS[args.tool].patch_radius, box)
+        region = rx.support_region(hmap, load_surface_model(args.model), get_footprint(args.tool).patch_radius, box)
     result = rx.removal_report(samples, hmap, args.out, kp=args.kp, tool=args.tool, contact_n=args.contact_n,
                                region=region)
     elapsed = time.perf_counter() - t_start

@@ -41,14 +41,14 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import quaternion as quat
-from .parts import CHAMFER_PART, ChamferPart
-from .removal import DEFAULT_CONTACT_N, PEN
+from .parts import CHAMFER_PART, CHAMFER_TILT_DEG, ChamferPart
+from .removal import DEFAULT_CONTACT_N, PEN, tool_axes
 
 Array = NDArray[np.float64]
 
 #: The craftsman's lean of the pen about the feed on the chamfer, degrees (mirrors
-#: ``sim.craftsman.CHAMFER_TILT_DEG``; core does not import sim).
-DESIGN_TILT_DEG = -30.0
+#: The craftsman's lean of the pen about the feed on the chamfer, degrees (core.parts).
+DESIGN_TILT_DEG = CHAMFER_TILT_DEG
 #: Samples whose ball centre is within this arc distance of a section cut it, m.
 DEFAULT_WINDOW = 0.001
 #: Default number of stations (the paper scanned ten).
@@ -242,17 +242,11 @@ def _check_samples(p: ArrayLike, axis: ArrayLike, fn: ArrayLike) -> tuple[Array,
     p = np.asarray(p, float)
     n = len(p)
     fn = np.asarray(fn, float).reshape(-1)
-    a = np.asarray(axis, float)
     if p.ndim != 2 or p.shape[1] != 3 or fn.shape != (n,):
         raise ValueError(f"expected p (N, 3) and fn (N,), got p {p.shape}, fn {fn.shape}")
-    if a.shape == (n, 4):
-        a = quat.rotate(quat.as_quaternions(a, "orientation", tol=1e-2), np.array([0.0, 0.0, 1.0]))
-    elif a.shape != (n, 3):
-        raise ValueError(f"axis: expected tool z axes (N, 3) or quaternions wxyz (N, 4) with N = {n}, got {a.shape}")
-    norm = np.linalg.norm(a, axis=1, keepdims=True)
-    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(a)) and np.all(np.isfinite(fn))) or np.any(norm < 1e-9):
-        raise ValueError("p, axis and fn must be finite, the axes non-zero")
-    return p, a / norm, fn
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(fn))):
+        raise ValueError("p and fn must be finite")
+    return p, tool_axes(axis, n, "axis"), fn
 
 
 def cut_sections(p: ArrayLike, axis: ArrayLike, fn: ArrayLike, phis: ArrayLike,

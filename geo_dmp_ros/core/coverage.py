@@ -19,7 +19,8 @@ from scipy.spatial import ConvexHull, QhullError
 from .removal import FOOTPRINTS
 from .demonstration import Demonstration
 from .surface_model import SurfaceModel
-from .surface_planner import DEFAULT_FEED, DEFAULT_MAX_OFFSET, DEFAULT_STEP, locate, plan_pass, raster_lines
+from .surface_planner import (DEFAULT_FEED, DEFAULT_MAX_OFFSET, DEFAULT_STEP, default_edge_margin, locate, plan_pass,
+                              raster_lines)
 
 Array = NDArray[np.float64]
 
@@ -105,12 +106,13 @@ class Coverage:
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready summary (SI units)."""
+        lengths = [p.length for p in self.passes]
         return {
             "passes": len(self.passes),
             "step_over_m": self.step_over,
             "footprint_width_m": self.footprint_width,
             "direction": [float(v) for v in self.direction],
-            "total_length_m": float(sum(p.length for p in self.passes)),
+            "total_length_m": float(sum(lengths)),
             "total_duration_s": float(sum(p.plan.duration for p in self.passes)),
             "coverage_fraction": self.fraction,
             "support_area_m2": self.area,
@@ -119,9 +121,9 @@ class Coverage:
             "refused": [{"line": k, "reason": why} for k, why in self.refused],
             "pass_list": [
                 {"index": i, "line": p.line, "start": [float(v) for v in p.start], "goal": [float(v) for v in p.goal],
-                 "length_m": p.length, "duration_s": float(p.plan.duration), "samples": len(p.plan),
+                 "length_m": length, "duration_s": float(p.plan.duration), "samples": len(p.plan),
                  "trimmed": p.trimmed, "note": p.note}
-                for i, p in enumerate(self.passes)
+                for i, (p, length) in enumerate(zip(self.passes, lengths))
             ],
             **self.info,
         }
@@ -309,7 +311,7 @@ def plan_coverage(
     area = len(probes) * cell * cell
     covered = int(np.count_nonzero(near)) * cell * cell
     direction = model.frame.axes[0] * d[0] + model.frame.axes[1] * d[1]
-    info = {"tool": tool, "width_m": width, "edge_margin_m": 0.25 * model.support.radius if edge_margin is None
+    info = {"tool": tool, "width_m": width, "edge_margin_m": default_edge_margin(model) if edge_margin is None
             else edge_margin, "probe_cell_m": cell}
     return Coverage(passes, refused, float(step_over), fw, direction / np.linalg.norm(direction), area, covered, info)
 

@@ -32,7 +32,7 @@ def stamps_usable(stamps_ns: ArrayLike) -> bool:
     return bool(np.all(st > 0) and np.all(np.diff(st) >= 0))
 
 
-def _sorted_unique(t: NDArray[np.int64]) -> NDArray[np.intp]:
+def sorted_unique(t: NDArray[np.int64]) -> NDArray[np.intp]:
     """Indices that sort ``t`` and keep the first sample of each repeated stamp."""
     order = np.argsort(t, kind="stable")
     keep = np.ones(len(order), dtype=bool)
@@ -140,7 +140,7 @@ class Demonstration:
             raise ValueError(f"{len(tp)} pose samples (at least 3 needed)")
         if len(tw) < 2:
             raise ValueError(f"{len(tw)} force samples (at least 2 needed)")
-        ip, iw = _sorted_unique(tp), _sorted_unique(tw)
+        ip, iw = sorted_unique(tp), sorted_unique(tw)
         tp, tw = tp[ip], tw[iw]
         p_arr = np.asarray(p, dtype=float)[ip]
         q_arr = np.asarray(q, dtype=float)[ip]

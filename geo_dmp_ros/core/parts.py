@@ -171,6 +171,11 @@ def get_freeform_part(name: str) -> FreeFormPart:
         raise ValueError(f"unknown part {name!r}; built-in parts: {', '.join(FREEFORM_PARTS)}") from None
 
 
+#: How far the craftsman (and a grind that follows him) leans the pen about the feed from the
+#: chamfer's normal, degrees (for the arm's reach on the C-shaped part).
+CHAMFER_TILT_DEG = -30.0
+
+
 @dataclass(frozen=True)
 class ChamferPart:
     """A C-shaped plate whose outer top edge carries a 45-degree chamfer.

@@ -332,17 +332,19 @@ class RemovalRun:
     path: Array
 
 
-def _axes(orientation: ArrayLike, n: int) -> Array:
+def tool_axes(orientation: ArrayLike, n: int, name: str = "orientation") -> Array:
+    """Unit tool z axes, shape (n, 3), from tool z axes (n, 3) or quaternions wxyz (n, 4);
+    ValueError (naming ``name``) on another shape, NaN or a zero axis."""
     o = np.asarray(orientation, float)
     if o.shape == (n, 4):
-        z = quat.rotate(quat.as_quaternions(o, "orientation", tol=1e-2), np.array([0.0, 0.0, 1.0]))
+        z = quat.rotate(quat.as_quaternions(o, name, tol=1e-2), np.array([0.0, 0.0, 1.0]))
     elif o.shape == (n, 3):
         z = o
     else:
-        raise ValueError(f"orientation: expected tool z axes (N, 3) or quaternions wxyz (N, 4) with N = {n}, got {o.shape}")
+        raise ValueError(f"{name}: expected tool z axes (N, 3) or quaternions wxyz (N, 4) with N = {n}, got {o.shape}")
     norm = np.linalg.norm(z, axis=1, keepdims=True)
     if not np.all(np.isfinite(z)) or np.any(norm < 1e-9):
-        raise ValueError("orientation: tool axes must be finite and non-zero")
+        raise ValueError(f"{name}: tool axes must be finite and non-zero")
     return z / norm
 
 
@@ -405,7 +407,7 @@ def preston_removal(hmap: HeightMap, footprint: ToolFootprint, t: ArrayLike, p: 
         raise ValueError(f"kp must be >= 0 1/Pa, got {kp}")
     if n < 2:
         return RemovalRun(n, 0.0, 0.0, 0.0, 0.0, 0, np.zeros((0, 2)))
-    z = _axes(orientation, n)
+    z = tool_axes(orientation, n)
     step = 0.5 * hmap.cell if max_step is None else float(max_step)
     if not step > 0:
         raise ValueError(f"max_step must be > 0 m, got {step}")

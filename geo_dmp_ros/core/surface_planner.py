@@ -67,7 +67,14 @@ def locate(model: SurfaceModel, point: ArrayLike, what: str, max_offset: float =
     return uv[0]
 
 
+#: The named force modes of :func:`constant_force_of` (else a number of newtons).
 FORCE_MODES = ("field", "mean")
+
+
+def default_edge_margin(model: SurfaceModel) -> float:
+    """How far a raster's passes stop short of the support's edge by default: a quarter of the
+    support radius, metres."""
+    return 0.25 * model.support.radius
 
 
 def constant_force_of(model: SurfaceModel, mode: str) -> float | None:
@@ -87,7 +94,7 @@ def constant_force_of(model: SurfaceModel, mode: str) -> float | None:
     try:
         value = float(mode)
     except ValueError:
-        raise ValueError(f"force mode {mode!r}: give 'field', 'mean' or a force in newtons") from None
+        raise ValueError(f"force mode {mode!r}: give {', '.join(map(repr, FORCE_MODES))} or a force in newtons") from None
     if not (np.isfinite(value) and value > 0):
         raise ValueError(f"force mode {mode!r}: a constant force must be positive newtons")
     return value
@@ -130,10 +137,11 @@ def plan_pass(
         If start or goal is off the part, the straight path leaves the demonstrated region,
         start and goal (nearly) coincide, or a parameter is not positive.
     """
-    for name, val in (("step", step), ("feed", feed), ("max_offset", max_offset)) + (
-            (("constant_force", constant_force),) if constant_force is not None else ()):
+    for name, val in (("step", step), ("feed", feed), ("max_offset", max_offset)):
         if not (np.isfinite(val) and val > 0):
             raise ValueError(f"{name} must be positive, got {val}")
+    if constant_force is not None and not (np.isfinite(constant_force) and constant_force > 0):
+        raise ValueError(f"constant_force must be positive, got {constant_force}")
     uv_a = locate(model, start, "start", max_offset)
     uv_b = locate(model, goal, "goal", max_offset)
     chord = float(np.linalg.norm((uv_b - uv_a) / model.frame.scale))
@@ -238,7 +246,7 @@ def raster_lines(
     d = np.asarray(direction, float) / scale
     d /= np.linalg.norm(d)
     normal = np.array([-d[1], d[0]])
-    margin = 0.25 * model.support.radius if edge_margin is None else edge_margin
+    margin = default_edge_margin(model) if edge_margin is None else edge_margin
     sup_uv = model.support.uv / scale
     origin_m = np.asarray(origin, float) / scale
     along = (sup_uv - origin_m) @ d

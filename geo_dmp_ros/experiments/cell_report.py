@@ -164,7 +164,7 @@ def _chamfer_errors(part: ChamferPart, p: Array, q: Array) -> tuple[Array, Array
     dist = np.linalg.norm(p - part.edge_point(phi), axis=1)
     axis = quat.rotate(q, np.array([0.0, 0.0, 1.0]))
     # The cell's pen leans CHAMFER_TILT_DEG about the feed from the chamfer normal (for reach).
-    from ..sim.craftsman import CHAMFER_TILT_DEG
+    from ..core.parts import CHAMFER_TILT_DEG
 
     design_axis = quat.rotate(part.design_orientation(phi, tilt_deg=CHAMFER_TILT_DEG), np.array([0.0, 0.0, 1.0]))
     err = np.degrees(np.arccos(np.clip(np.sum(axis * design_axis, axis=1), -1, 1)))
@@ -352,10 +352,9 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
     that did not complete (no bag to measure) to the reason, listed in the markdown and JSON;
     ``removal`` maps names to ``geo-dmp removal`` results (paint removed, putty worn);
     ``chamfer_quality`` is the markdown of ``geo-dmp chamfer-quality``, included as it is."""
-    import matplotlib
+    from .plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

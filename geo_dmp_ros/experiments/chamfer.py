@@ -291,10 +291,9 @@ def results_markdown(payload: dict[str, object]) -> str:
 
 
 def _plots(out: Path, traces: dict[tuple[str, str], tuple[Array, PathErrors]], names: list[str], methods: list[str]) -> None:
-    import matplotlib
+    from .plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     for name in names:
         fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)

@@ -128,10 +128,9 @@ def evaluate_target(methods: dict[str, dict[str, Any]]) -> dict[str, Any]:
 
 def write_box_plot(path: Path, methods: dict[str, dict[str, Any]], design_w_mm: float) -> None:
     """Box plots of the chamfer width and angle per method (the paper's Fig. 12(b)), stations as dots."""
-    import matplotlib
+    from .plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     names = list(methods)
     colors = {"quat": "tab:blue", "geo": "tab:red"}
@@ -200,7 +199,6 @@ def chamfer_quality_report(samples: dict[str, ToolSamples], out_dir: str | Path,
         If a grind never presses, is not on the chamfer, or cuts fewer than the needed stations.
     """
     methods: dict[str, dict[str, Any]] = {}
-    phis = station_angles(part, n_stations)
     if not samples:
         raise ValueError("no grinds to measure")
     for name, s in samples.items():

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core import quaternion as quat
-from ..core.demonstration import Demonstration, stamps_usable
+from ..core.demonstration import Demonstration, sorted_unique, stamps_usable
 from ..core.parts import get_freeform_part
 from ..core.removal import (DEFAULT_CELL, DEFAULT_CONTACT_N, GONE_TOL, KP_DEFAULT, HeightMap, RemovalRun,
                             ToolFootprint, get_footprint, preston_removal)
@@ -141,8 +141,7 @@ def read_ground_truth(bag: str | Path) -> ToolSamples:
     t0 = int(tw[inside][0])
     t = (tw[inside] - t0) * 1e-9
     tps = (tp - t0) * 1e-9
-    z = _z_axes(quat.make_continuous(q))
-    axis = _interp_rows(t, tps, z)
+    axis = _interp_rows(t, tps, _z_axes(q))  # (the axis does not depend on q's sign)
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
     return ToolSamples(str(bag), "ground_truth", t, _interp_rows(t, tps, p), axis, fn[inside], BAG_MAX_GAP)
 
@@ -159,15 +158,13 @@ def read_setpoints(bag: str | Path) -> ToolSamples:
     """
     info = open_bag(bag)
     tp, p, q, tw, fn = _pose_and_force(info, SETPOINT_TOPICS, 1.0, "set-points")
-    order = np.argsort(tp, kind="stable")
-    tp, p, q = tp[order], p[order], q[order]
-    keep = np.concatenate([[True], np.diff(tp) > 0])
+    keep = sorted_unique(tp)
     tp, p, q = tp[keep], p[keep], q[keep]
     t0 = int(tp[0])
     t = (tp - t0) * 1e-9
     ow = np.argsort(tw, kind="stable")
     f = np.interp(t, (tw[ow] - t0) * 1e-9, fn[ow], left=0.0, right=0.0)
-    return ToolSamples(str(bag), "setpoints", t, p, _z_axes(quat.make_continuous(q)), f, BAG_MAX_GAP)
+    return ToolSamples(str(bag), "setpoints", t, p, _z_axes(q), f, BAG_MAX_GAP)
 
 
 def planned_samples(demo: Demonstration, name: str) -> ToolSamples:
@@ -370,10 +367,9 @@ PAINT_LEFT_SCALE_MM = 0.5
 def write_maps(out_dir: Path, hmap: HeightMap, runs: Sequence[RemovalRun]) -> dict[str, str]:
     """PNG maps of the paint before and after and of the depth ground into the putty; the
     contact path over the after-maps. Returns {map: file name}."""
-    import matplotlib
+    from .plotting import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     ext = [v * 1e3 for v in hmap.extent]
     paint0 = hmap.initial[..., 0] * 1e3

@@ -10,15 +10,7 @@ import numpy as np
 from ..core.demonstration import Demonstration
 from ..core.parts import FreeFormPart
 from ..core.surface_model import SurfaceModel
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from .plotting import pyplot
 
 
 def _field_grid(part: FreeFormPart, model: SurfaceModel, n: int = 121):
@@ -38,7 +30,7 @@ def _field_grid(part: FreeFormPart, model: SurfaceModel, n: int = 121):
 
 def plot_fields(path: str | Path, part: FreeFormPart, model: SurfaceModel, demos: Sequence[Demonstration]) -> None:
     """(a) encoded surface height, (b) encoded force field, (c) height error vs the design."""
-    plt = _pyplot()
+    plt = pyplot()
     gx, gy, z, f, z_design = _field_grid(part, model)
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), constrained_layout=True)
     xs, ys = 1e3 * (gx - part.center[0]), 1e3 * (gy - part.center[1])
@@ -71,7 +63,7 @@ def plot_passes(path: str | Path, part: FreeFormPart, demos: Sequence[Demonstrat
                 names: Sequence[str]) -> None:
     """The planned passes (arrows, labelled) over the design surface and the demonstrations,
     and the tool axis of every planned pass as seen from above (scaled)."""
-    plt = _pyplot()
+    plt = pyplot()
     xc, yc, _ = part.center
     hx, hy = part.half_size
     gx, gy = np.meshgrid(np.linspace(xc - hx, xc + hx, 121), np.linspace(yc - hy, yc + hy, 121))

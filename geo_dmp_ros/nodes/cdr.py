@@ -27,6 +27,7 @@ _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
 _F64X6 = struct.Struct("<6d")
 _F64X7 = struct.Struct("<7d")
+_FLOAT64 = struct.Struct("<d")
 
 Stamp = tuple[int, int]  # (sec, nanosec)
 
@@ -199,5 +200,12 @@ def read_clock(data: bytes) -> tuple[int, int]:
     return _STAMP.unpack_from(data, 4)
 
 
+def read_float64(data: bytes) -> float:
+    """The value of a serialized std_msgs/Float64."""
+    if len(data) < 12:
+        raise ValueError(f"Float64 of {len(data)} bytes is too short")
+    return _FLOAT64.unpack_from(data, 4)[0]
+
+
 __all__ = ["ENCAPSULATION", "JointStateWriter", "PoseWriter", "WrenchWriter", "clock_bytes", "empty_joint_state", "read_clock",
-           "read_joint_state", "read_pose", "read_wrench"]
+           "read_float64", "read_joint_state", "read_pose", "read_wrench"]

@@ -24,7 +24,6 @@ import argparse
 import os
 import re
 import signal
-import struct
 import sys
 import time
 from array import array
@@ -42,6 +41,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
+from . import cdr
 from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
 
 #: What the external subscriber takes: topic -> message type (all taken raw).
@@ -65,12 +65,6 @@ _LATCHED = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durabili
 
 def _npz_key(topic: str) -> str:
     return topic.replace("/", "__")
-
-
-def _cdr_fields(data: bytes, fmt: str) -> tuple:
-    """Unpack ``fmt`` (no byte order) from the start of a CDR payload (after its 4-byte header)."""
-    order = "<" if len(data) > 1 and data[1] & 1 else ">"
-    return struct.unpack_from(order + fmt, data, 4)
 
 
 def run_subscriber(out: Path, poll: float = POLL_PERIOD) -> int:
@@ -108,10 +102,10 @@ def run_subscriber(out: Path, poll: float = POLL_PERIOD) -> int:
                 if topic == "grind/desired_pose":
                     source.append(info.get("source_timestamp") or times[-1])
                 elif topic == "clock":
-                    sec, nsec = _cdr_fields(data, "iI")
+                    sec, nsec = cdr.read_clock(data)
                     sim_ns.append(sec * 1_000_000_000 + nsec)
                 elif topic == "sim/real_time_factor":
-                    rtf.append(_cdr_fields(data, "d")[0])
+                    rtf.append(cdr.read_float64(data))
         return n
 
     try:
@@ -120,11 +114,10 @@ def run_subscriber(out: Path, poll: float = POLL_PERIOD) -> int:
             take_all()
         take_all()
     finally:
-        arrays = {_npz_key(t): np.frombuffer(a, dtype=np.int64) if len(a) else np.zeros(0, np.int64)
-                  for t, a in recv.items()}
-        arrays["desired_pose_source_ns"] = np.frombuffer(source, dtype=np.int64) if len(source) else np.zeros(0, np.int64)
-        arrays["clock_sim_ns"] = np.frombuffer(sim_ns, dtype=np.int64) if len(sim_ns) else np.zeros(0, np.int64)
-        arrays["rtf_reports"] = np.frombuffer(rtf, dtype=np.float64) if len(rtf) else np.zeros(0)
+        arrays = {_npz_key(t): np.frombuffer(a, dtype=np.int64) for t, a in recv.items()}
+        arrays["desired_pose_source_ns"] = np.frombuffer(source, dtype=np.int64)
+        arrays["clock_sim_ns"] = np.frombuffer(sim_ns, dtype=np.int64)
+        arrays["rtf_reports"] = np.frombuffer(rtf, dtype=np.float64)
         tmp = out.with_name(out.name + ".part.npz")
         np.savez(tmp, **arrays)
         os.replace(tmp, out)

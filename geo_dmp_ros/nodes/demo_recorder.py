@@ -61,7 +61,7 @@ from std_srvs.srv import Trigger
 
 from ..io.bag_writer import BagWriter
 from .intake import IntakeGroup
-from .realtime import promote_threads
+from .realtime import promoted
 from .runner import run_node
 
 #: Types of the topic contract (DESIGN.md), used when a configured topic names no type.
@@ -302,14 +302,12 @@ class DemoRecorder(Node):
         # Real-time priority, below the cell's control loops: at normal priority, in geo-dmp bench
         # cell on a loaded machine, the recorder lost bursts of 41-277 messages of every topic at
         # once (clock included) in 4 of 5 runs, while another subscriber received them all.
-        promotion = promote_threads(int(self.get_parameter("thread_priority").value))
-        if promotion.refused:
-            self.get_logger().warning(f"{promotion.refused}: the intake runs with normal scheduling")
-        while not self._stop_intake.wait(POLL_PERIOD):
-            try:
-                self._take_all()
-            except Exception as exc:  # never let the intake die silently: log and keep going
-                self.get_logger().error(f"intake: {type(exc).__name__}: {exc}")
+        with promoted(int(self.get_parameter("thread_priority").value), self.get_logger().warning, "the intake"):
+            while not self._stop_intake.wait(POLL_PERIOD):
+                try:
+                    self._take_all()
+                except Exception as exc:  # never let the intake die silently: log and keep going
+                    self.get_logger().error(f"intake: {type(exc).__name__}: {exc}")
 
     def _writer_loop(self) -> None:
         while not self._stop_intake.is_set():

@@ -161,7 +161,7 @@ from . import cdr
 from . import conversions as conv
 from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
 from .intake import SubscriptionWaiter
-from .realtime import promote_threads, restore_threads
+from .realtime import promoted
 from .reference_msgs import REFERENCE_QOS, cloud_to_reference
 from .runner import run_node
 
@@ -740,13 +740,8 @@ class DmpStepper(Node):
         stream sleeps most of each period.
         """
         favoured = {self._executor_tid: run.priority - 1} if self._executor_tid else None
-        promotion = promote_threads(run.priority, favoured)
-        if promotion.refused:
-            self.get_logger().warning(f"{promotion.refused}: the stream runs with normal scheduling")
-        try:
+        with promoted(run.priority, self.get_logger().warning, "the stream", favoured):
             return self._stream_run(run)
-        finally:
-            restore_threads(promotion)
 
     def _stream_run(self, run: _Run) -> tuple[str, str]:
         """Start the skill and stream until done, stopped or a refused set-point; returns the

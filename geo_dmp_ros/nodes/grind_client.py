@@ -126,10 +126,19 @@ def follow_legs(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs],
     within ``tol`` (m) of the last corner, else why not (``what`` names it). See
     :func:`hover_above` for pacing, lockstep, priority and the timeout. The publishers and
     subscriptions it makes on ``node`` are destroyed before it returns."""
-    pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
-    pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
     if lockstep is None:
         lockstep = lockstep_from_env()
+    with _scoped(node):
+        return _follow(node, make_legs, frame, tool_frame, tol, timeout, turn_rate, rate_hz, priority, controller,
+                       lockstep, what)
+
+
+def _follow(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], frame: str, tool_frame: str,
+            tol: float, timeout: float, turn_rate: float, rate_hz: float, priority: int, controller: str,
+            lockstep: bool, what: str) -> str:
+    """The body of :func:`follow_legs` (which removes what this makes on ``node``)."""
+    pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
+    pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
     measured: list[tuple[np.ndarray, np.ndarray]] = []
     stamps: list[int] = []  # their header stamps: the controller's cycles (lockstep pacing)
 
@@ -148,21 +157,8 @@ def follow_legs(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs],
         else:
             faults.clear()
 
-    subs = [node.create_subscription(PoseStamped, "tool_pose", on_pose, qos_profile_sensor_data),
-            node.create_subscription(String, f"{controller}/status", on_status, CONTROLLER_STATUS_QOS)]
-    try:
-        return _follow(node, make_legs, frame, tool_frame, tol, timeout, turn_rate, rate_hz, priority, controller,
-                       lockstep, what, pub_pose, pub_wrench, measured, stamps, faults)
-    finally:
-        # A client that moves several times (coverage) must not pile up callbacks on its node.
-        for sub in subs:
-            node.destroy_subscription(sub)
-        node.destroy_publisher(pub_pose)
-        node.destroy_publisher(pub_wrench)
-
-
-def _follow(node, make_legs, frame, tool_frame, tol, timeout, turn_rate, rate_hz, priority, controller, lockstep,
-            what, pub_pose, pub_wrench, measured, stamps, faults) -> str:
+    node.create_subscription(PoseStamped, "tool_pose", on_pose, qos_profile_sensor_data)
+    node.create_subscription(String, f"{controller}/status", on_status, CONTROLLER_STATUS_QOS)
     end = time.monotonic() + timeout
     while not measured and time.monotonic() < end:
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -238,14 +234,16 @@ def _follow(node, make_legs, frame, tool_frame, tol, timeout, turn_rate, rate_hz
 
 @contextmanager
 def _scoped(node: Node) -> Iterator[None]:
-    """Destroy the subscriptions and clients made on ``node`` inside the block when it ends: a
-    client that runs several passes (coverage) must not pile up callbacks."""
-    subs, clients = set(node.subscriptions), set(node.clients)
+    """Destroy the subscriptions, publishers and clients made on ``node`` inside the block when
+    it ends: a client that runs several passes (coverage) must not pile up callbacks."""
+    subs, pubs, clients = set(node.subscriptions), set(node.publishers), set(node.clients)
     try:
         yield
     finally:
         for sub in [x for x in node.subscriptions if x not in subs]:
             node.destroy_subscription(sub)
+        for pub in [x for x in node.publishers if x not in pubs]:
+            node.destroy_publisher(pub)
         for cli in [x for x in node.clients if x not in clients]:
             node.destroy_client(cli)
 

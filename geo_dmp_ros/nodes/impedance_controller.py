@@ -72,7 +72,7 @@ from ..robot.kinematics import RobotModel
 from . import cdr
 from . import conversions as conv
 from .intake import IntakeGroup, RawIntake, SubscriptionWaiter
-from .realtime import promote_threads, restore_threads
+from .realtime import promoted
 from .runner import run_node
 
 #: Lockstep: joint_states silent this long (wall clock, s) means the driver is gone, not waiting
@@ -491,13 +491,8 @@ class ImpedanceController(Node):
         """Wake on joint_states (or every period when they stop), run the cycle when due."""
         waiter = SubscriptionWaiter(self, [self._in_joints])
         period = 1.0 / self.rate
-        promotion = promote_threads(self.thread_priority)
-        if promotion.refused:
-            self.get_logger().warning(f"{promotion.refused}: the control thread runs with normal scheduling")
-        try:
+        with promoted(self.thread_priority, self.get_logger().warning, "the control thread"):
             self._cycles(waiter, period)
-        finally:
-            restore_threads(promotion)
 
     def _cycles(self, waiter: SubscriptionWaiter, period: float) -> None:
         while not self._closing.is_set():

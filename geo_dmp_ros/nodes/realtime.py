@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import os
 import threading
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Callable, Iterator
 
 
 @dataclass
@@ -85,3 +87,17 @@ def restore_threads(promotion: Promotion) -> None:
         except OSError:
             pass
         promotion.caller = False
+
+
+@contextmanager
+def promoted(priority: int, warn: Callable[[str], None], what: str,
+             favoured: dict[int, int] | None = None) -> Iterator[Promotion]:
+    """:func:`promote_threads` for the block, :func:`restore_threads` after it; a refusal is
+    passed to ``warn`` as "<why>: <what> runs with normal scheduling"."""
+    promotion = promote_threads(priority, favoured)
+    if promotion.refused:
+        warn(f"{promotion.refused}: {what} runs with normal scheduling")
+    try:
+        yield promotion
+    finally:
+        restore_threads(promotion)

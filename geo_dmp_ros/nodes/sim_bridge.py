@@ -55,7 +55,7 @@ from ..sim.cell import Cell
 from . import cdr
 from . import conversions as conv
 from .intake import RawIntake, SubscriptionWaiter
-from .realtime import promote_threads, restore_threads
+from .realtime import promoted
 from .runner import run_node
 
 
@@ -225,13 +225,8 @@ class SimBridge(Node):
 
     # -- physics thread ---------------------------------------------------------------------
     def _physics_loop(self) -> None:
-        promotion = promote_threads(self.thread_priority)
-        if promotion.refused:
-            self.get_logger().warning(f"{promotion.refused}: the physics runs with normal scheduling")
-        try:
+        with promoted(self.thread_priority, self.get_logger().warning, "the physics"):
             self._physics_steps()
-        finally:
-            restore_threads(promotion)
 
     def _physics_steps(self) -> None:
         dt = 1.0 / self.rate

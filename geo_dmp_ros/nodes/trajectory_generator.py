@@ -112,17 +112,23 @@ class TrajectoryGenerator(Node):
             return
         self._status("model received")
 
-    def _on_plan(self, req: GetPlan.Request, resp: GetPlan.Response) -> GetPlan.Response:
-        frame = self.get_parameter("frame_id").value
+    def _request(self, req: GetPlan.Request, resp: GetPlan.Response) -> tuple[str, np.ndarray, np.ndarray]:
+        """(frame, start, goal) of a GetPlan request, with the answer's header set; ValueError if
+        a point is unusable or there is no model yet."""
+        frame = self._param("frame_id")
         resp.plan.header.frame_id = frame
         resp.plan.header.stamp = self.get_clock().now().to_msg()
+        start, goal = self._point(req.start, "start", frame), self._point(req.goal, "goal", frame)
+        if self._model is None:
+            raise ValueError("no surface model yet (encode the part first)")
+        return frame, start, goal
+
+    def _on_plan(self, req: GetPlan.Request, resp: GetPlan.Response) -> GetPlan.Response:
+        gp = self._param
         try:
-            start, goal = self._point(req.start, "start", frame), self._point(req.goal, "goal", frame)
-            if self._model is None:
-                raise ValueError("no surface model yet (encode the part first)")
-            ref = plan_pass(self._model, start, goal, step=self.get_parameter("step").value,
-                            feed=self.get_parameter("feed").value,
-                            constant_force=constant_force_of(self._model, str(self._param("force_mode"))))
+            frame, start, goal = self._request(req, resp)
+            ref = plan_pass(self._model, start, goal, step=gp("step"), feed=gp("feed"),
+                            constant_force=constant_force_of(self._model, str(gp("force_mode"))))
         except ValueError as exc:
             self._status(f"refused: {exc}")
             return resp
@@ -134,14 +140,9 @@ class TrajectoryGenerator(Node):
         return resp
 
     def _on_coverage(self, req: GetPlan.Request, resp: GetPlan.Response) -> GetPlan.Response:
-        frame = self.get_parameter("frame_id").value
         gp = self._param  # read at each request: a parameter set between requests applies to the next
-        resp.plan.header.frame_id = frame
-        resp.plan.header.stamp = self.get_clock().now().to_msg()
         try:
-            start, goal = self._point(req.start, "start", frame), self._point(req.goal, "goal", frame)
-            if self._model is None:
-                raise ValueError("no surface model yet (encode the part first)")
+            frame, start, goal = self._request(req, resp)
             tool = str(gp("tool"))
             fw = float(gp("footprint_width"))
             footprint = footprint_of(tool, fw if fw > 0 else None)

@@ -45,14 +45,12 @@ from numpy.typing import ArrayLike, NDArray
 
 from ..core import quaternion as quat
 from ..core.demonstration import Demonstration
-from ..core.parts import CHAMFER_PART, FREEFORM_PARTS, ChamferPart, FreeFormPart, get_freeform_part
+from ..core.parts import CHAMFER_PART, CHAMFER_TILT_DEG, FREEFORM_PARTS, ChamferPart, FreeFormPart, get_freeform_part
 
 Array = NDArray[np.float64]
 
 PATTERNS = ("raster", "chamfer")
 DIRECTIONS = ("x", "y")
-#: Tilt of the pen about the feed direction on the chamfer, degrees (see the module docstring).
-CHAMFER_TILT_DEG = -30.0
 #: The chamfer pass stops this far short of each end of the C, degrees of arc.
 CHAMFER_END_MARGIN_DEG = 3.0
 #: World x range (m) of each part's raster, the arm's comfortable reach: closer to the base
