@@ -15,6 +15,7 @@ NODES = [
     "demo_recorder",
     "bag_player",
     "demonstrator",
+    "grind_sequencer",
 ]
 
 setup(

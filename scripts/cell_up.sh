@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Bring the simulated cell up: sim_bridge, impedance_controller, demo_recorder (bags into
-# RUN_DIR/bags) and demonstrator, plus any --with NODE, each a background process with its log
-# in RUN_DIR/logs/<node>.log and its PID in RUN_DIR/pids/<node>.pid, on a ROS_DOMAIN_ID of its
-# own (written to RUN_DIR/env.sh), discovery on this machine. Returns once the nodes are up.
+# RUN_DIR/bags), demonstrator and grind_sequencer (~/grind, ~/cover, ~/cancel: it drives the
+# trajectory_generator and dmp_stepper, started later with scripts/start_node.sh), plus any
+# --with NODE, each a background process with its log in RUN_DIR/logs/<node>.log and its PID
+# in RUN_DIR/pids/<node>.pid, on a ROS_DOMAIN_ID of its own (written to RUN_DIR/env.sh),
+# discovery on this machine. Returns once the nodes are up.
 # The nodes run at niceness --nice (default -10, where permitted): the simulation and the
 # controllers are real-time loops, and a busy machine otherwise starves them.
 # --lockstep: simulated time advances only when the controller's command for the cycle has
@@ -20,7 +22,7 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
-usage() { sed -n '2,16p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
+usage() { sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 
 [ $# -ge 1 ] && [[ $1 != -* ]] || usage
 run_dir=$1; shift
@@ -84,6 +86,7 @@ start impedance_controller impedance_controller --ros-args \
 start demo_recorder demo_recorder --ros-args "${recorder_args[@]}"
 start demonstrator demonstrator --ros-args -p "part:=$part" -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}" \
   "${sim_time[@]}"
+start grind_sequencer grind_sequencer --ros-args -p "tool_frame:=tool_${tool}_tcp" "${sim_time[@]}"
 for node in "${extra[@]}"; do
   args=(--ros-args)
   [ ! -f "$config/$node.yaml" ] || args+=(--params-file "$config/$node.yaml")
@@ -94,6 +97,7 @@ set +m
 echo "cell_up: waiting for the nodes (ROS_DOMAIN_ID=$domain, part $part, tool $tool)" >&2
 if ! python -m geo_dmp_ros.tools.wait_for --quiet --timeout "$timeout" \
     --services /sim_bridge/reset /impedance_controller/enable /demo_recorder/start /demonstrator/demonstrate \
+      /grind_sequencer/grind \
     --topics /tool_pose /ft_sensor/wrench; then
   for f in "$run_dir"/pids/*.pid; do
     kill -0 "$(cat "$f")" 2>/dev/null || { n=$(basename "$f" .pid); echo "--- $n died:" >&2; tail -n 15 "$run_dir/logs/$n.log" >&2; }

@@ -95,7 +95,7 @@ while read -r name x0 y0 z0 x1 y1 z1; do
   say "   grind $name"
   # grind.sh's stderr goes to the terminal as before and to a file, for the reason if it fails.
   err="$cell/logs/grind_$name.stderr"
-  if bag=$( { "$s/grind.sh" "$cell" "$x0" "$y0" "$z0" "$x1" "$y1" "$z1" --tool-frame tool_disc_tcp < /dev/null \
+  if bag=$( { "$s/grind.sh" "$cell" "$x0" "$y0" "$z0" "$x1" "$y1" "$z1" < /dev/null \
               2>&1 1>&3 3>&- | tee "$err" >&2; } 3>&1 ); then
     mv "$bag" "$cell/grinds/$name"
   else
@@ -115,7 +115,7 @@ for mode in field mean; do
        trap 'call /demo_recorder/stop --timeout 10 > /dev/null || true' EXIT
        echo "$bag" > "$cell/coverage/$mode.path"
        geo-dmp grind --coverage --step-over 0.015 --start "$bx0" "$by0" "$bz0" --goal "$bx1" "$by1" "$bz1" \
-         --width "$cov_width" --force "$mode" --tool-frame tool_disc_tcp < /dev/null > "$log" 2>&1 ); then
+         --width "$cov_width" --force "$mode" < /dev/null > "$log" 2>&1 ); then
     mv "$(cat "$cell/coverage/$mode.path")" "$cell/coverage/$mode"
     geo-dmp removal "$cell/coverage/$mode" --part coated --model "$cell/surface_model.npz" \
       --box "$box_x0" "$box_y0" "$box_x1" "$box_y1" --out "$cell/removal/$mode" > "$cell/logs/removal_$mode.log"

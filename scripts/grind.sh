@@ -1,18 +1,17 @@
 #!/usr/bin/env bash
-# Request one grind from START to GOAL in a cell brought up by scripts/cell_up.sh (with the
-# surface_encoder, trajectory_generator and dmp_stepper nodes), recording the execution to a
-# bag. Prints the bag path.
+# Request one grind from START to GOAL (its grind_sequencer's ~/grind) in a cell brought up by
+# scripts/cell_up.sh (with the surface_encoder, trajectory_generator and dmp_stepper nodes),
+# recording the execution to a bag. Prints the bag path.
 #
-# Usage: scripts/grind.sh RUN_DIR X0 Y0 Z0 X1 Y1 Z1 [--tool-frame FRAME] [--no-record]
+# Usage: scripts/grind.sh RUN_DIR X0 Y0 Z0 X1 Y1 Z1 [--no-record]
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
 [ $# -ge 7 ] || { sed -n '2,7p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 run_dir=$1; start=("$2" "$3" "$4"); goal=("$5" "$6" "$7"); shift 7
-tool_frame=tool_disc_tcp record=1
+record=1
 while [ $# -gt 0 ]; do
   case $1 in
-    --tool-frame) tool_frame=$2; shift 2 ;;
     --no-record) record=0; shift ;;
     *) echo "grind: unknown option $1" >&2; exit 2 ;;
   esac
@@ -24,5 +23,5 @@ if [ "$record" = 1 ]; then
   bag=$(call /demo_recorder/start --timeout 10)
   trap 'call /demo_recorder/stop --timeout 10 > /dev/null || true' EXIT
 fi
-geo-dmp grind --start "${start[@]}" --goal "${goal[@]}" --tool-frame "$tool_frame" >&2
+geo-dmp grind --start "${start[@]}" --goal "${goal[@]}" >&2
 [ -z "$bag" ] || echo "$bag"

@@ -91,9 +91,9 @@ def _start_encoder(run: Path) -> None:
 def _grind(start, goal, *, record_in: Path | None = None) -> subprocess.Popen:
     """A grind in the background: ``geo-dmp grind``, or scripts/grind.sh recording it."""
     if record_in is not None:
-        cmd = [ROOT / "scripts/grind.sh", record_in, *start, *goal, "--tool-frame", "tool_disc_tcp"]
+        cmd = [ROOT / "scripts/grind.sh", record_in, *start, *goal]
     else:
-        cmd = ["geo-dmp", "grind", "--start", *start, "--goal", *goal, "--tool-frame", "tool_disc_tcp"]
+        cmd = ["geo-dmp", "grind", "--start", *start, "--goal", *goal]
     return subprocess.Popen([str(c) for c in cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=_env())
 

@@ -27,7 +27,7 @@ from geo_dmp_ros.io.bag_reader import open_bag, read_topics  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
-NODES = ("sim_bridge", "impedance_controller", "demo_recorder", "demonstrator")
+NODES = ("sim_bridge", "impedance_controller", "demo_recorder", "demonstrator", "grind_sequencer")
 
 
 def _script(name: str, *args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:

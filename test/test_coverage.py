@@ -366,7 +366,7 @@ def test_grind_coverage_runs_two_passes_in_the_cell(tmp_path) -> None:
         a, b = part.point(0.65, -0.03), part.point(0.65, 0.03)
         t0 = time.monotonic()
         g = _sh(ROOT / ".venv/bin/geo-dmp", "grind", "--coverage", "--step-over", "0.015", "--width", "0.015",
-                "--start", *a, "--goal", *b, "--tool-frame", "tool_disc_tcp", env=env, timeout=240)
+                "--start", *a, "--goal", *b, env=env, timeout=240)
         took = time.monotonic() - t0
         _sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/stop", "--timeout", "10", env=env)
         assert g.returncode == 0, g.stdout + g.stderr

@@ -48,7 +48,7 @@ def test_plan_and_execute_a_short_grind_in_the_cell(tmp_path):
         assert enc.returncode == 0, enc.stderr
         part = get_freeform_part("curved")
         a, b = part.point(0.65, -0.03), part.point(0.65, 0.03)
-        g = sh(ROOT / "scripts/grind.sh", run, *a, *b, "--tool-frame", "tool_disc_tcp", timeout=240)
+        g = sh(ROOT / "scripts/grind.sh", run, *a, *b, timeout=240)
         assert g.returncode == 0, g.stderr
         bag = Path(g.stdout.strip().splitlines()[-1])
         m, _ = grind_metrics(bag, "curved")

@@ -5,7 +5,7 @@ the grind client ends its wait on either and on a controller fault by itself.
 Multi-process like test_dmp_stepper.py: ``.venv/bin/dmp_stepper`` started with Popen on this
 file's ROS_DOMAIN_IDs (58 and 59, from the stepper's 50-69) and ended by PID; an rclpy probe in
 this process plays the controller (its JSON ``~/status``, latched) and the robot (``tool_pose``);
-the client (``grind_client.start_and_wait``) runs in a process of its own. Behaviour is
+the client (``grind_motion.start_and_wait``) runs in a process of its own. Behaviour is
 asserted, with generous time bounds only: a pass ends "at once" here if it ends seconds before
 it could have completed.
 """
@@ -46,7 +46,7 @@ RUNNING = {"state": "running", "fault": "", "phase": "FREE", "enabled": True, "r
 CLIENT = """
 import json, sys, time
 import rclpy
-from geo_dmp_ros.nodes.grind_client import start_and_wait
+from geo_dmp_ros.nodes.grind_motion import start_and_wait
 rclpy.init()
 node = rclpy.create_node("pass_ends_client")
 try:

@@ -1,5 +1,6 @@
-"""``geo-dmp grind``: ask the running cell for a grind from A to B, or for a coverage of the
-demonstrated area (``--coverage``: passes at a step-over, run in sequence) (a ROS client)."""
+"""``geo-dmp grind``: ask the cell's ``grind_sequencer`` for a grind from A to B (``~/grind``),
+or for a coverage of the demonstrated area (``--coverage``: ``~/cover``, passes at a step-over
+run in sequence), and follow it to its end (a thin ROS client; Ctrl-C cancels the grind)."""
 from __future__ import annotations
 
 import argparse
@@ -13,10 +14,10 @@ def _add(p: argparse.ArgumentParser) -> None:
     p.add_argument("--goal", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
                    help="goal on the part, m (world); with --coverage: the first pass runs towards it (optional)")
     p.add_argument("--frame", default="world")
-    p.add_argument("--no-wait", action="store_true", help="return once the stepper has started (not with --coverage)")
+    p.add_argument("--no-wait", action="store_true", help="return once the sequencer has accepted the grind "
+                                                           "(not with --coverage)")
     p.add_argument("--timeout", type=float, default=30.0, help="service timeout, s")
-    p.add_argument("--tool-frame", default="tool_disc_tcp", help="frame of grind/desired_wrench")
-    p.add_argument("--no-hover", action="store_true", help="do not bring the tool above the start first (not with --coverage)")
+    p.add_argument("--sequencer", default="/grind_sequencer", help="the grind_sequencer node to ask")
     p.add_argument("--coverage", action="store_true",
                    help="cover the demonstrated area: the generator's plan_coverage passes, each planned and run in turn "
                         "with lift, transit and touch-down between them")
@@ -25,7 +26,6 @@ def _add(p: argparse.ArgumentParser) -> None:
     p.add_argument("--width", type=float, default=0.0,
                    help="with --coverage, --start and --goal: cover only the rectangle with the edge start-goal and "
                         "this extent to its left (negative: right), m (default 0: the whole support)")
-    p.add_argument("--lift", type=float, default=0.03, help="with --coverage: lift between and after passes, m")
     p.add_argument("--force", default=None, metavar="MODE",
                    help="with --coverage: the generator's force_mode for the passes: field (the encoded force), "
                         "mean (one constant force, the field's mean: the baseline) or newtons (default: as set)")
@@ -34,14 +34,14 @@ def _add(p: argparse.ArgumentParser) -> None:
 def _run_coverage(args: argparse.Namespace) -> int:
     from ..nodes.grind_client import PassOutcome, request_coverage
 
-    if args.no_wait or args.no_hover:
-        raise CliError("--no-wait and --no-hover do not apply to --coverage (every pass is approached and awaited)")
+    if args.no_wait:
+        raise CliError("--no-wait does not apply to --coverage (its passes are reported as they end)")
     if (args.start is None) != (args.goal is None):
         raise CliError("--coverage: give both --start and --goal, or neither")
     if args.width and args.start is None:
         raise CliError("--width needs --start and --goal (one edge of the rectangle)")
-    if not args.step_over >= 0.0 or not args.lift > 0.0:
-        raise CliError(f"--step-over must be >= 0 and --lift > 0, got {args.step_over}, {args.lift}")
+    if not args.step_over >= 0.0:
+        raise CliError(f"--step-over must be >= 0, got {args.step_over}")
 
     def report(out: PassOutcome, planned: int) -> None:
         state = "done" if out.completed else "FAILED"
@@ -50,9 +50,11 @@ def _run_coverage(args: argparse.Namespace) -> int:
 
     try:
         out = request_coverage(args.step_over, args.start, args.goal, args.width, args.frame, timeout=args.timeout,
-                               tool_frame=args.tool_frame, lift=args.lift, on_pass=report, force_mode=args.force)
+                               sequencer=args.sequencer, on_pass=report, force_mode=args.force)
     except (TimeoutError, ValueError) as exc:
         raise CliError(str(exc)) from None
+    except KeyboardInterrupt:
+        raise CliError("interrupted: the coverage was cancelled") from None
     if not out.planned:
         raise CliError(f"coverage refused: {out.message}")
     done = sum(p.completed for p in out.passes)
@@ -74,10 +76,12 @@ def _run(args: argparse.Namespace) -> int:
     if args.start is None or args.goal is None:
         raise CliError("--start and --goal are required (or --coverage)")
     try:
-        out = request_grind(args.start, args.goal, args.frame, wait=not args.no_wait, timeout=args.timeout,
-                            tool_frame=args.tool_frame, hover=not args.no_hover)
+        out = request_grind(args.start, args.goal, args.frame, args.sequencer, wait=not args.no_wait,
+                            timeout=args.timeout)
     except TimeoutError as exc:
         raise CliError(str(exc)) from None
+    except KeyboardInterrupt:
+        raise CliError("interrupted: the grind was cancelled") from None
     if not out.planned:
         raise CliError(f"plan refused: {out.message}")
     if not out.started:

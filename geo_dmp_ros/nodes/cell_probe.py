@@ -14,7 +14,7 @@ everything to ``FILE`` (``.npz``) and exits 0.
 
 :class:`PassDriver` runs in the bench process: it waits until the cell is ready (stepper
 learned, recorder and subscriber subscribed), starts the recorder, brings the tool above the
-demonstration's first pose (:func:`~geo_dmp_ros.nodes.grind_client.hover_above`, as
+demonstration's first pose (:func:`~geo_dmp_ros.nodes.grind_motion.hover_above`, as
 :func:`~geo_dmp_ros.nodes.grind_client.reproduce` does), starts the stepper, calls back at the
 pass's edges (its ``running`` and its ``done`` status) and stops the recorder.
 """
@@ -243,7 +243,7 @@ class PassDriver:
         """Bring the tool just above ``first`` (a node of its own, destroyed afterwards, so
         nothing of the approach keeps running during the pass); in ``lockstep`` the approach's
         set-points are paced and stamped by the controller's cycles (simulated time)."""
-        from .grind_client import hover_above
+        from .grind_motion import hover_above
 
         node = rclpy.create_node("cell_bench_hover")
         try:

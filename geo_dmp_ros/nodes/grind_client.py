@@ -1,36 +1,38 @@
-"""A ROS client for machines without the ``ros2`` CLI: plan a grind and start the stepper.
+"""A ROS client for machines without the ``ros2`` CLI: ask ``grind_sequencer`` for a grind
+(``~/grind``) or a coverage (``~/cover``) and follow it to its end; or run a stepper that learned
+from a demonstration (:func:`reproduce`).
 
 Equivalent on a full Jazzy install::
 
-    ros2 service call /trajectory_generator/plan_grind nav_msgs/srv/GetPlan \
+    ros2 service call /grind_sequencer/grind nav_msgs/srv/GetPlan \
       "{start: {header: {frame_id: world}, pose: {position: {x: 0.55, y: -0.05, z: 0.24}}},
         goal: {header: {frame_id: world}, pose: {position: {x: 0.65, y: 0.05, z: 0.24}}}}"
-    ros2 service call /dmp_stepper/start std_srvs/srv/Trigger
+    # then watch /grind_sequencer/status (or ~/outcome); /grind_sequencer/cancel stops it safely
+
+Interrupting a client (Ctrl-C) while it follows a grind cancels the grind.
 """
 from __future__ import annotations
 
-import os
-import re
+import json
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Callable, Iterator, Sequence
+from typing import Any, Callable, Sequence
 
-import numpy as np
 import rclpy
-from geometry_msgs.msg import PoseStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.srv import GetPlan
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
-from ..core import quaternion as quat
-from .conversions import pose_from_msg, pose_stamped, stamp_from_ns, stamp_to_ns, wrench_stamped
-from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
-from .realtime import promote_threads, restore_threads
+from .conversions import stamp_to_ns
+from .grind_motion import call_service, hover_above, plan_request, set_parameter, start_and_wait
+from .grind_sequencer import HISTORY
+
+#: How long the sequencer may stay silent (no ``~/progress``, published at 5 Hz while a grind
+#: runs) before a following client gives up on it.
+SEQUENCER_SILENCE_S = 10.0
 
 
 @dataclass(frozen=True)
@@ -44,342 +46,87 @@ class GrindOutcome:
     final_progress: float
 
 
-def _call(node: Node, client, request, timeout: float):
-    if not client.wait_for_service(timeout_sec=timeout):
-        raise TimeoutError(f"service {client.srv_name} not available after {timeout:.0f} s")
-    future = client.call_async(request)
-    rclpy.spin_until_future_complete(node, future, timeout_sec=timeout)
-    if not future.done():
-        raise TimeoutError(f"service {client.srv_name} did not answer within {timeout:.0f} s")
-    return future.result()
-
-
-def _waypoints(p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray, lift: float,
-               speed: float) -> list[tuple[np.ndarray, np.ndarray, float]]:
-    """Up to a safe height, across, down: the corners (and speeds) of a transit that stays
-    clear of the part."""
-    z_safe = max(p0[2], p1[2]) + lift
-    up = np.array([p0[0], p0[1], z_safe])
-    over = np.array([p1[0], p1[1], z_safe])
-    return [(up, q0, speed), (over, q1, speed), (p1, q1, speed)]
-
-
-def lockstep_from_env() -> bool:
-    """Whether the cell runs in lockstep: ``GEO_DMP_LOCKSTEP=1``, as a cell's ``env.sh`` from
-    ``scripts/cell_up.sh --lockstep`` exports."""
-    return os.environ.get("GEO_DMP_LOCKSTEP", "0") == "1"
-
-
-def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float = 0.02,
-                tol: float = 0.002, timeout: float = 60.0, speed: float = 0.08, turn_rate: float = 0.5,
-                rate_hz: float = 100.0, lift: float = 0.03, touch_speed: float = 0.005,
-                standoff: float = 0.001, priority: int = 40,
-                controller: str = "/impedance_controller", lockstep: bool | None = None) -> str:
-    """Bring the tool, with zero force, just above the pass's first pose: up to a safe height,
-    across to ``clearance`` above the start (back along the tool axis), then down at
-    ``touch_speed`` to ``standoff`` (m) above it, so the pass begins with the controller's
-    force-controlled approach over that last millimetre instead of striking the part (an arm
-    sent straight onto the surface hits it at the controller's speed limit). Stopping short of
-    contact also means this client never presses: a stall of this process (a gap in its
-    set-points) then only holds the arm instead of tripping the controller's retract. While it
-    streams, the process asks for SCHED_FIFO ``priority`` (0: never), as the stepper does, so
-    that other work on the machine does not open gaps in the stream.
-
-    The target moves at ``speed`` (m/s) and ``turn_rate`` (rad/s), so no set-point ever jumps
-    (the controller refuses jumps). Returns "" once the tool is within ``tol`` of that point,
-    else why not: the controller is in (or went into) a fault, or the tool is not there after
-    ``timeout`` (s) or twice the legs' planned time plus 10 s, whichever is longer."""
-    p, q = pose_from_msg(pose.pose)
-    z_tool = quat.rotate(q, np.array([0.0, 0.0, 1.0]))
-    hover = p - clearance * z_tool
-    touch = p - standoff * z_tool
-
-    def legs(at_p: np.ndarray, at_q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
-        return _waypoints(at_p, at_q, hover, q, lift, speed) + [(touch, q, touch_speed)]
-
-    return follow_legs(node, legs, pose.header.frame_id or "world", tool_frame, tol, timeout, turn_rate, rate_hz,
-                       priority, controller, lockstep, "the hover pose above the start")
-
-
-def lift_off(node: Node, tool_frame: str, lift: float = 0.03, speed: float = 0.02, frame: str = "world",
-             tol: float = 0.002, timeout: float = 30.0, turn_rate: float = 0.5, rate_hz: float = 100.0,
-             priority: int = 40, controller: str = "/impedance_controller", lockstep: bool | None = None) -> str:
-    """Lift the tool ``lift`` (m) straight up (world z) from where it is, with zero force, at
-    ``speed`` (m/s): the end of a pass, or the safe state after a failed one. Returns "" once
-    there, else why not (as :func:`hover_above`)."""
-    def legs(at_p: np.ndarray, at_q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
-        return [(at_p + np.array([0.0, 0.0, lift]), at_q, speed)]
-
-    return follow_legs(node, legs, frame, tool_frame, tol, timeout, turn_rate, rate_hz, priority, controller,
-                       lockstep, f"the pose {1000 * lift:.0f} mm above the part")
-
-
-Legs = list[tuple[np.ndarray, np.ndarray, float]]
-
-
-def follow_legs(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], frame: str, tool_frame: str,
-                tol: float, timeout: float, turn_rate: float, rate_hz: float, priority: int, controller: str,
-                lockstep: bool | None, what: str) -> str:
-    """Stream zero-force set-points on ``grind/desired_pose`` / ``grind/desired_wrench`` that
-    move the target through ``make_legs(measured p, q)``: (position m, orientation, speed m/s)
-    corners, each reached at its speed and ``turn_rate`` (rad/s). Returns "" once the tool is
-    within ``tol`` (m) of the last corner, else why not (``what`` names it). See
-    :func:`hover_above` for pacing, lockstep, priority and the timeout. The publishers and
-    subscriptions it makes on ``node`` are destroyed before it returns."""
-    if lockstep is None:
-        lockstep = lockstep_from_env()
-    with _scoped(node):
-        return _follow(node, make_legs, frame, tool_frame, tol, timeout, turn_rate, rate_hz, priority, controller,
-                       lockstep, what)
-
-
-def _follow(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], frame: str, tool_frame: str,
-            tol: float, timeout: float, turn_rate: float, rate_hz: float, priority: int, controller: str,
-            lockstep: bool, what: str) -> str:
-    """The body of :func:`follow_legs` (which removes what this makes on ``node``)."""
-    pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
-    pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
-    measured: list[tuple[np.ndarray, np.ndarray]] = []
-    stamps: list[int] = []  # their header stamps: the controller's cycles (lockstep pacing)
-
-    def on_pose(m: PoseStamped) -> None:
-        measured.append(pose_from_msg(m.pose))
-        stamps.append(stamp_to_ns(m.header.stamp))
-
-    faults: list[str] = []
-
-    def on_status(m: String) -> None:
-        fault = controller_fault(m.data)
-        if fault is None:
-            return
-        if fault[0]:
-            faults.append(f"{fault[0]}: {fault[1]}")
-        else:
-            faults.clear()
-
-    node.create_subscription(PoseStamped, "tool_pose", on_pose, qos_profile_sensor_data)
-    node.create_subscription(String, f"{controller}/status", on_status, CONTROLLER_STATUS_QOS)
-    end = time.monotonic() + timeout
-    while not measured and time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    if not measured:
-        return f"no tool_pose within {timeout:.0f} s (is the controller up?)"
-    if faults:
-        return f"the controller is in a fault ({faults[-1]}): clear it with {controller}/reset_fault first"
-    target_p, target_q = measured[-1]
-    legs = make_legs(target_p, target_q)
-    touch = legs[-1][0]
-    # The time the legs take at their speeds: a long transit is not cut off by ``timeout``.
-    planned, at_p, at_q = 0.0, target_p, target_q
-    for goal_p, goal_q, leg_speed in legs:
-        planned += max(float(np.linalg.norm(goal_p - at_p)) / leg_speed, float(quat.distance(at_q, goal_q)) / turn_rate)
-        at_p, at_q = goal_p, goal_q
-    end = max(end, time.monotonic() + 2.0 * planned + 10.0)
-    dt = 1.0 / rate_hz
-    promotion = promote_threads(priority)
+def _follow_job(node: Node, sequencer: str, outcomes: list[dict[str, Any]], stamp_ns: int, done_timeout: float,
+                heard: list[float], on_update: Callable[[dict[str, Any]], None] | None = None) -> dict[str, Any]:
+    """Spin until the sequencer's final outcome for the request answered at ``stamp_ns``; call
+    ``on_update`` with each outcome of it. Raises TimeoutError when the sequencer goes silent or
+    the job outlasts ``done_timeout`` (s). Ctrl-C cancels the job (``sequencer``/cancel)."""
+    seen = 0
+    end = time.monotonic() + done_timeout
     try:
-        last = time.monotonic()
-        next_publish = last
-        seen, cycle = len(stamps), stamps[-1]
-        while time.monotonic() < end:
+        while True:
+            mine = [o for o in outcomes if o.get("plan_stamp_ns") == stamp_ns]
+            for o in mine[seen:]:
+                if on_update is not None:
+                    on_update(o)
+            seen = len(mine)
+            if mine and mine[-1].get("final"):
+                return mine[-1]
             now = time.monotonic()
-            if lockstep:
-                # One set-point per control cycle, for the next one: each tool_pose the controller
-                # publishes (stamped with its cycle's simulated time T) asks for T + its period.
-                if len(stamps) == seen:
-                    rclpy.spin_once(node, timeout_sec=0.01)
-                    continue
-                gap = stamps[seen] - cycle  # every cycle in order, each exactly once
-                cycle = stamps[seen]
-                seen += 1
-                period_ns = gap if 0 < gap <= 50_000_000 else 8_000_000
-                elapsed = period_ns * 1e-9
-                stamp = stamp_from_ns(cycle + period_ns)
-            else:
-                if now < next_publish:  # spin_once returns early on every message: pace by the clock
-                    rclpy.spin_once(node, timeout_sec=next_publish - now)
-                    continue
-                next_publish = now + dt
-                # Advance by the time that passed, but never more than 0.1 s of it at once: after a
-                # stall of this process the target still moves smoothly.
-                elapsed, last = min(now - last, 0.1), now
-                stamp = node.get_clock().now().to_msg()
-            if legs:
-                goal_p, goal_q, leg_speed = legs[0]
-                step = goal_p - target_p
-                dist = float(np.linalg.norm(step))
-                ang = float(quat.distance(target_q, goal_q))
-                # The step honours both limits: translation and rotation.
-                frac = min(1.0, leg_speed * elapsed / dist if dist > 1e-9 else 1.0,
-                           turn_rate * elapsed / ang if ang > 1e-9 else 1.0)
-                target_p = target_p + frac * step
-                target_q = quat.slerp(target_q, goal_q, frac)
-                if frac >= 1.0:
-                    legs.pop(0)
-            pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
-            pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
-            if faults:
-                return f"the controller went into a fault on the way to {what} ({faults[-1]})"
-            # (In lockstep the pose of the cycle just served, so the approach ends on the same cycle
-            # however late this process reads.)
-            here = measured[seen - 1] if lockstep else measured[-1]
-            if not legs and np.linalg.norm(here[0] - touch) < tol:
-                return ""
-        return (f"the tool did not reach {what} in time "
-                f"({np.linalg.norm(measured[-1][0] - touch) * 1e3:.1f} mm away)")
-    finally:
-        restore_threads(promotion)
+            if now > end:
+                raise TimeoutError(f"the grind did not end within {done_timeout:.0f} s")
+            if now - heard[0] > SEQUENCER_SILENCE_S:
+                raise TimeoutError(f"{sequencer} went silent: no progress for {SEQUENCER_SILENCE_S:.0f} s "
+                                   f"(killed or hung?)")
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except KeyboardInterrupt:
+        res = call_service(node, node.create_client(Trigger, f"{sequencer}/cancel"), Trigger.Request(), 10.0)
+        print(f"interrupted: {res.message}", flush=True)
+        raise
 
 
-
-@contextmanager
-def _scoped(node: Node) -> Iterator[None]:
-    """Destroy the subscriptions, publishers and clients made on ``node`` inside the block when
-    it ends: a client that runs several passes (coverage) must not pile up callbacks."""
-    subs, pubs, clients = set(node.subscriptions), set(node.publishers), set(node.clients)
-    try:
-        yield
-    finally:
-        for sub in [x for x in node.subscriptions if x not in subs]:
-            node.destroy_subscription(sub)
-        for pub in [x for x in node.publishers if x not in pubs]:
-            node.destroy_publisher(pub)
-        for cli in [x for x in node.clients if x not in clients]:
-            node.destroy_client(cli)
-
-
-def start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float,
-                   silence_timeout: float = 5.0, controller: str = "/impedance_controller",
-                   fault_grace: float = 0.5) -> tuple[bool, str, float]:
-    """See :func:`_start_and_wait` (this wrapper removes what it subscribed to afterwards)."""
-    with _scoped(node):
-        return _start_and_wait(node, stepper, wait, timeout, done_timeout, silence_timeout, controller, fault_grace)
-
-
-def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_timeout: float,
-                    silence_timeout: float = 5.0, controller: str = "/impedance_controller",
-                    fault_grace: float = 0.5) -> tuple[bool, str, float]:
-    """Trigger ``stepper``/start (retrying while it has not learned the latched reference yet)
-    and, with ``wait``, spin until ``grind/progress`` reaches 1. Returns (ok, message, final
-    progress); not ok when the pass faulted, ``done_timeout`` (s) passed, the stepper went
-    silent (no ``grind/progress`` for ``silence_timeout`` s: killed or hung), or ``controller``
-    (its ``/status``; '' = not watched) reported a fault or sensor fault during the pass.
-
-    A pass that ends any way but complete ends the wait within about 0.1 s of its status
-    (``fault``, ``idle``). When the controller faults, the stepper (which watches the controller
-    too) ends the pass and says so; its status is awaited for ``fault_grace`` s, so the wait ends
-    within ~0.6 s of the controller's fault even if the stepper is dead, with a message that
-    says both what the controller reported and whether the stepper still streams."""
-    progress = [0.0]
+def _request(node: Node, sequencer: str, service: str, req: GetPlan.Request, timeout: float, wait: bool,
+             done_timeout: float, on_update: Callable[[dict[str, Any]], None] | None = None
+             ) -> tuple[GetPlan.Response, dict[str, Any]]:
+    """Call ``sequencer``/``service`` and (``wait``) follow the job to its end: (answer, the
+    job's last outcome; for a refusal, the refusal)."""
+    outcomes: list[dict[str, Any]] = []
     heard = [time.monotonic()]
-    status: list[str] = []
-    ctl_fault: list[str] = []  # the controller's latest fault ("state: reason"), empty while none
 
-    def on_progress(m: Float64) -> None:
-        progress[0], heard[0] = m.data, time.monotonic()
+    def on_outcome(m: String) -> None:
+        try:
+            outcomes.append(json.loads(m.data))
+        except ValueError:
+            pass
 
-    def on_controller(m: String) -> None:
-        fault = controller_fault(m.data)
-        if fault is not None:
-            ctl_fault[:] = [f"{fault[0]}: {fault[1]}"] if fault[0] else []
+    def on_progress(_m: Float64) -> None:
+        heard[0] = time.monotonic()
 
-    node.create_subscription(Float64, "grind/progress", on_progress, qos_profile_sensor_data)
-    node.create_subscription(String, f"{stepper}/status", lambda m: status.append(m.data),
-                             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    if controller:
-        node.create_subscription(String, f"{controller}/status", on_controller, CONTROLLER_STATUS_QOS)
-    client = node.create_client(Trigger, f"{stepper}/start")
-    deadline = time.monotonic() + timeout
-    while True:
-        res = _call(node, client, Trigger.Request(), timeout)
-        retry = any(w in res.message.lower() for w in ("no reference", "no skill", "learning"))
-        if res.success or not retry or time.monotonic() > deadline:
-            break
-        time.sleep(0.2)
-    if not res.success or not wait:
-        return res.success, res.message, progress[0]
-    t_end = time.monotonic() + done_timeout
+    node.create_subscription(String, f"{sequencer}/outcome", on_outcome, HISTORY)
+    node.create_subscription(Float64, f"{sequencer}/progress", on_progress, 10)
+    answer = call_service(node, node.create_client(GetPlan, f"{sequencer}/{service}"), req, timeout)
+    stamp_ns = stamp_to_ns(answer.plan.header.stamp)
     heard[0] = time.monotonic()
-    # Only this pass's status counts (the latched history of earlier passes comes in too).
-    number = re.match(r"started pass (\d+)", res.message)
-    mine = f"pass {number.group(1)}:" if number else None
-    ctl_since: float | None = None  # when this client first saw the controller's fault
-    while progress[0] < 1.0 - 1e-9:
-        now = time.monotonic()
-        if now > t_end:
-            return False, f"the pass did not end within {done_timeout:.0f} s", progress[0]
-        if now - heard[0] > silence_timeout:
-            return False, (f"the stepper went silent: no grind/progress for {silence_timeout:.0f} s "
-                           f"(killed or hung?)"), progress[0]
-        rclpy.spin_once(node, timeout_sec=0.1)
-        # A pass that ends any other way (fault, stop) ends the wait too, with its reason.
-        ended = [m for m in status if m.startswith(("fault", "done", "idle")) and mine is not None
-                 and m.split(": ", 1)[-1].startswith(mine)]
-        if ended:
-            return not ended[-1].startswith("fault"), ended[-1], progress[0]
-        # The controller faulted (retract, sensors): the stepper should end the pass and say so
-        # (above); without its word within fault_grace, say what is known.
-        if not ctl_fault:
-            ctl_since = None
-            continue
-        now = time.monotonic()
-        if ctl_since is None:
-            ctl_since = now
-        if now - ctl_since < fault_grace:
-            continue
-        quiet = now - heard[0]
-        if quiet > 0.5 * fault_grace:  # grind/progress comes at ~50 Hz while the stepper streams
-            stepper_said = (f"the stepper went silent: no grind/progress for {quiet:.1f} s (killed or hung?) "
-                            f"and its pass has not ended")
-        else:
-            stepper_said = (f"{stepper} still streams (grind/progress {quiet:.2f} s ago) and has not ended "
-                            f"the pass: call {stepper}/stop")
-        return False, (f"the controller faulted during the pass ({ctl_fault[-1]} on {controller}/status) "
-                       f"at progress {progress[0]:.3f}; {stepper_said}"), progress[0]
-    # Let the stepper publish its final zero-force set-point before the caller moves on.
-    end = time.monotonic() + 0.3
-    while time.monotonic() < end:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return True, res.message, progress[0]
-
-
-def _plan_request(start: Sequence[float], goal: Sequence[float], frame_id: str, tolerance: float = 0.0) -> GetPlan.Request:
-    req = GetPlan.Request()
-    for pose, xyz in ((req.start, start), (req.goal, goal)):
-        pose.header.frame_id = frame_id
-        pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = (float(v) for v in xyz)
-        pose.pose.orientation.w = 1.0
-    req.tolerance = float(tolerance)
-    return req
+    if answer.plan.poses and not wait:
+        return answer, {}
+    if not answer.plan.poses:  # the refusal's reason comes as its outcome
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end and not any(o.get("plan_stamp_ns") == stamp_ns for o in outcomes):
+            rclpy.spin_once(node, timeout_sec=0.05)
+        mine = [o for o in outcomes if o.get("plan_stamp_ns") == stamp_ns]
+        return answer, mine[-1] if mine else {"state": "refused", "message": f"see {sequencer}'s log"}
+    return answer, _follow_job(node, sequencer, outcomes, stamp_ns, done_timeout, heard, on_update)
 
 
 def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str = "world",
-                  generator: str = "/trajectory_generator", stepper: str = "/dmp_stepper",
-                  wait: bool = True, timeout: float = 30.0, done_timeout: float = 600.0,
-                  tool_frame: str = "tool_disc_tcp", hover: bool = True) -> GrindOutcome:
-    """Plan a grind from ``start`` to ``goal`` (world points on the part, m) and start it.
-
-    With ``hover``, first bring the tool above the pass's start (:func:`hover_above`). With
-    ``wait``, block until ``grind/progress`` reaches 1 (or ``done_timeout`` passes)."""
-    rclpy.init()
+                  sequencer: str = "/grind_sequencer", wait: bool = True, timeout: float = 30.0,
+                  done_timeout: float = 900.0) -> GrindOutcome:
+    """Ask ``sequencer`` for a grind from ``start`` to ``goal`` (world points on the part, m).
+    With ``wait``, follow it until it ends (transit, touch-down, pass, lift-off)."""
+    # Python's own SIGINT handling: Ctrl-C raises KeyboardInterrupt, and the context stays up to cancel.
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("geo_dmp_grind_client")
     try:
-        req = _plan_request(start, goal, frame_id)
-        status: list[str] = []
-        node.create_subscription(String, f"{generator}/status", lambda m: status.append(m.data), 10)
-        plan = _call(node, node.create_client(GetPlan, f"{generator}/plan_grind"), req, timeout)
-        if not plan.plan.poses:
-            t_end = time.monotonic() + 1.0
-            while not status and time.monotonic() < t_end:
-                rclpy.spin_once(node, timeout_sec=0.1)
-            return GrindOutcome(False, 0, False, status[-1] if status else "refused (see the generator's log)", 0.0)
-        n = len(plan.plan.poses)
-        why = hover_above(node, plan.plan.poses[0], tool_frame) if hover else ""
-        if why:
-            return GrindOutcome(True, n, False, why, 0.0)
-        started, message, progress = start_and_wait(node, stepper, wait, timeout, done_timeout)
-        return GrindOutcome(True, n, started, message, progress)
+        answer, out = _request(node, sequencer, "grind", plan_request(start, goal, frame_id), timeout, wait,
+                               done_timeout)
+        n = len(answer.plan.poses)
+        if not n:
+            return GrindOutcome(False, 0, False, out.get("message", "refused"), 0.0)
+        if not wait:
+            return GrindOutcome(True, n, True, f"accepted by {sequencer}", 0.0)
+        passes = out.get("passes") or [{}]
+        return GrindOutcome(True, n, out.get("state") == "done", f"{out.get('state')}: {out.get('message')}",
+                            float(passes[-1].get("final_progress", 0.0)))
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -416,115 +163,50 @@ class CoverageOutcome:
                 and not self.lift_message)
 
 
-def _set_parameter(node: Node, target: str, name: str, value: float | str, timeout: float) -> None:
-    """Set a double or string parameter of node ``target`` (its standard set_parameters service)."""
-    req = SetParameters.Request()
-    if isinstance(value, str):
-        pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-    else:
-        pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=float(value))
-    req.parameters = [Parameter(name=name, value=pv)]
-    with _scoped(node):
-        res = _call(node, node.create_client(SetParameters, f"{target}/set_parameters"), req, timeout)
-    if not res.results or not res.results[0].successful:
-        why = res.results[0].reason if res.results else "no answer"
-        raise ValueError(f"{target} refused {name} = {value}: {why}")
-
-
-def _wait_learned(node: Node, status: list[str], since: int, samples: int, timeout: float) -> str:
-    """Wait until the stepper's status (messages after index ``since``) says it learned the
-    reference of ``samples`` samples just planned: "" then, else why not."""
-    tag = f"grind/reference ({samples} samples)"
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        for m in status[since:]:
-            if tag in m and m.startswith("idle"):
-                return ""
-            if tag in m and m.startswith("refused"):
-                return f"the stepper could not learn the pass: {m}"
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return f"the stepper did not learn the planned pass ({tag}) within {timeout:.0f} s"
-
-
 def request_coverage(step_over: float, start: Sequence[float] | None = None, goal: Sequence[float] | None = None,
                      width: float = 0.0, frame_id: str = "world", generator: str = "/trajectory_generator",
-                     stepper: str = "/dmp_stepper", timeout: float = 30.0, done_timeout: float = 600.0,
-                     tool_frame: str = "tool_disc_tcp", lift: float = 0.03,
+                     sequencer: str = "/grind_sequencer", timeout: float = 30.0, done_timeout: float = 7200.0,
                      on_pass: Callable[[PassOutcome, int], None] | None = None,
                      force_mode: str | None = None) -> CoverageOutcome:
-    """Cover the demonstrated area: ask ``generator``/plan_coverage for the passes (step-over
-    ``step_over`` m; first pass from ``start`` towards ``goal``, or the generator's choice when
-    both are None; ``width`` m > 0 limits it to that rectangle, see the generator's
-    ``coverage_width``), then run them in order. Each pass: ``plan_grind`` its start and goal
-    (the stepper learns the new ``grind/reference``), :func:`hover_above` its first pose (lift
-    from where the tool is to a safe height, transit, touch down), wait until the stepper has
-    learned that very reference, start it and wait for the end (:func:`start_and_wait`).
-    ``on_pass(outcome, planned)`` is called after each pass. The first pass that fails (refused,
-    approach failed, fault, timeout) ends the sequence; in every case the tool is then lifted
-    ``lift`` m off the part (:func:`lift_off`), unless the controller is in a fault (its safe
-    retract has lifted it already; the lift's message says so). ``force_mode`` (field, mean or
-    newtons) sets the generator's ``force_mode`` first; None leaves it as it is."""
+    """Cover the demonstrated area through ``sequencer``/cover: set the generator's
+    ``coverage_width`` (``width`` m with ``start``/``goal``: only the rectangle with the edge
+    start-goal and this extent to its left; else 0, the whole support) and, unless None, its
+    ``force_mode`` (field, mean or newtons); ask for passes at ``step_over`` m (0 = the
+    generator's default), first from ``start`` towards ``goal`` or the generator's choice when
+    both are None; follow them to the end. ``on_pass(outcome, planned)`` after each pass."""
     if (start is None) != (goal is None):
         raise ValueError("give both start and goal, or neither")
-    rclpy.init()
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("geo_dmp_coverage_client")
     try:
-        gen_status: list[str] = []
-        step_status: list[str] = []
-        latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        node.create_subscription(String, f"{generator}/status", lambda m: gen_status.append(m.data), latched)
-        node.create_subscription(String, f"{stepper}/status", lambda m: step_status.append(m.data), latched)
-        # The stepper's latched history first, so it is not mistaken for news about a new pass.
-        end = time.monotonic() + 3.0
-        while not step_status and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        _set_parameter(node, generator, "coverage_width", width if start is not None else 0.0, timeout)
+        set_parameter(node, generator, "coverage_width", width if start is not None else 0.0, timeout)
         if force_mode is not None:
-            _set_parameter(node, generator, "force_mode", force_mode, timeout)
-        n_gen = len(gen_status)
+            set_parameter(node, generator, "force_mode", force_mode, timeout)
         zero = (0.0, 0.0, 0.0)
-        req = _plan_request(start if start is not None else zero, goal if goal is not None else zero, frame_id,
-                            step_over)
-        plan = _call(node, node.create_client(GetPlan, f"{generator}/plan_coverage"), req, timeout)
-        end = time.monotonic() + 2.0
-        while not any("coverage" in m for m in gen_status[n_gen:]) and time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        said = next((m for m in reversed(gen_status[n_gen:]) if "coverage" in m), "")
-        if not plan.plan.poses:
-            return CoverageOutcome(False, said or "refused (see the generator's log)", 0)
-        pairs = [(plan.plan.poses[k], plan.plan.poses[k + 1]) for k in range(0, len(plan.plan.poses) - 1, 2)]
-        grind_client = node.create_client(GetPlan, f"{generator}/plan_grind")
-        outcomes: list[PassOutcome] = []
-        for k, (a, b) in enumerate(pairs):
-            t0 = time.monotonic()
-            xyz = [(m.pose.position.x, m.pose.position.y, m.pose.position.z) for m in (a, b)]
-            since, n_gen = len(step_status), len(gen_status)
-            ref = _call(node, grind_client, _plan_request(xyz[0], xyz[1], frame_id), timeout)
-            n = len(ref.plan.poses)
-            why = ""
-            if not n:
-                end = time.monotonic() + 1.0
-                while len(gen_status) == n_gen and time.monotonic() < end:
-                    rclpy.spin_once(node, timeout_sec=0.05)
-                why = f"plan refused: {gen_status[-1] if len(gen_status) > n_gen else 'see the generator log'}"
-            if not why:
-                why = hover_above(node, ref.plan.poses[0], tool_frame, lift=lift)
-            if not why:
-                why = _wait_learned(node, step_status, since, n, timeout)
-            ok, message, progress = False, why, 0.0
-            if not why:
-                ok, message, progress = start_and_wait(node, stepper, True, timeout, done_timeout)
-            out = PassOutcome(k, xyz[0], xyz[1], n, ok, message, progress, time.monotonic() - t0)
-            outcomes.append(out)
-            if on_pass is not None:
-                on_pass(out, len(pairs))
-            if not ok:
-                break
-        lifted = lift_off(node, tool_frame, lift=lift, frame=frame_id)
-        return CoverageOutcome(True, said, len(pairs), outcomes, lifted)
+        req = plan_request(start if start is not None else zero, goal if goal is not None else zero, frame_id,
+                           step_over)
+        reported = [0]
+
+        def on_update(o: dict[str, Any]) -> None:
+            for rec in o.get("passes", [])[reported[0]:]:
+                if on_pass is not None:
+                    on_pass(_pass_outcome(rec), int(o.get("planned_passes", 0)))
+            reported[0] = max(reported[0], len(o.get("passes", [])))
+
+        answer, out = _request(node, sequencer, "cover", req, timeout, True, done_timeout, on_update)
+        if not answer.plan.poses:
+            return CoverageOutcome(False, out.get("message", "refused"), 0)
+        return CoverageOutcome(True, out.get("plan_summary", ""), int(out.get("planned_passes", 0)),
+                               [_pass_outcome(r) for r in out.get("passes", [])], out.get("lift_message", ""))
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _pass_outcome(rec: dict[str, Any]) -> PassOutcome:
+    return PassOutcome(int(rec["index"]), tuple(rec["start"]), tuple(rec["goal"]), int(rec["samples"]),
+                       bool(rec["completed"]), str(rec["message"]), float(rec["final_progress"]),
+                       float(rec["seconds"]))
 
 
 def reproduce(first_pose: PoseStamped, stepper: str = "/dmp_stepper", tool_frame: str = "tool_pen_tcp",
@@ -543,5 +225,4 @@ def reproduce(first_pose: PoseStamped, stepper: str = "/dmp_stepper", tool_frame
         rclpy.try_shutdown()
 
 
-__all__ = ["CoverageOutcome", "GrindOutcome", "PassOutcome", "follow_legs", "hover_above", "lift_off", "reproduce",
-           "request_coverage", "request_grind", "start_and_wait"]
+__all__ = ["CoverageOutcome", "GrindOutcome", "PassOutcome", "reproduce", "request_coverage", "request_grind"]
