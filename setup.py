@@ -39,6 +39,8 @@ setup(
         "mcap-ros2-support>=0.5",
         "matplotlib>=3.7",
         "PyYAML>=6",
+        "imageio>=2.31",
+        "imageio-ffmpeg>=0.4.9",
     ],
     extras_require={
         # On a full ROS 2 Jazzy install rclpy and the messages come from ROS: leave this out.

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from geo_dmp_ros.experiments import pass_metrics as pm
-from geo_dmp_ros.experiments.cell_report import Streams, grind_metrics, grinding_mask
+from geo_dmp_ros.experiments.cell_report import (FORCE_FILTER_S, Streams, contact_intervals, grind_metrics, grinding_mask,
+                                                   moving_average)
 from geo_dmp_ros.io.bag_writer import BagWriter, default_typestore
 
 
@@ -198,6 +199,32 @@ def test_lateral_is_across_the_path_and_the_tool_axis() -> None:
     assert np.allclose(dev["normal"], [s30 * 1e-3, c * 1e-3], atol=1e-12)
     assert np.allclose(dev["distance"], [1e-3, 1e-3], atol=1e-12)
     assert np.allclose(dev["arc"], [0.05, 0.0503], atol=1e-12)
+
+
+def test_force_plot_filter_and_contact_intervals(slow_bag) -> None:
+    """What the report's force plot draws: the measured force through a centred (zero-phase)
+    moving average, and the grinding intervals shaded."""
+    rng = np.random.default_rng(0)
+    t = np.arange(0.0, 2.0, 0.001)
+    step = np.where(t >= 1.0, 20.0, 0.0)
+    noisy = step + rng.normal(0.0, 2.0, len(t))
+    smooth = moving_average(t, noisy)
+    n = int(np.count_nonzero(np.abs(t - 1.0) <= FORCE_FILTER_S / 2))  # samples in a window (25)
+    flat = (np.abs(t - 1.0) > FORCE_FILTER_S)
+    assert np.std((smooth - step)[flat]) == pytest.approx(2.0 / np.sqrt(n), rel=0.15)  # the 1 kHz noise averaged out
+    clean = moving_average(t, step)
+    assert np.allclose(clean[flat], step[flat])  # no lag: the step stays where it is
+    i = int(np.searchsorted(t, 1.0))  # the step's first sample: the two around it are half-way, symmetrically
+    assert clean[i - 1] == pytest.approx(20.0 * (n // 2) / n) and clean[i - 1] + clean[i] == pytest.approx(20.0)
+    assert np.allclose(moving_average(t[::-1] * -1.0, step[::-1])[::-1], clean)  # symmetric in time
+    assert np.allclose(moving_average(t[::-1], step[::-1])[::-1], clean)  # samples out of order
+    # The synthetic execution: 19 N measured from 2 s to 10 s, 20 N commanded from 1.9 s to 10.1 s.
+    _, s = grind_metrics(slow_bag, "curved")
+    spans = contact_intervals(s.t_wrench, grinding_mask(s.t_wrench, s, 3.0))
+    assert spans.shape == (1, 2) and np.allclose(spans[0], [2.0002, 10.0002], atol=1e-9)
+    mask = (t > 0.2) & (t < 0.5) | (t > 0.52) & (t < 0.8) | (t > 1.2) & (t < 1.4)  # a 20 ms bounce, then a new pass
+    assert np.allclose(contact_intervals(t, mask), [[0.201, 0.799], [1.201, 1.399]], atol=1e-9)
+    assert contact_intervals(t, np.zeros(len(t), bool)).shape == (0, 2)
 
 
 def test_report_lists_failed_grinds_and_flags_unrepresentative_ones(slow_bag, tmp_path) -> None:

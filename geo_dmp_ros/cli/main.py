@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 #: Modules under geo_dmp_ros.cli that contribute commands.
-COMMAND_MODULES: tuple[str, ...] = ("skill_cmds", "sim_cmds", "surface_cmds", "bag_cmds", "node_cmds", "fault_cmds", "grind_cmds", "report_cmds", "cell_bench", "coverage_cmds", "removal_cmds", "chamfer_cmds")
+COMMAND_MODULES: tuple[str, ...] = ("skill_cmds", "sim_cmds", "surface_cmds", "bag_cmds", "node_cmds", "fault_cmds", "grind_cmds", "report_cmds", "cell_bench", "coverage_cmds", "removal_cmds", "chamfer_cmds", "video_cmds")
 
 
 @dataclass(frozen=True)

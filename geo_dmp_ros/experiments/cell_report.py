@@ -186,6 +186,66 @@ def grinding_mask(t: Array, s: Streams, contact_n: float, settle_s: float = 0.0)
     return mask
 
 
+#: The report's force plot smooths the 1 kHz measured force with a centred moving average over
+#: this long, s (zero phase: a step stays where it is; -3 dB at about 18 Hz).
+FORCE_FILTER_S = 0.025
+
+
+def moving_average(t: Array, x: Array, window: float = FORCE_FILTER_S) -> Array:
+    """Centred (zero-phase) moving average of a sampled signal over a time window.
+
+    Parameters
+    ----------
+    t : ndarray, shape (N,)
+        Sample times, s (irregular spacing is fine: the window is in time; out of order too).
+    x : ndarray, shape (N,)
+        Values (e.g. a normal force, N).
+    window : float
+        Width of the window, s: each output is the mean of the samples within +-window/2 of
+        its time.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        Same unit as ``x``.
+    """
+    t = np.asarray(t, float)
+    x = np.asarray(x, float)
+    if t.shape != x.shape or t.ndim != 1:
+        raise ValueError(f"moving_average: t and x must be 1-D of one length, got {t.shape} and {x.shape}")
+    if not (np.isfinite(window) and window >= 0):
+        raise ValueError(f"moving_average: window must be >= 0 s, got {window}")
+    if len(t) == 0 or window == 0:
+        return x.copy()
+    if np.any(np.diff(t) < 0):
+        order = np.argsort(t, kind="stable")
+        out = np.empty_like(x)
+        out[order] = moving_average(t[order], x[order], window)
+        return out
+    csum = np.concatenate([[0.0], np.cumsum(x)])
+    lo = np.searchsorted(t, t - 0.5 * window, side="left")
+    hi = np.searchsorted(t, t + 0.5 * window, side="right")
+    return (csum[hi] - csum[lo]) / (hi - lo)
+
+
+def contact_intervals(t: Array, mask: Array, min_gap: float = 0.05) -> Array:
+    """The spans where ``mask`` holds, as (start, end) times, s, shape (K, 2); spans less than
+    ``min_gap`` s apart are merged (a bounce does not split a pass)."""
+    t = np.asarray(t, float)
+    m = np.asarray(mask, bool)
+    if len(t) == 0 or not m.any():
+        return np.zeros((0, 2))
+    edges = np.diff(np.concatenate([[0], m.astype(np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    spans = [[t[starts[0]], t[ends[0]]]]
+    for a, b in zip(starts[1:], ends[1:]):
+        if t[a] - spans[-1][1] < min_gap:
+            spans[-1][1] = t[b]
+        else:
+            spans.append([t[a], t[b]])
+    return np.array(spans, float)
+
+
 def pass_window(s: Streams, contact_n: float = 3.0) -> tuple[float, float] | None:
     """Bag times (s) of the first and the last set-point received while grinding (the pass),
     or of the ground-truth poses without set-points; None if the tool never ground."""
@@ -428,11 +488,18 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
         ax.set_title("tool path, top view (m)")
         ax.legend(fontsize=8)
         ax = axes[0, 1]
-        ax.plot(s.t_wrench, s.fn, lw=0.6, label="measured fn")
-        ax.plot(s.t_des_wrench, s.fn_des, lw=1, label="commanded fn")
+        for k, (a, b) in enumerate(contact_intervals(s.t_wrench, grinding_mask(s.t_wrench, s, 3.0))):
+            ax.axvspan(a, b, color="tab:green", alpha=0.12, lw=0, label="grinding (fn > 3 N, commanded)" if k == 0 else None)
+        smooth = moving_average(s.t_wrench, s.fn)
+        ax.plot(s.t_wrench, s.fn, lw=0.3, color="tab:blue", alpha=0.3, label="measured, raw (1 kHz)")
+        ax.plot(s.t_wrench, smooth, lw=1.0, color="tab:blue",
+                label=f"measured, {FORCE_FILTER_S * 1e3:g} ms centred mean")
+        ax.plot(s.t_des_wrench, s.fn_des, lw=1.2, color="tab:orange", label="commanded")
+        top = max([1.0] + [float(np.max(v)) for v in (smooth, s.fn_des) if len(v)])
+        ax.set_ylim(top=1.45 * top)  # room for the legend above the curves
         ax.set_xlabel("t (s)")
         ax.set_ylabel("N")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=7, loc="upper left", ncol=2)
         ax.set_title("normal force")
         ax = axes[1, 0]
         contact = grinding_mask(s.t_pose, s, 3.0)

@@ -197,8 +197,9 @@ def _add_coating_texture(spec: mujoco.MjSpec, geom: mujoco.MjsGeom, part: FreeFo
     assert part.coating is not None
     n = 256
     rx, ry = hf.size[0], hf.size[1]
-    # MuJoCo lays a 2D texture on an hfield with its rows along +x and its columns along +y.
-    ly, lx = np.meshgrid(np.linspace(-ry, ry, n), np.linspace(-rx, rx, n))
+    # MuJoCo lays a 2D texture on an hfield with its columns along +x and its rows along -y,
+    # from the +y edge (checked from above: paint on y > 0 must show on the part's +y half).
+    lx, ly = np.meshgrid(np.linspace(-rx, rx, n), np.linspace(ry, -ry, n))
     paint_mm = 1000.0 * part.coating.paint_at(lx, ly)
     cover = np.clip(paint_mm / 2.0, 0.0, 1.0)[..., None]  # 2 mm and more: full black
     rgb = (PUTTY_RGB * (1.0 - cover) + PAINT_RGB * cover)
