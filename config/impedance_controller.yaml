@@ -15,6 +15,8 @@
     sensor_frame: ft_sensor    # frame_id required on ft_sensor/wrench (read-only)
     start_enabled: true
     diagnostics_period: 1.0    # s between diagnostics messages (read-only)
+    marker_rate: 25.0          # Hz of grind/tool_markers (tool + measured force arrow, for viewers),
+                               # every round(rate / marker_rate)-th cycle after its command; 0 = off
     # -- control law
     stiffness: 1500.0          # the arm's joint stiffness, N m/rad (compliance feedforward)
     admittance_gain: 0.002     # m/(N s): normal offset speed per newton of force error

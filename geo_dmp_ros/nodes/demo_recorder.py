@@ -8,7 +8,16 @@ the executor's per-callback overhead: under three 1 kHz streams the recorder mea
 19 % of a core this way against about 68 % with one executor callback per message. The DDS
 history (``qos_depth``) buffers between takes. Taken messages go through an in-memory queue to
 a writer thread, so a disk that stalls (writeback throttling on a busy machine) delays writing
-but never stops the takes. Messages received while no demonstration is being recorded are dropped.
+but never stops the takes. Messages received while no demonstration is being recorded are dropped,
+except the last one of each latched topic (below).
+
+Latched topics (every publisher offers transient local: the surface marker, the planned path)
+are subscribed transient local, and reliable when every publisher is (a best-effort reader gets
+no history), whatever ``reliability`` says, so the recorder receives their message even when it
+starts after it was published; a publisher that is not transient local (or not reliable) makes
+the subscription fall back. The recorder keeps the last message of each latched topic and, as
+rosbag2 does, writes it at the start of every new bag (stamped with the bag's start time; its
+publish time kept), since such a message comes once, usually before any bag starts.
 
 Services (std_srvs/Trigger)
     ``~/start``  open a new bag ``<output_dir>/<prefix>_<YYYYmmdd-HHMMSS>[_k]``; the response
@@ -73,6 +82,9 @@ KNOWN_TYPES = {
     "joint_commands": "sensor_msgs/msg/JointState",
     "grind/desired_pose": "geometry_msgs/msg/PoseStamped",
     "grind/desired_wrench": "geometry_msgs/msg/WrenchStamped",
+    "grind/reference_path": "nav_msgs/msg/Path",
+    "grind/tool_markers": "visualization_msgs/msg/MarkerArray",
+    "surface/marker": "visualization_msgs/msg/Marker",
 }
 DEFAULT_TOPICS = ["joint_states", "ft_sensor/wrench", "tool_pose"]
 #: Period of the intake thread, seconds (the DDS history must hold this much of each stream).
@@ -135,6 +147,11 @@ class _Stream:
     channel: int | None = None
     subscription: Any = None
     reliable: bool = False  # QoS of the current subscription
+    latched: bool = False  # transient local subscription: every publisher offers transient local
+    publishers: int = -1  # publishers on the graph when its QoS was last decided
+    #: Latched: the last message received (data, received ns, source ns, publication sequence).
+    last: tuple[bytes, int, int, int] | None = None
+    replayed: Any = None  # the bag ``last`` was last written into at its start
 
 
 class DemoRecorder(Node):
@@ -234,13 +251,14 @@ class DemoRecorder(Node):
             return _Stream(name, msgtype)
         return _Stream(name, KNOWN_TYPES.get(name.lstrip("/")))
 
-    def _subscribe(self, s: _Stream, reliable: bool) -> None:
-        """(Re)subscribe ``s``; an old subscription is replaced only once the new one exists."""
+    def _subscribe(self, s: _Stream, reliable: bool, latched: bool = False) -> None:
+        """(Re)subscribe ``s`` (transient local if ``latched``); an old subscription is replaced
+        only once the new one exists."""
         assert s.msgtype is not None
         qos = QoSProfile(
             history=HistoryPolicy.KEEP_LAST, depth=self._depth,
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.VOLATILE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         )
         sub = self.create_subscription(
             message_class(s.msgtype), s.name, lambda _msg: None, qos, callback_group=self._intake_group, raw=True
@@ -249,22 +267,60 @@ class DemoRecorder(Node):
             old, s.subscription = s.subscription, sub
             s.resolved = sub.topic_name
             s.reliable = reliable
+            if not latched:
+                s.last = None  # no longer a latched topic: nothing to repeat in the next bags
+            s.latched = latched
         if old is not None:
             self.destroy_subscription(old)
 
-    def _publishers_reliable(self, name: str) -> bool | None:
-        """All publishers of ``name`` reliable (True), some best effort (False), none seen (None)."""
+    def _wanted_qos(self, name: str) -> tuple[bool, bool] | None:
+        """(reliable, latched) for the publishers of ``name`` now; None when none is seen.
+
+        Latched: every publisher offers transient local. Reliable: as ``reliability`` says
+        (auto: every publisher reliable), and for a latched topic whose publishers are all
+        reliable always (a best-effort reader is sent no history)."""
         pubs = self.get_publishers_info_by_topic(name)
         if not pubs:
             return None
-        return all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+        all_reliable = all(p.qos_profile.reliability == ReliabilityPolicy.RELIABLE for p in pubs)
+        latched = all(p.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in pubs)
+        if self._reliability == "auto":
+            reliable = all_reliable
+        else:
+            reliable = self._reliability == "reliable" or (latched and all_reliable)
+        return reliable, latched
+
+    def _adapt(self, s: _Stream) -> None:
+        """Re-subscribe ``s`` when its publishers need other QoS: best effort once a best-effort
+        publisher joins a reliable subscription (auto, or a latched topic), volatile once a
+        volatile one joins a transient-local subscription, transient local (and reliable when
+        they are) once every publisher offers it."""
+        auto = self._reliability == "auto"
+        n = self.count_publishers(s.resolved)
+        # Checked every time where a joining publisher may not match (as before: auto reliable),
+        # else only when the publisher count changes (cheap on the 1 kHz streams).
+        if not ((auto and s.reliable) or s.latched) and n == s.publishers:
+            return
+        s.publishers = n
+        wanted = self._wanted_qos(s.resolved)
+        if wanted is None:
+            return
+        reliable, latched = wanted
+        if latched != s.latched:
+            if latched:
+                self.get_logger().info(f"{s.resolved}: every publisher is transient local; subscribing transient "
+                                       f"local ({'reliable' if reliable else 'best effort'}) to record it in every bag")
+            else:
+                self.get_logger().warning(f"{s.resolved}: a volatile publisher appeared; subscribing volatile")
+            self._subscribe(s, reliable, latched)
+        elif s.reliable and not reliable:
+            self.get_logger().warning(f"{s.resolved}: a best-effort publisher appeared; subscribing best effort")
+            self._subscribe(s, False, latched)
 
     def _discover(self) -> None:
         auto = self._reliability == "auto"
-        for s in [s for s in self._streams if s.subscription is not None and s.reliable and auto]:
-            if self._publishers_reliable(s.resolved) is False:
-                self.get_logger().warning(f"{s.resolved}: a best-effort publisher appeared; subscribing best effort")
-                self._subscribe(s, False)
+        for s in [s for s in self._streams if s.subscription is not None]:
+            self._adapt(s)
         pending = [s for s in self._streams if s.subscription is None]
         if not pending:
             return
@@ -278,20 +334,20 @@ class DemoRecorder(Node):
                 if len(types) != 1:
                     continue
                 s.msgtype = types[0]
-            if auto:
-                reliable = self._publishers_reliable(name)
-                if reliable is None:
-                    continue  # no publisher yet: its QoS decides ours
-            else:
-                reliable = self._reliability == "reliable"
+            wanted = self._wanted_qos(name)
+            if wanted is None and auto:
+                continue  # no publisher yet: its QoS decides ours
+            reliable, latched = wanted if wanted is not None else (self._reliability == "reliable", False)
             try:
-                self._subscribe(s, reliable)
+                self._subscribe(s, reliable, latched)
             except ValueError as exc:
                 self.get_logger().error(f"{name}: cannot record: {exc}")
                 with self._take_lock, self._lock:
                     self._streams.remove(s)
                 continue
-            self.get_logger().info(f"{name}: subscribed [{s.msgtype}, {'reliable' if reliable else 'best effort'}]")
+            s.publishers = self.count_publishers(name)
+            self.get_logger().info(f"{name}: subscribed [{s.msgtype}, {'reliable' if reliable else 'best effort'}"
+                                   + (", transient local]" if latched else "]"))
             with self._lock:
                 if self._writer is not None:
                     self._add_channel(self._writer, s)
@@ -320,7 +376,8 @@ class DemoRecorder(Node):
                 self.get_logger().error(f"writer: {type(exc).__name__}: {exc}")
 
     def _take_all(self) -> None:
-        """Take every waiting message of every topic into the queue (recording) or drop it (idle).
+        """Take every waiting message of every topic into the queue (recording) or drop it (idle;
+        a latched topic's last message is kept, and written at the start of the next bag).
 
         Taking never waits for the disk: a slow write (writeback throttling on a busy machine)
         would otherwise stop the takes and let the DDS history overflow.
@@ -332,26 +389,52 @@ class DemoRecorder(Node):
                 sub, channel = s.subscription, s.channel
                 if sub is None:
                     continue
+                recording = writer is not None and channel is not None
+                latched = s.latched
+                # A latched topic's state at the bag's start: its last message, written with the
+                # bag's start time once per bag (before the topic's first message in the bag).
+                replay = None
+                if latched and recording and s.replayed is not writer:
+                    s.replayed, replay = writer, s.last
                 while True:
                     with sub.handle:
                         taken = sub.handle.take_message(sub.msg_type, True)
                     if taken is None:
                         break
-                    if writer is None or channel is None:
+                    if not (recording or latched):
                         continue  # not recording: drop
                     data, info = taken
                     recv = info.get("received_timestamp") or time.time_ns()
+                    src = info.get("source_timestamp") or recv
+                    seq = info.get("publication_sequence_number") or 0
+                    if latched:
+                        last = s.last
+                        if last is not None and last[2] == src and last[3] == seq and last[0] == data:
+                            continue  # the same sample again (the history of a new subscription)
+                        s.last = (data, recv, src, seq)
+                    if not recording:
+                        continue  # not recording: only kept (latched)
                     if recv < self._start_ns:
+                        if latched:
+                            replay = s.last  # newer than the one kept: the state at the start
                         continue  # waited in the DDS history from before the demonstration started
-                    if self._bytes_in - self._bytes_out > MAX_QUEUED_BYTES:
-                        self._overflow += 1  # the disk has stalled for long: count, never block
-                        continue
-                    self._queue.append((writer, channel, data, recv, info.get("source_timestamp") or recv,
-                                        info.get("publication_sequence_number") or 0))
-                    self._bytes_in += len(data)
-                    queued += 1
+                    if replay is not None:
+                        queued += self._enqueue(writer, channel, replay[0], self._start_ns, replay[2], replay[3])
+                        replay = None
+                    queued += self._enqueue(writer, channel, data, recv, src, seq)
+                if replay is not None:
+                    queued += self._enqueue(writer, channel, replay[0], self._start_ns, replay[2], replay[3])
             if queued:
                 self._have_data.set()
+
+    def _enqueue(self, writer: BagWriter, channel: int, data: bytes, recv: int, src: int, seq: int) -> int:
+        """Queue one message for the writer thread (caller holds ``self._take_lock``); 1 if queued."""
+        if self._bytes_in - self._bytes_out > MAX_QUEUED_BYTES:
+            self._overflow += 1  # the disk has stalled for long: count, never block
+            return 0
+        self._queue.append((writer, channel, data, recv, src, seq))
+        self._bytes_in += len(data)
+        return 1
 
     def _write_queued(self) -> None:
         """Write the queued messages of the open bag (caller holds ``self._lock``)."""

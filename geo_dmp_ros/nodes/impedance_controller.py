@@ -11,7 +11,11 @@ Topics (relative names)
   are fresh), ``diagnostics`` (diagnostic_msgs/DiagnosticArray every ``diagnostics_period``:
   state, fault, phase, watchdog events and rejection counters), ``~/status`` (std_msgs/String,
   JSON, on change, reliable + transient local: ``state``, ``fault``, ``phase``, ``enabled``,
-  ``rejected`` = the topic.reason keys seen so far)
+  ``rejected`` = the topic.reason keys seen so far), ``grind/tool_markers``
+  (visualization_msgs/MarkerArray in ``world_frame``, reliable, volatile: ns ``tool`` a CYLINDER
+  of the mounted tool from the F/T sensor to the TCP along the tool axis, ns ``force`` an ARROW
+  from the TCP along the measured force in the world, 5 mm/N, deleted below 0.5 N; every
+  ``rate / marker_rate``-th cycle after its command, only while joint_states are fresh)
 - srv ``~/enable`` (std_srvs/SetBool): true = (re)start from the measured joints holding the
   current pose (clears any fault); false = stop commanding (the arm holds its last set-point).
   ``~/reset_fault`` (std_srvs/Trigger): clear a latched fault (retract or sensor fault) and
@@ -62,6 +66,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import SetBool, Trigger
+from visualization_msgs.msg import MarkerArray
 
 from ..core import quaternion as quat
 from ..robot import control_law as law
@@ -72,6 +77,7 @@ from ..robot.kinematics import RobotModel
 from . import cdr
 from . import conversions as conv
 from .intake import IntakeGroup, RawIntake, SubscriptionWaiter
+from .markers import TOOL_DIAMETER, ToolMarkers
 from .realtime import promoted
 from .runner import run_node
 
@@ -122,6 +128,9 @@ PARAMETERS: tuple[_Param, ...] = (
     _Param("sensor_frame", desc.FT_FRAME, None, None, "frame_id required on ft_sensor/wrench", True),
     _Param("start_enabled", True, None, None, "command from start-up"),
     _Param("diagnostics_period", 1.0, 0.1, 60.0, "s between diagnostics messages", True),
+    _Param("marker_rate", 25.0, 0.0, 1000.0, "Hz of grind/tool_markers (the tool and the measured force, "
+           "for viewers), published every round(rate / marker_rate)-th cycle after its command; at most "
+           "rate; 0 = off"),
     # control law
     _Param("stiffness", 1500.0, 10.0, 20000.0, "the arm's joint stiffness, N m/rad"),
     _Param("admittance_gain", 0.002, 1e-5, 0.05, "m/(N s): normal offset speed per newton of error"),
@@ -183,6 +192,16 @@ def _safety_params(v: dict[str, Any]) -> safety.SafetyParams:
         max_cartesian_speed=v["max_cartesian_speed"])
 
 
+def _marker_every(v: dict[str, Any]) -> int:
+    """Cycles from one grind/tool_markers to the next (0 = off); ValueError above the control rate."""
+    marker_rate, rate = float(v["marker_rate"]), float(v["rate"])
+    if marker_rate <= 0.0:
+        return 0
+    if marker_rate > rate:
+        raise ValueError(f"marker_rate {marker_rate:g} Hz is above the control rate {rate:g} Hz")
+    return max(1, round(rate / marker_rate))
+
+
 def _descriptor(p: _Param) -> ParameterDescriptor:
     lo_hi = f" [{p.lo:g}, {p.hi:g}]" if p.lo is not None and p.hi is not None else ""
     d = ParameterDescriptor(description=p.description + lo_hi, read_only=p.read_only)
@@ -212,6 +231,7 @@ class ImpedanceController(Node):
         v = self._values()
         try:
             law_params, safety_params = _law_params(v), _safety_params(v)
+            self._marker_every = _marker_every(v)
         except ValueError as exc:
             raise ValueError(f"impedance_controller: bad parameters: {exc}") from None
         tool = str(v["tool"])
@@ -225,6 +245,15 @@ class ImpedanceController(Node):
         self.rejections = safety.RejectionCounter()
         self._speed = safety.SpeedMonitor(safety_params.speed_window)
         self._max_step = 1.5 * robot.qd_max / self.rate
+        # The tool drawn on grind/tool_markers: from the F/T sensor to the TCP; the measured force
+        # (sensor frame) turned into the world through the TCP's rotation.
+        (p_s, r_s), (p_t, r_t) = robot.placements(np.zeros(7), (desc.FT_FRAME, robot.tcp_frame))
+        self._r_tcp_sensor = r_t.T @ r_s
+        self._tool_markers = ToolMarkers(self.world_frame, float(np.linalg.norm(p_t - p_s)),
+                                         TOOL_DIAMETER.get(tool, 0.05))
+        self._marker_countdown = 0
+        self._shown: tuple[np.ndarray, np.ndarray, int] | None = None  # this cycle's TCP (p, R, stamp ns)
+        self._shown_wrench = np.zeros(6)  # this cycle's wrench (sensor frame)
 
         self._q: np.ndarray | None = None
         self._qd: np.ndarray | None = None
@@ -260,6 +289,9 @@ class ImpedanceController(Node):
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.pub_status = self.create_publisher(String, "~/status", latched)
+        self.pub_markers = self.create_publisher(
+            MarkerArray, "grind/tool_markers",
+            QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE))
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self._cmd = JointState()
@@ -329,11 +361,13 @@ class ImpedanceController(Node):
                 return SetParametersResult(successful=False, reason=f"{name} must be 3 values (m)")
         try:
             law_params, safety_params = _law_params(v), _safety_params(v)
+            marker_every = _marker_every(v)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         with self._lock:
             self.controller.params = law_params
             self.supervisor.params = safety_params
+            self._marker_every = marker_every
         self.supervisor.pose.arm_gap = self.supervisor.force.arm_gap = safety_params.setpoint_timeout
         self._speed.window = safety_params.speed_window
         self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value}" for p in ours))
@@ -672,17 +706,30 @@ class ImpedanceController(Node):
             w = self._wrench_peak
         self._wrench_sum[:] = 0.0
         self._wrench_count = 0
+        self._shown_wrench = w
         return w
 
     def _tick(self) -> None:
+        """One control cycle, then (every ``rate / marker_rate``-th) the viewers' markers: after the
+        command is out, so they never delay it."""
+        self._cycle()
+        if self._marker_every:
+            self._marker_countdown -= 1
+            if self._marker_countdown <= 0:
+                self._marker_countdown = self._marker_every
+                self._publish_markers()
+
+    def _cycle(self) -> None:
         sup, ctl = self.supervisor, self.controller
         now = self._sup_now()
         self._last_tick = time.monotonic()
         decision = sup.tick(now, self._pressing(), force_asked=self._fn_target > 0.0)
         q = self._q
         stamp_ns = self._stamp_out_ns()
+        self._shown, self._shown_wrench = None, self._wrench
         if q is not None and sup.joints.age(now) <= sup.params.sensor_timeout:
             p, r = ctl.robot.fk_matrix(q)
+            self._shown = (p, r, stamp_ns)
             self._publish_tool_pose(p, quat.from_matrix(r), stamp_ns)
         if not decision.command or q is None:
             self._acknowledge(stamp_ns)
@@ -721,6 +768,18 @@ class ImpedanceController(Node):
             self.pub_cmd.publish(self._cmd_writer.pack(sec, nsec, q_set.tolist()))
         self._last_cmd = q_set
         self._publish_status()
+
+    def _publish_markers(self) -> None:
+        """grind/tool_markers: the tool at the measured TCP and the force the law saw this cycle
+        (the arrow deleted while the F/T readings are stale); nothing while joint_states are."""
+        if self._shown is None:
+            return
+        p, r, stamp_ns = self._shown
+        sup = self.supervisor
+        force = None
+        if sup.wrench.age(self._sup_now()) <= sup.params.sensor_timeout:
+            force = (r @ self._r_tcp_sensor) @ self._shown_wrench[:3]
+        self.pub_markers.publish(self._tool_markers.update(stamp_ns, p, r, force))
 
     def _publish_tool_pose(self, p: np.ndarray, q_wxyz: np.ndarray, stamp_ns: int) -> None:
         if self.legacy_io:

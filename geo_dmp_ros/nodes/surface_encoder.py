@@ -18,6 +18,10 @@ Publishes (reliable, transient local)
     file system.
     ``surface/cloud`` (sensor_msgs/PointCloud2, fields x, y, z, fn): the encoded surface and
     force field on a grid over the support, for viewers.
+    ``surface/marker`` (visualization_msgs/Marker, TRIANGLE_LIST in ``frame_id``): the encoded
+    surface meshed over the support (:func:`geo_dmp_ros.core.surface_mesh.surface_mesh`), each
+    point coloured by the encoded force (viridis over the mesh's min..max force, named in the
+    marker's ``text``), for RViz and Foxglove's 3D panel; with every model published.
 Parameters
     ``demo_bags``, ``demo_csvs`` (string arrays), ``demo_dir`` (every bag folder in it),
     ``model_path`` (string), ``capture_pose_topic`` (``tool_pose``), ``capture_wrench_topic``
@@ -37,10 +41,13 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import Marker
 
 from ..core.demonstration import Demonstration
+from ..core.surface_mesh import surface_mesh
 from ..core.surface_model import encode
 from .demo_capture import DemoCapture
+from .markers import surface_marker
 from .runner import run_node
 from .surface_msgs import cloud_from_fields, model_from_bytes, model_to_bytes
 
@@ -82,6 +89,7 @@ class SurfaceEncoder(Node):
         self.declare_parameter("capture_wrench_topic", "ft_sensor/wrench")
         self._model_pub = self.create_publisher(UInt8MultiArray, "surface/model", LATCHED)
         self._cloud_pub = self.create_publisher(PointCloud2, "surface/cloud", LATCHED)
+        self._marker_pub = self.create_publisher(Marker, "surface/marker", LATCHED)
         self._status_pub = self.create_publisher(String, "~/status", LATCHED)
         self.create_service(Trigger, "~/encode", self._on_encode)
         self._capture = DemoCapture(self, self.get_parameter("capture_pose_topic").value,
@@ -110,6 +118,13 @@ class SurfaceEncoder(Node):
         model = model_from_bytes(blob, what)
         self._model_pub.publish(UInt8MultiArray(data=blob))
         self._cloud_pub.publish(self._cloud(model))
+        try:
+            mesh = surface_mesh(model)
+        except ValueError as exc:  # the model stays published; only its view is missing
+            self.get_logger().warning(f"surface/marker not published: {exc}")
+        else:
+            self._marker_pub.publish(surface_marker(mesh, self.get_parameter("frame_id").value,
+                                                    self.get_clock().now().to_msg()))
         self._status(f"model published ({what})")
 
     def _cloud(self, model) -> PointCloud2:
