@@ -27,6 +27,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
+        ("share/" + PACKAGE + "/config/profiles", glob("config/profiles/*.yaml")),
     ],
     python_requires=">=3.10",
     install_requires=[

@@ -12,7 +12,13 @@
     world_frame: world         # frame_id required on grind/desired_pose (read-only)
     tool_frame: ""             # frame_id accepted on grind/desired_wrench besides "tool";
                                # "" = the mounted tool's TCP frame (tool_disc_tcp / tool_pen_tcp)
-    sensor_frame: ft_sensor    # frame_id required on ft_sensor/wrench (read-only)
+    sensor_frame: ft_sensor    # frame_id required on the wrench (read-only; a driver profile sets it)
+    force_estimate: false      # true: the wrench is estimated from joint torques (docs/real_arm.md):
+                               # bias captured before contact, the driver's dead zone undone (read-only)
+    estimate_threshold: [2.0, 2.0, 2.0, 0.5, 0.5, 0.5]  # force_estimate: the driver's dead zone, N and N m
+    estimate_bias_time: 0.2    # force_estimate: bias capture time constant, s
+    estimate_settle: 0.5       # force_estimate: s with no force asked before the bias is captured again
+    estimate_lag: 0.0          # force_estimate: lead against the estimate's filter, s (0 = off)
     start_enabled: true
     diagnostics_period: 1.0    # s between diagnostics messages (read-only)
     marker_rate: 25.0          # Hz of grind/tool_markers (tool + measured force arrow, for viewers),

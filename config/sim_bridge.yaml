@@ -20,3 +20,10 @@
     lockstep: false           # true: every lockstep_steps steps wait for the controller's command (sim time)
     lockstep_steps: 8         # physics steps per control cycle in lockstep (1 kHz / 125 Hz)
     lockstep_timeout: 5.0     # lockstep: wall s without the cycle's command before running free (controller gone)
+    # -- the driver this bridge presents (see config/profiles/; defaults: this package's contract)
+    state_divider: 1          # joint_states and the wrench every N physics steps (10: 100 Hz, lbr_fri_ros2_stack)
+    wrench_mode: sensor       # sensor: the F/T sensor's reading | estimated: as from joint torques (below)
+    estimate_cutoff_hz: 10.0  # estimated: first-order low-pass of the external torques, Hz
+    estimate_threshold: [2.0, 2.0, 2.0, 0.5, 0.5, 0.5]  # estimated: dead zone per axis, N and N m
+    estimate_drift: 0.05      # estimated: random-walk bias, N / sqrt(s) (torques a tenth, N m)
+    estimate_noise: 0.3       # estimated: white noise per reading, N (torques a tenth, N m)

@@ -10,9 +10,11 @@
 # --lockstep: simulated time advances only when the controller's command for the cycle has
 # come (and it waits for the stepper's set-points); every stamp is simulated time and the
 # nodes time everything by those stamps, so a grind's result does not depend on the load.
+# --profile NAME: the bridge presents, and the controller talks to, the driver of
+# config/profiles/NAME.yaml (lbr_fri_ros2_stack: docs/real_arm.md).
 #
 # Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|coated|chamfer] [--tool disc|pen]
-#          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]...
+#          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]... [--profile NAME]
 #          [--record-topics T1,T2,...] [--nice N] [--timeout SECONDS] [--lockstep]
 # Stop it with scripts/cell_down.sh RUN_DIR.
 #
@@ -22,12 +24,12 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
-usage() { sed -n '2,17p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
+usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 
 [ $# -ge 1 ] && [[ $1 != -* ]] || usage
 run_dir=$1; shift
 part=gentle tool="" domain=$(( $$ % 102 )) timeout=60 topics="" niceness=-10
-extra=() demo_params=() lockstep=0
+extra=() demo_params=() lockstep=0 profile=""
 while [ $# -gt 0 ]; do
   if [ "$1" = --lockstep ]; then lockstep=1; shift; continue; fi
   [ $# -ge 2 ] || { [[ $1 = -h || $1 = --help ]] || echo "cell_up: $1 needs a value" >&2; usage; }
@@ -38,6 +40,7 @@ while [ $# -gt 0 ]; do
     --with) extra+=("$2") ;;
     --demo-param) demo_params+=(-p "$2") ;;
     --record-topics) topics=$2 ;;
+    --profile) profile=$2 ;;
     --nice) niceness=$2 ;;
     --timeout) timeout=$2 ;;
     *) echo "cell_up: unknown option $1" >&2; usage ;;
@@ -49,6 +52,12 @@ case $part in gentle|curved|ridge|coated|chamfer) ;; *) echo "cell_up: unknown p
 case $tool in disc|pen) ;; *) echo "cell_up: unknown tool '$tool' (disc or pen)" >&2; exit 2 ;; esac
 [[ $domain =~ ^[0-9]+$ ]] && [ "$domain" -le 101 ] || { echo "cell_up: --domain must be 0-101" >&2; exit 2; }
 [[ $niceness =~ ^-?[0-9]+$ ]] || { echo "cell_up: --nice must be an integer" >&2; exit 2; }
+profile_args=() wait_topics=(/tool_pose /ft_sensor/wrench)
+if [ -n "$profile" ]; then
+  f="$here/../config/profiles/$profile.yaml"
+  [ -f "$f" ] || { echo "cell_up: no driver profile '$profile' ($(ls "$here/../config/profiles" | sed 's/\.yaml$//' | tr '\n' ' '))" >&2; exit 2; }
+  profile_args=(--params-file "$f") wait_topics=(/tool_pose)  # the wrench is on the driver's topic
+fi
 if compgen -G "$run_dir/pids/*.pid" > /dev/null; then
   echo "cell_up: a cell is already up in $run_dir (scripts/cell_down.sh $run_dir first)" >&2; exit 1
 fi
@@ -79,10 +88,10 @@ recorder_args=(-p "output_dir:=$run_dir/bags")
 bridge_ls=() sim_time=()
 if [ "$lockstep" = 1 ]; then bridge_ls=(-p lockstep:=true); sim_time=(-p lockstep:=true); fi
 set -m  # job control: each node gets its own process group and does not ignore SIGINT
-start sim_bridge sim_bridge --ros-args --params-file "$config/sim_bridge.yaml" \
+start sim_bridge sim_bridge --ros-args --params-file "$config/sim_bridge.yaml" "${profile_args[@]}" \
   -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0" "${bridge_ls[@]}"
 start impedance_controller impedance_controller --ros-args \
-  --params-file "$config/impedance_controller.yaml" -p "tool:=$tool" "${sim_time[@]}"
+  --params-file "$config/impedance_controller.yaml" "${profile_args[@]}" -p "tool:=$tool" "${sim_time[@]}"
 start demo_recorder demo_recorder --ros-args "${recorder_args[@]}"
 start demonstrator demonstrator --ros-args -p "part:=$part" -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}" \
   "${sim_time[@]}"
@@ -98,7 +107,7 @@ echo "cell_up: waiting for the nodes (ROS_DOMAIN_ID=$domain, part $part, tool $t
 if ! python -m geo_dmp_ros.tools.wait_for --quiet --timeout "$timeout" \
     --services /sim_bridge/reset /impedance_controller/enable /demo_recorder/start /demonstrator/demonstrate \
       /grind_sequencer/grind \
-    --topics /tool_pose /ft_sensor/wrench; then
+    --topics "${wait_topics[@]}"; then
   for f in "$run_dir"/pids/*.pid; do
     kill -0 "$(cat "$f")" 2>/dev/null || { n=$(basename "$f" .pid); echo "--- $n died:" >&2; tail -n 15 "$run_dir/logs/$n.log" >&2; }
   done

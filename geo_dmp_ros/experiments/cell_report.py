@@ -2,7 +2,8 @@
 set-points, the force against the command, the set-point stream's rate and the simulation's
 real-time factor over the pass.
 
-An execution bag holds ``sim/tool_pose`` (ground truth from the simulator), ``ft_sensor/wrench``,
+An execution bag holds ``sim/tool_pose`` (ground truth from the simulator), ``ft_sensor/wrench``
+(or, when a driver profile publishes another wrench, the simulation's exact ``sim/wrench``),
 ``grind/desired_pose`` and ``grind/desired_wrench`` (and optionally ``joint_commands`` and
 ``clock``). Contact (grinding) is where a force is commanded and the measured normal force
 exceeds ``contact_n``; the pass is the span from the first to the last set-point received while
@@ -27,6 +28,9 @@ from . import pass_metrics as pm
 Array = NDArray[np.float64]
 
 TOPICS = ("sim/tool_pose", "ft_sensor/wrench", "grind/desired_pose", "grind/desired_wrench")
+#: The simulation's exact F/T reading, which sim_bridge publishes when its driver's wrench is
+#: another (a driver profile's frame, an estimate): the measured force then comes from it.
+TRUE_WRENCH = "sim/wrench"
 
 
 @dataclass(frozen=True)
@@ -86,10 +90,12 @@ def _stamp_s(raw: Any, t0: int) -> float:
 def read_streams(bag: str | Path) -> Streams:
     """Read the execution topics of ``bag`` into arrays (ValueError if one is missing)."""
     info = open_bag(bag)
-    have = set(info.topics)
-    optional = [name for name in ("joint_commands", "clock") if any(t.strip("/") == name for t in have)]
-    wanted = list(TOPICS) + optional
-    data = read_topics(info, wanted)
+    have = {t.strip("/") for t in info.topics}
+    optional = [name for name in ("joint_commands", "clock") if name in have]
+    core = [TRUE_WRENCH if name == "ft_sensor/wrench" and TRUE_WRENCH in have else name for name in TOPICS]
+    data = read_topics(info, core + optional)
+    if TRUE_WRENCH in data:
+        data["ft_sensor/wrench"] = data.pop(TRUE_WRENCH)
     t0 = min(raw.log_time_ns for msgs in data.values() for raw, _ in msgs[:1])
     # Lockstep: the stamps are the simulated time (from 0 at the bridge's start, far below any
     # wall-clock epoch); times then come from the stamps, not from when the recorder got them.

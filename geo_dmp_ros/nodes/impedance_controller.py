@@ -42,6 +42,14 @@ the executor. ``legacy_io`` true restores one callback per message (for comparis
 every cycle, with all watchdogs on simulated time (docs/robot_cell.md, "Real time on two cores,
 and lockstep").
 
+Driver profiles (:mod:`.driver_params`, ``config/profiles/``): the topics above are this
+package's contract; a profile names a real driver's instead (lbr_fri_ros2_stack: ``/lbr/...``,
+joints ``lbr_A1`` ... ``lbr_A7``, std_msgs/Float64MultiArray commands, the wrench in
+``lbr_link_ee`` turned into the F/T frame through the URDF). ``force_estimate`` true treats the
+wrench as estimated from joint torques (:mod:`geo_dmp_ros.robot.force_estimate`: a bias
+captured before contact, the driver's dead zone undone, an optional lead against its filter's
+lag); docs/real_arm.md.
+
 Parameters: see ``config/impedance_controller.yaml``; every number has a range-checked
 descriptor and combinations are checked on set (a bad value is refused with its reason).
 High-rate streams use sensor-data QoS.
@@ -64,7 +72,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -73,9 +81,11 @@ from ..robot import control_law as law
 from ..robot import model as desc
 from ..robot import safety
 from ..robot.controller import GrindingController
+from ..robot.force_estimate import EstimateCorrection, EstimateParams
 from ..robot.kinematics import RobotModel
 from . import cdr
 from . import conversions as conv
+from .driver_params import declare_profile_parameters, profile_from_parameters
 from .intake import IntakeGroup, RawIntake, SubscriptionWaiter
 from .markers import TOOL_DIAMETER, ToolMarkers
 from .realtime import promoted
@@ -89,6 +99,9 @@ LOCKSTEP_PRESSING_WAIT = 3.0
 #: After a cycle the control thread sleeps this fraction of the period before it waits for the
 #: joint_states that make the next one due (one wake-up per driver message otherwise).
 REST_FRACTION = 0.7
+#: Whether the tool presses is judged on the mean normal force over this long (by the readings'
+#: stamps, whatever the driver's rate), s.
+PRESSING_WINDOW_NS = 20_000_000
 
 
 @dataclass(frozen=True)
@@ -125,7 +138,18 @@ PARAMETERS: tuple[_Param, ...] = (
     _Param("world_frame", "world", None, None, "frame_id required on grind/desired_pose", True),
     _Param("tool_frame", "", None, None, "frame_id accepted on grind/desired_wrench besides 'tool' "
            "('' = the mounted tool's TCP frame, tool_<tool>_tcp)", True),
-    _Param("sensor_frame", desc.FT_FRAME, None, None, "frame_id required on ft_sensor/wrench", True),
+    _Param("sensor_frame", desc.FT_FRAME, None, None, "frame_id required on the wrench (the driver profile's "
+           "sensor_frame)", True),
+    _Param("force_estimate", False, None, None, "the wrench is estimated from joint torques (no F/T sensor): "
+           "capture its bias before contact, undo the driver's dead zone (estimate_threshold), lead its "
+           "filter by estimate_lag", True),
+    _Param("estimate_threshold", [2.0, 2.0, 2.0, 0.5, 0.5, 0.5], None, None, "force_estimate: the driver's dead "
+           "zone per axis, N and N m", True),
+    _Param("estimate_bias_time", 0.2, 0.01, 10.0, "force_estimate: time constant of the bias capture, s", True),
+    _Param("estimate_settle", 0.5, 0.0, 10.0, "force_estimate: s with no force asked before the bias is "
+           "captured again", True),
+    _Param("estimate_lag", 0.0, 0.0, 0.1, "force_estimate: first-order lead against the estimate's filter, s "
+           "(0 = off)", True),
     _Param("start_enabled", True, None, None, "command from start-up"),
     _Param("diagnostics_period", 1.0, 0.1, 60.0, "s between diagnostics messages", True),
     _Param("marker_rate", 25.0, 0.0, 1000.0, "Hz of grind/tool_markers (the tool and the measured force, "
@@ -238,6 +262,14 @@ class ImpedanceController(Node):
         self.rate = float(v["rate"])
         self.world_frame = str(v["world_frame"])
         robot = RobotModel(tool)
+        declare_profile_parameters(self, skip=("sensor_frame",))
+        try:
+            self.profile = profile_from_parameters(self).bind(robot)
+            self._estimate = (EstimateCorrection(EstimateParams(
+                tuple(float(x) for x in v["estimate_threshold"]), float(v["estimate_bias_time"]),
+                float(v["estimate_settle"]), float(v["estimate_lag"]))) if v["force_estimate"] else None)
+        except ValueError as exc:
+            raise ValueError(f"impedance_controller: driver profile: {exc}") from None
         self.tool_frames = tuple(dict.fromkeys([str(v["tool_frame"]) or robot.tcp_frame, "tool"]))
         self.sensor_frame = str(v["sensor_frame"])
         self.controller = GrindingController(robot, law_params)
@@ -268,7 +300,7 @@ class ImpedanceController(Node):
         # Normal force over the last 20 readings (20 ms at 1 kHz), for deciding whether the tool
         # presses: a moving arm's F/T reading carries the tool's inertia, a few newtons of
         # zero-mean ripple that is not contact (the law's limits use each raw reading).
-        self._fn_recent: deque[float] = deque(maxlen=20)
+        self._fn_recent: deque[tuple[int, float]] = deque()  # (stamp ns, fn) over PRESSING_WINDOW_NS
         self._pose_target: tuple[np.ndarray, np.ndarray] | None = None
         self._fn_target = 0.0
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None  # jump reference
@@ -283,7 +315,11 @@ class ImpedanceController(Node):
         self.thread_priority = int(v["thread_priority"])
         if self.lockstep and self.legacy_io:
             raise ValueError("impedance_controller: lockstep needs the control thread (legacy_io false)")
-        self.pub_cmd = self.create_publisher(JointState, "joint_commands", qos)
+        prof = self.profile
+        self._float_commands = prof.command_type == "float64_multi_array"
+        self.pub_cmd = self.create_publisher(Float64MultiArray if self._float_commands else JointState,
+                                             prof.command_topic, qos)
+        self._float_cmd = Float64MultiArray()
         self.pub_pose = self.create_publisher(PoseStamped, "tool_pose", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -296,7 +332,7 @@ class ImpedanceController(Node):
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self._cmd = JointState()
         self._pose = PoseStamped()
-        self._cmd_writer = cdr.JointStateWriter(desc.JOINT_NAMES)
+        self._cmd_writer = cdr.JointStateWriter(prof.joint_names)
         self._pose_writer = cdr.PoseWriter(self.world_frame)
         # The cycle: on the driver's messages (its clock), with a wall-clock timer behind it that
         # runs the watchdogs when they stop; or on the timer alone.
@@ -315,8 +351,8 @@ class ImpedanceController(Node):
         self._lock = threading.RLock()  # the control thread vs the executor (services, parameters)
         self._closing = threading.Event()
         if self.legacy_io:
-            self.create_subscription(JointState, "joint_states", self._on_joints_msg, qos)
-            self.create_subscription(WrenchStamped, "ft_sensor/wrench", self._on_wrench_msg, qos)
+            self.create_subscription(JointState, prof.joint_states_topic, self._on_joints_msg, qos)
+            self.create_subscription(WrenchStamped, prof.wrench_topic, self._on_wrench_msg, qos)
             self.create_subscription(PoseStamped, "grind/desired_pose", self._on_desired_pose_msg, qos)
             self.create_subscription(WrenchStamped, "grind/desired_wrench", self._on_desired_wrench_msg, qos)
             self.create_timer(1.0 / self.rate, self._on_timer)
@@ -326,8 +362,8 @@ class ImpedanceController(Node):
             # the rest is taken in a batch at each cycle. The DDS history holds a cycle and more.
             group = IntakeGroup()
             batch = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64, reliability=ReliabilityPolicy.BEST_EFFORT)
-            self._in_joints = RawIntake(self, JointState, "joint_states", batch, group)
-            self._in_wrench = RawIntake(self, WrenchStamped, "ft_sensor/wrench", batch, group)
+            self._in_joints = RawIntake(self, JointState, prof.joint_states_topic, batch, group)
+            self._in_wrench = RawIntake(self, WrenchStamped, prof.wrench_topic, batch, group)
             self._in_pose = RawIntake(self, PoseStamped, "grind/desired_pose", batch, group)
             self._in_force = RawIntake(self, WrenchStamped, "grind/desired_wrench", batch, group)
             self._wrench_waiter = SubscriptionWaiter(self, [self._in_wrench])
@@ -411,7 +447,7 @@ class ImpedanceController(Node):
         """Accept a joint state; True when its stamp says a cycle is due."""
         try:
             try:
-                q = conv.ordered_positions(names, position, desc.JOINT_NAMES)
+                q = self.profile.model_order(names, position)
             except ValueError as exc:
                 raise safety.Rejected("nonfinite" if "NaN" in str(exc) else "malformed", str(exc)) from None
             if self.lockstep:
@@ -421,7 +457,7 @@ class ImpedanceController(Node):
         except safety.Rejected as rej:
             self._reject("joint_states", rej)
             return False
-        self._q, self._qd = q, _velocities(names, velocity, len(position))
+        self._q, self._qd = q, _velocities(names, velocity, len(position), self.profile.joint_names)
         self.supervisor.on_joint_state(t)
         if self.tick_source != "joint_states":
             return False
@@ -450,12 +486,20 @@ class ImpedanceController(Node):
         except safety.Rejected as rej:
             self._reject("ft_sensor/wrench", rej)
             return
+        w = self.profile.wrench_to_sensor(w)
+        if self._estimate is not None:
+            w = self._estimate.correct(w, stamp_ns * 1e-9, force_asked=self._fn_target > 0.0)
         self._wrench = w
         self._wrench_sum += w
         self._wrench_count += 1
         if -w[2] > -self._wrench_peak[2] or self._wrench_count == 1:
             self._wrench_peak = w
-        self._fn_recent.append(float(-w[2]))
+        recent = self._fn_recent
+        if recent and stamp_ns < recent[-1][0]:
+            recent.clear()  # the driver's clock went back (it restarted)
+        recent.append((stamp_ns, float(-w[2])))
+        while recent[0][0] < stamp_ns - PRESSING_WINDOW_NS:
+            recent.popleft()
         self._stamp_ns["wrench"] = stamp_ns
         self.supervisor.on_wrench(stamp_ns * 1e-9 if self.lockstep else t)
 
@@ -691,7 +735,8 @@ class ImpedanceController(Node):
         # Contact felt: the 20 ms mean above the contact threshold (an arm accelerating in the air
         # reads its tool's inertia, over a newton at the start of a fast move; a touch below the
         # threshold with no force wanted is safe to hold).
-        if self._fn_recent and sum(self._fn_recent) / len(self._fn_recent) > ctl.params.contact_force:
+        recent = self._fn_recent
+        if recent and sum(fn for _, fn in recent) / len(recent) > ctl.params.contact_force:
             return True
         if ctl.in_fault:
             return not ctl.retract_done
@@ -761,8 +806,11 @@ class ImpedanceController(Node):
         if sup.mode == safety.Mode.FAULT and not fault_before:
             self.get_logger().error(f"FAULT: {sup.fault}; retracting (clear with ~/reset_fault or ~/enable true)")
         if self.legacy_io:
-            conv.joint_state(desc.JOINT_NAMES, q_set, conv.stamp_from_ns(stamp_ns), msg=self._cmd)
+            conv.joint_state(self.profile.joint_names, q_set, conv.stamp_from_ns(stamp_ns), msg=self._cmd)
             self.pub_cmd.publish(self._cmd)
+        elif self._float_commands:  # the driver's order is the chain's (the profile maps the names)
+            self._float_cmd.data = q_set.tolist()
+            self.pub_cmd.publish(self._float_cmd)
         else:
             sec, nsec = divmod(stamp_ns, 1_000_000_000)
             self.pub_cmd.publish(self._cmd_writer.pack(sec, nsec, q_set.tolist()))
@@ -795,7 +843,7 @@ class ImpedanceController(Node):
         with an empty JointState (no positions: hold the set-point you have)."""
         if self.lockstep and self._tick_stamp_ns is not None:
             sec, nsec = divmod(stamp_ns, 1_000_000_000)
-            self.pub_cmd.publish(cdr.empty_joint_state(sec, nsec))
+            self.pub_cmd.publish(Float64MultiArray() if self._float_commands else cdr.empty_joint_state(sec, nsec))
 
     # -- reporting --------------------------------------------------------------------------
     def _status(self) -> dict[str, Any]:
@@ -847,15 +895,17 @@ class ImpedanceController(Node):
         super().destroy_node()
 
 
-def _velocities(names: Sequence[str], velocity: Sequence[float], n_positions: int) -> np.ndarray | None:
+def _velocities(names: Sequence[str], velocity: Sequence[float], n_positions: int,
+                expected: Sequence[str] = desc.JOINT_NAMES) -> np.ndarray | None:
     """Joint speeds (7,) rad/s from a joint state's names and velocities, in the model's joint
-    order; None when it has none (or bad ones): the measured TCP speed limit is then not checked."""
+    order (``expected``: the driver's names of the model's joints); None when it has none (or
+    bad ones): the measured TCP speed limit is then not checked."""
     if len(velocity) != n_positions or len(velocity) == 0:
         return None
     arr = np.asarray(velocity, float)
-    if len(names) and list(names) != list(desc.JOINT_NAMES):
+    if len(names) and list(names) != list(expected):
         index = {n: i for i, n in enumerate(names)}
-        arr = arr[[index[n] for n in desc.JOINT_NAMES]]
+        arr = arr[[index[n] for n in expected]]
     return arr if arr.shape == (7,) and np.isfinite(arr).all() else None
 
 

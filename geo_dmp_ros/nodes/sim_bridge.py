@@ -15,6 +15,8 @@ Topics (relative names: namespaces and remaps work)
 - pub ``joint_states`` (sensor_msgs/JointState: position, velocity, effort = commanded torque)
 - pub ``ft_sensor/wrench`` (geometry_msgs/WrenchStamped: environment on tool, frame ``ft_sensor``)
 - pub ``sim/tool_pose`` (geometry_msgs/PoseStamped, TCP in ``world``)
+- pub ``sim/wrench`` (geometry_msgs/WrenchStamped, with ``sim/tool_pose``: the F/T sensor's exact
+  reading, ground truth, when a driver profile publishes another wrench)
 - pub ``sim/real_time_factor`` (std_msgs/Float64)
 - pub ``clock`` (rosgraph_msgs/Clock, the simulated time, with ``sim/tool_pose``): recorded
   with a grind, it lets the report measure transients in the cell's own time; nodes started
@@ -33,6 +35,18 @@ command, for comparison). ``lockstep`` true: every ``lockstep_steps`` steps the 
 for the controller's command stamped with that simulated time, and every stamp is simulated
 time (docs/robot_cell.md, "Real time on two cores, and lockstep").
 
+Driver profiles (:mod:`.driver_params`): the bridge can present another driver's interface,
+so the path to a real arm runs here. With ``config/profiles/lbr_fri_ros2_stack.yaml`` it
+publishes ``/lbr/joint_states`` (``lbr_A1`` ... ``lbr_A7``) and the wrench on
+``/lbr/force_torque_broadcaster/wrench`` in ``lbr_link_ee`` every ``state_divider`` steps
+(10: 100 Hz, the driver's update rate), takes std_msgs/Float64MultiArray positions on
+``/lbr/forward_position_controller/commands``, and with ``wrench_mode`` ``estimated``
+publishes the wrench as a joint-torque estimate would be (:mod:`geo_dmp_ros.sim.wrench_estimate`:
+10 Hz low-pass ``estimate_cutoff_hz``, dead zone ``estimate_threshold``, drifting bias
+``estimate_drift``, noise ``estimate_noise``). A Float64MultiArray carries no stamp: in lockstep
+the command that comes while the bridge waits is the one for that cycle (an empty one, as an
+empty JointState, means "hold what you have").
+
 Parameters: see ``config/sim_bridge.yaml``.
 """
 from __future__ import annotations
@@ -45,15 +59,18 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Float64MultiArray
 from std_srvs.srv import Trigger
 
 from ..robot import model as desc
 from ..sim.cell import Cell
+from ..sim.wrench_estimate import LBR_THRESHOLD, EstimatedWrench
 from . import cdr
 from . import conversions as conv
+from .driver_params import declare_profile_parameters, profile_from_parameters
 from .intake import RawIntake, SubscriptionWaiter
 from .realtime import promoted
 from .runner import run_node
@@ -103,9 +120,31 @@ class SimBridge(Node):
             raise ValueError(f"rate must be >= 200 Hz, got {self.rate}")
         if not 0.0 <= self.command_timeout <= 10.0:
             raise ValueError(f"command_timeout must be in [0, 10] s, got {self.command_timeout}")
+        # The driver this bridge presents (default: this package's own contract).
+        declare_profile_parameters(self)
+        self.state_divider = int(p("state_divider", 1).value)
+        self.wrench_mode = str(p("wrench_mode", "sensor").value)
+        estimate = (float(p("estimate_cutoff_hz", 10.0).value),
+                    [float(x) for x in p("estimate_threshold", list(LBR_THRESHOLD)).value],
+                    float(p("estimate_drift", 0.05).value), float(p("estimate_noise", 0.3).value))
+        if not 1 <= self.state_divider <= 100:
+            raise ValueError(f"state_divider must be in [1, 100], got {self.state_divider}")
+        if self.lockstep and self.lockstep_steps % self.state_divider:
+            raise ValueError(f"lockstep_steps ({self.lockstep_steps}) must be a multiple of state_divider "
+                             f"({self.state_divider}): each cycle's joint_states must go out before the bridge waits")
+        if self.wrench_mode not in ("sensor", "estimated"):
+            raise ValueError(f"wrench_mode must be sensor or estimated, got {self.wrench_mode!r}")
 
         self.cell = Cell(part, tool, stiffness, damping_ratio, ft_noise=noise, seed=seed,
                          timestep=1.0 / self.rate)
+        try:
+            self.profile = profile_from_parameters(self).bind(self.cell.robot)
+        except ValueError as exc:
+            raise ValueError(f"sim_bridge: driver profile: {exc}") from None
+        self.estimator = (EstimatedWrench(1.0 / self.rate, estimate[0], estimate[1], estimate[2], estimate[3], seed)
+                          if self.wrench_mode == "estimated" else None)
+        self._cycle_stamp_ns = -1  # lockstep, stampless commands: the cycle a command answers
+        self._heard = False  # lockstep: a command came while running free
         if initial:
             self.q_start = self.cell.robot.check_q(initial, "initial_joints")
         else:
@@ -118,26 +157,33 @@ class SimBridge(Node):
         self._holding = False
 
         sensor_qos = qos_profile_sensor_data
-        self.pub_js = self.create_publisher(JointState, "joint_states", sensor_qos)
-        self.pub_w = self.create_publisher(WrenchStamped, "ft_sensor/wrench", sensor_qos)
+        prof = self.profile
+        self.pub_js = self.create_publisher(JointState, prof.joint_states_topic, sensor_qos)
+        self.pub_w = self.create_publisher(WrenchStamped, prof.wrench_topic, sensor_qos)
         self.pub_pose = self.create_publisher(PoseStamped, "sim/tool_pose", sensor_qos)
+        # Ground truth of the force when the driver's wrench is not the F/T sensor's reading.
+        self.true_wrench = self.estimator is not None or not prof.identity_wrench
+        self.pub_true_w = (self.create_publisher(WrenchStamped, "sim/wrench", sensor_qos) if self.true_wrench
+                           else None)
         self.pub_rtf = self.create_publisher(Float64, "sim/real_time_factor", 10)
         self.pub_clock = self.create_publisher(Clock, "clock", 10)
+        self._cmd_type = JointState if prof.command_type == "joint_state" else Float64MultiArray
         if self.legacy_io:
-            self.create_subscription(JointState, "joint_commands", self._on_command, sensor_qos)
+            self.create_subscription(self._cmd_type, prof.command_topic, self._on_command, sensor_qos)
         else:  # taken by the physics thread itself, once per step (and waited for in lockstep)
-            self._in_cmd = RawIntake(self, JointState, "joint_commands", sensor_qos)
+            self._in_cmd = RawIntake(self, self._cmd_type, prof.command_topic, sensor_qos)
             self._cmd_waiter = SubscriptionWaiter(self, [self._in_cmd])
         self.create_service(Trigger, "~/reset", self._on_reset)
-        self._js_writer = cdr.JointStateWriter(desc.JOINT_NAMES)
-        self._w_writer = cdr.WrenchWriter(desc.FT_FRAME)
+        self._js_writer = cdr.JointStateWriter(prof.joint_names)
+        self._w_writer = cdr.WrenchWriter(prof.wrench_frame)
+        self._true_w_writer = cdr.WrenchWriter(desc.FT_FRAME)
         self._pose_writer = cdr.PoseWriter(self.world_frame)
         self._steps = 0  # physics steps since start-up: lockstep stamps are steps x dt
         self._locked = False  # lockstep: commands are coming, each cycle waits for its own
         self._lockstep_waits = 0
 
         self._js = JointState()
-        self._js.name = list(desc.JOINT_NAMES)
+        self._js.name = list(prof.joint_names)
         self._w = WrenchStamped()
         self._pose = PoseStamped()
         self._clock = Clock()
@@ -147,12 +193,17 @@ class SimBridge(Node):
         self._thread.start()
         self.get_logger().info(
             f"sim_bridge: part {part}, tool {tool}, {self.rate:.0f} Hz, K {stiffness} N m/rad, "
-            f"paced {self.pace}")
+            f"paced {self.pace}; driver profile {prof.name}: state on {prof.joint_states_topic} and "
+            f"{prof.wrench_topic} ({prof.wrench_frame}, {self.wrench_mode}) at {self.rate / self.state_divider:g} Hz, "
+            f"commands on {prof.command_topic} ({prof.command_type})")
 
     # -- callbacks (executor thread) --------------------------------------------------------
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, msg: JointState | Float64MultiArray) -> None:
         """legacy_io: one executor callback per command."""
-        self._accept_command(list(msg.name), msg.position)
+        if isinstance(msg, Float64MultiArray):
+            self._accept_command([], msg.data)
+        else:
+            self._accept_command(list(msg.name), msg.position)
 
     def _accept_command(self, names: Sequence[str], position: Sequence[float]) -> bool:
         """Take a command's positions as the set-point; an empty command (lockstep's "hold what
@@ -162,7 +213,7 @@ class SimBridge(Node):
                 self._last_command = time.monotonic()
             return True
         try:
-            q = conv.ordered_positions(names, position, desc.JOINT_NAMES)
+            q = self.profile.model_order(names, position)
         except ValueError as exc:
             self.get_logger().warn(f"joint_commands ignored: {exc}", throttle_duration_sec=1.0)
             return False
@@ -183,12 +234,17 @@ class SimBridge(Node):
         newest = -1
         for data in self._in_cmd.drain():
             try:
-                sec, nsec, names, pos, _vel = cdr.read_joint_state(data)
-            except ValueError as exc:
+                if self._cmd_type is JointState:
+                    sec, nsec, names, pos, _vel = cdr.read_joint_state(data)
+                    stamp_ns = sec * 1_000_000_000 + nsec
+                else:  # no stamp: it answers the cycle the bridge waits at (100 Hz: rclpy's decoding)
+                    names, pos = [], deserialize_message(data, Float64MultiArray).data
+                    stamp_ns = self._cycle_stamp_ns
+            except Exception as exc:  # noqa: BLE001 - a malformed command is refused, never applied
                 self.get_logger().warn(f"joint_commands ignored: {exc}", throttle_duration_sec=1.0)
                 continue
             if self._accept_command(names, pos):
-                newest = max(newest, sec * 1_000_000_000 + nsec)
+                newest = max(newest, stamp_ns)
         return newest
 
     def _await_command(self, stamp_ns: int) -> None:
@@ -196,9 +252,10 @@ class SimBridge(Node):
         (or later) has come. Before the first command, and after ``lockstep_timeout`` s of wall
         time without one (the controller is gone), the simulation runs free, paced, until
         commands come again."""
+        self._cycle_stamp_ns = stamp_ns  # what a stampless command that comes now answers
         if not self._locked:
-            if self._take_commands() >= 0:
-                self._locked = True
+            if self._take_commands() >= 0 or self._heard:
+                self._locked, self._heard = True, False
                 self.get_logger().info("lockstep: commands are coming; each cycle waits for its command")
             return
         end = time.monotonic() + self.lockstep_timeout
@@ -207,7 +264,7 @@ class SimBridge(Node):
                 return
             left = end - time.monotonic()
             if left <= 0.0:
-                self._locked = False
+                self._locked, self._heard = False, False
                 self._lockstep_waits += 1
                 self.get_logger().warn(f"lockstep: no joint_commands for the cycle at t = {stamp_ns * 1e-9:.3f} s "
                                        f"within {self.lockstep_timeout:g} s: running free until they come")
@@ -220,6 +277,8 @@ class SimBridge(Node):
             self._set_point = self.q_start.copy()
             self._last_command, self._holding = float("nan"), False
             self._anchor_stamps()  # the simulated time restarted
+            if self.estimator is not None:
+                self.estimator.reset()
         resp.success, resp.message = True, "cell reset to the start configuration"
         return resp
 
@@ -244,8 +303,8 @@ class SimBridge(Node):
                 elif delay < -0.05:  # far behind (a stall): resynchronize, do not race
                     start, n = time.monotonic(), 0
                     self._anchor_stamps()
-            if not self.legacy_io and not self._locked:
-                self._take_commands()
+            if not self.legacy_io and not self._locked and self._take_commands() >= 0:
+                self._heard = True  # lockstep: commands are coming (locked at the next cycle)
             with self._lock:
                 self._watch_commands()
                 self.cell.step(self._set_point)
@@ -295,17 +354,33 @@ class SimBridge(Node):
             self.get_logger().warn(f"no joint_commands for {silent * 1e3:.0f} ms (command_timeout "
                                    f"{self.command_timeout:g} s): holding the measured joints")
 
+    def _driver_wrench(self, state_due: bool) -> list[float] | None:
+        """The wrench the driver publishes this step (None: not due), in its frame and sign;
+        the estimator, if any, runs every step."""
+        w = self.cell.wrench() if (state_due or self.estimator is not None) else None
+        if self.estimator is not None:
+            self.estimator.step(w)
+            if not state_due:
+                return None
+            w = self.estimator.reading()
+        if not state_due:
+            return None
+        return self.profile.wrench_from_sensor(w).tolist()
+
     def _publish(self, n: int) -> None:
         stamp_ns = self._stamp_ns()
         cell = self.cell
         st = cell.state
         pose_due = n % self.pose_divider == 0
+        state_due = n % self.state_divider == 0
+        wrench = self._driver_wrench(state_due)
         if self.legacy_io:
             stamp = conv.stamp_from_ns(stamp_ns)
-            conv.joint_state(desc.JOINT_NAMES, st.q, stamp, st.qd, st.tau, self._js)
-            self.pub_js.publish(self._js)
-            conv.wrench_stamped(cell.wrench(), desc.FT_FRAME, stamp, self._w)
-            self.pub_w.publish(self._w)
+            if state_due:
+                conv.joint_state(self.profile.joint_names, st.q, stamp, st.qd, st.tau, self._js)
+                self.pub_js.publish(self._js)
+                conv.wrench_stamped(wrench, self.profile.wrench_frame, stamp, self._w)
+                self.pub_w.publish(self._w)
             if pose_due:
                 p, q = cell.tool_pose()
                 conv.pose_stamped(p, q, self.world_frame, stamp, self._pose)
@@ -314,11 +389,14 @@ class SimBridge(Node):
                 self.pub_clock.publish(self._clock)
             return
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
-        self.pub_js.publish(self._js_writer.pack(sec, nsec, st.q.tolist(), st.qd.tolist(), st.tau.tolist()))
-        self.pub_w.publish(self._w_writer.pack(sec, nsec, cell.wrench().tolist()))
+        if state_due:
+            self.pub_js.publish(self._js_writer.pack(sec, nsec, st.q.tolist(), st.qd.tolist(), st.tau.tolist()))
+            self.pub_w.publish(self._w_writer.pack(sec, nsec, wrench))
         if pose_due:
             p, q = cell.tool_pose()
             self.pub_pose.publish(self._pose_writer.pack(sec, nsec, p.tolist(), (q[1], q[2], q[3], q[0])))
+            if self.pub_true_w is not None:
+                self.pub_true_w.publish(self._true_w_writer.pack(sec, nsec, cell.wrench().tolist()))
         if self.lockstep:
             if n % self.lockstep_steps == 0:  # each cycle's time, before the bridge waits
                 self.pub_clock.publish(cdr.clock_bytes(sec, nsec))

@@ -1,0 +1,103 @@
+"""The real-arm path, run here: one grind through the default driver profile and through
+lbr_fri_ros2_stack's (``config/profiles/lbr_fri_ros2_stack.yaml``: ``/lbr/...`` topics,
+``lbr_A1`` ... ``lbr_A7``, Float64MultiArray commands, a wrench estimated from joint torques in
+``lbr_link_ee`` at 100 Hz, the controller at 100 Hz in its force-estimate mode), each in a
+lockstep cell of its own (ROS_DOMAIN_IDs 99 and 100), side by side. The lbr grind must come
+within 1.5x of the default's force and orientation errors (lockstep: the same on any load).
+A profile that names a frame the URDF lacks, or misses a joint, is refused at start with the
+name."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from geo_dmp_ros.core.parts import get_freeform_part
+from geo_dmp_ros.experiments.cell_report import grind_metrics
+
+ROOT = Path(__file__).resolve().parents[1]
+BAGS = ROOT / "bags" / "curved_raster"
+CELLS = {"default": 99, "lbr_fri_ros2_stack": 100}
+COMMON = "tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,clock"
+TOPICS = {"default": "ft_sensor/wrench,joint_commands," + COMMON,
+          "lbr_fri_ros2_stack": "sim/wrench,/lbr/force_torque_broadcaster/wrench,/lbr/joint_states,"
+                                "/lbr/forward_position_controller/commands," + COMMON}
+
+
+def _env(domain: int) -> dict[str, str]:
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(domain),
+                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
+def _sh(domain: int, *args, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=_env(domain))
+
+
+def _grind_in(profile: str, run: Path) -> dict:
+    """Bring a lockstep cell up with ``profile``, encode the shipped passes, grind, measure."""
+    domain = CELLS[profile]
+    extra = [] if profile == "default" else ["--profile", profile]
+    up = _sh(domain, ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", domain,
+             "--record-topics", TOPICS[profile], "--lockstep", *extra)
+    try:
+        assert up.returncode == 0, up.stderr
+        for node, params in (("surface_encoder", [f"demo_dir:={BAGS}", f"model_path:={run}/model.npz"]),
+                             ("trajectory_generator", []), ("dmp_stepper", ["tool_frame:=tool_disc_tcp"])):
+            args = [ROOT / "scripts/start_node.sh", run, node]
+            for p in params:
+                args += ["-p", p]
+            assert _sh(domain, *args).returncode == 0
+        py = [sys.executable, "-m"]
+        assert _sh(domain, *py, "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",
+                   "/surface_encoder/encode", "/trajectory_generator/plan_grind", "/dmp_stepper/start").returncode == 0
+        enc = _sh(domain, *py, "geo_dmp_ros.tools.call_trigger", "/surface_encoder/encode", "--timeout", "300",
+                  timeout=320)
+        assert enc.returncode == 0, enc.stderr
+        part = get_freeform_part("curved")
+        a, b = part.point(0.65, -0.04), part.point(0.65, 0.04)
+        g = _sh(domain, ROOT / "scripts/grind.sh", run, *a, *b, timeout=300)
+        assert g.returncode == 0, g.stderr + (run / "logs" / "impedance_controller.log").read_text()[-3000:]
+        m, _ = grind_metrics(Path(g.stdout.strip().splitlines()[-1]), "curved")
+        return m
+    finally:
+        _sh(domain, ROOT / "scripts/cell_down.sh", run, timeout=60)
+
+
+@pytest.mark.skipif(not BAGS.is_dir(), reason="bags/curved_raster not shipped")
+def test_the_lbr_profile_grinds_within_1_5x_of_the_default(tmp_path):
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        jobs = {p: pool.submit(_grind_in, p, tmp_path / p) for p in CELLS}
+        metrics = {p: job.result() for p, job in jobs.items()}
+    base, lbr = metrics["default"], metrics["lbr_fri_ros2_stack"]
+    for m in (base, lbr):
+        assert m["lockstep"] is True and m["contact_s"] > 2.0, m
+    f_base, f_lbr = base["force_error_n"]["rms"], lbr["force_error_n"]["rms"]
+    o_base, o_lbr = base["orientation_error_deg"]["max"], lbr["orientation_error_deg"]["max"]
+    print(f"force error RMS: default {f_base:.3f} N, lbr {f_lbr:.3f} N; orientation error max: default "
+          f"{o_base:.3f} deg, lbr {o_lbr:.3f} deg")
+    assert f_lbr <= 1.5 * f_base, (f_base, f_lbr)
+    assert o_lbr <= 1.5 * o_base, (o_base, o_lbr)
+
+
+@pytest.mark.parametrize("edit, said", [
+    (("sensor_frame_is: iiwa_flange", "sensor_frame_is: lbr_link_ee"), "'lbr_link_ee' not in the robot model"),
+    (("lbr_A6, lbr_A7]", "lbr_A6]"), "1 joint name(s) missing"),
+], ids=["unknown frame", "missing joint"])
+def test_a_bad_profile_is_refused_at_start_with_what_is_wrong(edit, said):
+    text = (ROOT / "config/profiles/lbr_fri_ros2_stack.yaml").read_text()
+    assert edit[0] in text
+    with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as fh:
+        fh.write(text.replace(*edit))
+    try:
+        for node in ("impedance_controller", "sim_bridge"):
+            r = _sh(CELLS["default"], ROOT / ".venv/bin" / node, "--ros-args", "--params-file",
+                    ROOT / "config" / f"{node}.yaml", "--params-file", fh.name, timeout=60)
+            assert r.returncode != 0, node
+            assert said in r.stdout + r.stderr, (node, r.stderr[-1500:])
+    finally:
+        os.unlink(fh.name)
