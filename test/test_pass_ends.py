@@ -12,6 +12,7 @@ it could have completed.
 from __future__ import annotations
 
 import json
+import os
 import re
 import subprocess
 import sys
@@ -228,6 +229,32 @@ def test_a_stalled_progress_ends_the_pass_unloaded(stepper) -> None:
     assert abs(float(m.group(1)) - at_hold) < 0.05, (at_hold, end)
     assert "final 0 N set-point" in end
     assert probe.progress[-1] < 0.8
+
+
+# -- a stepper frozen for a second resumes where the pass was ----------------------------------
+
+@pytest.mark.parametrize("stepper", [(59, {})], indirect=True)
+def test_a_stepper_frozen_for_a_second_resumes_instead_of_jumping_ahead(stepper) -> None:
+    """SIGSTOP the stepper for 1 s mid-pass (as a SIGKILLed DDS participant once froze it for
+    2 s): the 60 mm/s pass resumes near where it was (a late tick makes up at most
+    MAX_CATCHUP_S) and completes, instead of catching up 60 mm at once, which its own
+    set-point gate refuses (max_jump)."""
+    import signal
+
+    proc, probe = stepper
+    mark = len(probe.status)
+    probe.echo = True
+    assert probe.call(f"{STEPPER}/start").success
+    assert probe.spin_until(lambda: bool(probe.progress) and probe.progress[-1] > 0.2, 30.0), probe.status[mark:]
+    os.kill(proc.pid, signal.SIGSTOP)
+    try:
+        time.sleep(1.0)
+    finally:
+        os.kill(proc.pid, signal.SIGCONT)
+    end = probe.wait_ended(30.0, since=mark)
+    assert end.startswith("done: pass"), end
+    missed = int(re.search(r"(\d+) missed periods", end).group(1))
+    assert missed >= 900, end  # the freeze was counted
 
 
 # -- the client watches the controller itself: a stepper that does not still ends its wait ------

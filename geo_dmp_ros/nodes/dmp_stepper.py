@@ -24,7 +24,10 @@ dedicated thread sleeping to *absolute* deadlines streams ``grind/desired_pose``
 
 Timing: the period is ``1/rate_hz``; deadline k is ``t0 + k * period`` (``time.monotonic_ns``).
 A late tick publishes at once; if whole periods were missed they are skipped (counted, and the
-geo progress advances by the elapsed time), so a stall never turns into a burst.
+geo progress advances by the elapsed time, at most :data:`MAX_CATCHUP_S` of it), so a stall never
+turns into a burst; a longer stall (a process frozen for seconds: seen when a SIGKILLed DDS
+participant stalled shared memory for 2 s) resumes near where the pass was instead of jumping
+ahead by the clock, which the set-point gate would refuse (the arm did not move meanwhile).
 
 Policy
     * Everything takes effect at the next ``~/start``: a reference (or bag, CSV, ``method``)
@@ -169,6 +172,9 @@ from .runner import run_node
 STEPPER_METHODS: tuple[str, ...] = ("geo", "quat", "riemannian")
 #: Periods for which the final zero-force set-point is repeated.
 FINAL_PERIODS = 5
+#: The most time a late tick makes up, s: after a longer stall the pass resumes near where it
+#: was (its progress follows the path, and the arm was held), not where the clock would put it.
+MAX_CATCHUP_S = 0.05
 #: Allowed deviation of a set-point quaternion norm from 1.
 QUAT_NORM_TOL = 1e-6
 #: A measured orientation further than this from unit norm is ignored.
@@ -803,6 +809,7 @@ class DmpStepper(Node):
         stop = run.stop
         mono, wall, sleep = time.monotonic_ns, time.time_ns, time.sleep
         progress, done, periods, k, late_max = 0.0, False, 1, 0, 0
+        catchup = max(1, int(MAX_CATCHUP_S * 1e9) // period_ns)  # periods a late tick may make up
         outcome = ""
         # Lockstep: set-points are stamped in simulated time, one control cycle ahead of the
         # newest tool_pose (the controller's cycle at stamp T asks for those up to T + its period).
@@ -893,7 +900,7 @@ class DmpStepper(Node):
                 skip = late // period_ns
                 k += skip
                 run.missed += skip
-                periods = 1 + skip
+                periods = 1 + min(skip, catchup)
         elapsed = (mono() - t0) * 1e-9
         gc.unfreeze()
         run.max_late_ns = late_max
