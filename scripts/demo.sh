@@ -10,7 +10,8 @@
 #      (the baseline), and what each removed (Preston's law)       -> OUT/surface_cell/
 #   3. the chamfer cell: one demonstration of the edge, reproduced with geo and with quat
 #                                                                        -> OUT/chamfer_cell/
-#   4. the report: markdown + JSON + PNGs                                -> OUT/report/
+#   4. the report: markdown + JSON + PNGs, and one short video per kind of grind (a grind
+#      across the paint step, the encoded-force coverage, the geo chamfer)  -> OUT/report/
 # Usage: scripts/demo.sh [OUT] [--passes N] [--coverage-width M] [--skip-offline] [--skip-surface] [--lockstep]
 # --lockstep runs every cell in lockstep (simulated time waits for the controller: the grinds'
 # results do not depend on the machine's load; see scripts/cell_up.sh). The default is real
@@ -36,7 +37,9 @@ out="$(cd "$out" && pwd)"
 s="$root/scripts"
 t0=$(date +%s)
 say() { echo "[demo $(( $(date +%s) - t0 ))s] $*" >&2; }
+# (With the views: every execution bag opens in Foxglove with the part, the plan and the tool.)
 topics="joint_states,ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
+topics="$topics,surface/marker,grind/reference_path,grind/tool_markers"
 domain=$(( $$ % 90 + 5 ))
 cells=()
 failed=()  # --failed NAME=REASON for the report: each grind that did not complete, and why
@@ -176,9 +179,25 @@ if [ -d "$ccell/grinds/geo" ] && [ -d "$ccell/grinds/quat" ]; then
     > "$ccell/logs/chamfer_quality.log" 2>&1 && quality=(--chamfer-quality "$out/chamfer_quality") \
     || say "   chamfer quality failed (see $ccell/logs/chamfer_quality.log)"
 fi
+# One short video per kind of grind, rendered once every cell is down (the cells ran alone):
+# 320x240, played faster than real time.
+videos=()
+mkdir -p "$out/report/videos"
+video() {  # video NAME BAG PART SPEED
+  [ -d "$2" ] || return 0
+  if geo-dmp video "$2" --part "$3" --size 320x240 --speed "$4" --out "$out/report/videos/$1.mp4" \
+      > "$out/report/videos/$1.log" 2>&1; then
+    videos+=(--video "$1=$out/report/videos/$1.mp4")
+  else
+    say "   the video of $1 failed (see $out/report/videos/$1.log)"
+  fi
+}
+say "   videos"
+[ "$surface" = 0 ] || { video diagonal "$cell/grinds/diagonal" coated 2; video coverage_field "$cell/coverage/field" coated 8; }
+video chamfer_geo "$ccell/grinds/geo" chamfer 2
 geo-dmp report --out "$out/report" \
   --grinds "${surface_bags[@]}" --part coated \
-  "${removal[@]}" "${quality[@]}" \
+  "${removal[@]}" "${quality[@]}" "${videos[@]}" \
   --chamfer "${chamfer_bags[@]}" \
   --chamfer-experiment "$out/chamfer/results.json" \
   "${failed[@]}"

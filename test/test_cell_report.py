@@ -282,6 +282,13 @@ def test_report_shows_what_the_grinds_removed_and_the_chamfer_quality(tmp_path, 
     assert stats["paint_removed_fraction"] > 0.5  # the box is the pass's own track
     assert "](../rm/paint_after.png)" in row
     assert "## Chamfer quality" in md and "| geo | 45.0 |" in md
+    # --video NAME=MP4: linked relative to the report; a missing file is refused.
+    (tmp_path / "v.mp4").write_bytes(b"\x00")
+    assert main(["report", "--out", str(out), "--removal", f"line={tmp_path / 'rm'}", "--video",
+                 f"line={tmp_path / 'v.mp4'}"]) == 0
+    assert "- [line](../v.mp4)" in (out / "report.md").read_text()
     capsys.readouterr()
+    assert main(["report", "--out", str(out), "--removal", f"line={tmp_path / 'rm'}", "--video", "x=missing.mp4"]) == 2
+    assert "expected NAME=MP4 with an existing file" in capsys.readouterr().err
     assert main(["report", "--out", str(out), "--removal", f"x={tmp_path / 'nothing'}"]) == 2
     assert "removal.json not found" in capsys.readouterr().err

@@ -18,6 +18,8 @@ def _add(p: argparse.ArgumentParser) -> None:
                    help="a `geo-dmp removal` output folder to summarize (repeatable): paint removed, putty worn, maps")
     p.add_argument("--chamfer-quality", default=None, metavar="DIR",
                    help="a `geo-dmp chamfer-quality` output folder: its table goes into the report")
+    p.add_argument("--video", action="append", default=[], metavar="NAME=MP4",
+                   help="a `geo-dmp video` of a grind (repeatable): linked in the report")
     p.add_argument("--failed", action="append", default=[], metavar="NAME=REASON",
                    help="a grind that did not complete and why (repeatable): listed in the report instead of left out")
 
@@ -78,7 +80,13 @@ def _run(args: argparse.Namespace) -> int:
         if not qpath.is_file():
             raise CliError(f"--chamfer-quality {args.chamfer_quality}: {qpath} not found (write it with geo-dmp chamfer-quality)")
         quality = qpath.read_text()
-    path = write_report(args.out, results, extra, failed, removal, quality)
+    videos = {}
+    for item in args.video:
+        name, sep, mp4 = item.partition("=")
+        if not sep or not name.strip() or not Path(mp4).is_file():
+            raise CliError(f"--video {item!r}: expected NAME=MP4 with an existing file")
+        videos[name.strip()] = Path(mp4).resolve()
+    path = write_report(args.out, results, extra, failed, removal, quality, videos)
     print(path.read_text())
     return 0
 

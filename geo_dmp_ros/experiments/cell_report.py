@@ -13,6 +13,7 @@ below 0.98) is flagged as not representative.
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -413,11 +414,12 @@ def removal_table(removal: dict[str, dict[str, Any]], out_dir: Path) -> list[str
 
 def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], Streams]], extra: dict[str, Any] | None = None,
                  failed: dict[str, str] | None = None, removal: dict[str, dict[str, Any]] | None = None,
-                 chamfer_quality: str | None = None) -> Path:
+                 chamfer_quality: str | None = None, videos: dict[str, Path] | None = None) -> Path:
     """Markdown + JSON + PNGs for a list of (name, metrics, streams); ``failed`` maps the grinds
     that did not complete (no bag to measure) to the reason, listed in the markdown and JSON;
     ``removal`` maps names to ``geo-dmp removal`` results (paint removed, putty worn);
-    ``chamfer_quality`` is the markdown of ``geo-dmp chamfer-quality``, included as it is."""
+    ``chamfer_quality`` is the markdown of ``geo-dmp chamfer-quality``, included as it is;
+    ``videos`` maps names to MP4 files (``geo-dmp video``), linked relative to the report."""
     from .plotting import pyplot
 
     plt = pyplot()
@@ -478,6 +480,9 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
     if chamfer_quality:
         # Its own headings one level down.
         md += "\n" + "\n".join("#" + line if line.startswith("#") else line for line in chamfer_quality.splitlines()) + "\n"
+    if videos:
+        md += ("\n## Videos of the grinds (`geo-dmp video`, from each bag's ground truth)\n\n"
+               + "\n".join(f"- [{n}]({os.path.relpath(v, out)})" for n, v in videos.items()) + "\n")
     if extra:
         md += "\n" + "\n".join(f"- {k}: {v}" for k, v in extra.items()) + "\n"
     (out / "report.md").write_text(md)
