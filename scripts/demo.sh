@@ -10,9 +10,11 @@
 #      (the baseline), and what each removed (Preston's law)       -> OUT/surface_cell/
 #   3. the chamfer cell: one demonstration of the edge, reproduced with geo and with quat
 #                                                                        -> OUT/chamfer_cell/
-#   4. the report: markdown + JSON + PNGs, and one short video per kind of grind (a grind
-#      across the paint step, the encoded-force coverage, the geo chamfer)  -> OUT/report/
+#   4. the report: markdown + JSON + PNGs; with --videos also one short video per kind of
+#      grind (across the paint step, the encoded-force coverage, the geo chamfer: about 70 s
+#      more, which takes the main job past 10 minutes here)              -> OUT/report/
 # Usage: scripts/demo.sh [OUT] [--passes N] [--coverage-width M] [--skip-offline] [--skip-surface] [--lockstep]
+#          [--videos]
 # --lockstep runs every cell in lockstep (simulated time waits for the controller: the grinds'
 # results do not depend on the machine's load; see scripts/cell_up.sh). The default is real
 # time, as a real arm runs.
@@ -20,10 +22,11 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
 source "$root/scripts/env.sh"
-out="$root/out/demo" passes=7 cov_width=0.045 offline=1 surface=1 lockstep=()
+out="$root/out/demo" passes=7 cov_width=0.045 offline=1 surface=1 lockstep=() with_videos=0
 while [ $# -gt 0 ]; do
   case $1 in
     --lockstep) lockstep=(--lockstep); shift ;;
+    --videos) with_videos=1; shift ;;
     --passes) passes=$2; shift 2 ;;
     --coverage-width) cov_width=$2; shift 2 ;;
     --skip-offline) offline=0; shift ;;
@@ -179,12 +182,12 @@ if [ -d "$ccell/grinds/geo" ] && [ -d "$ccell/grinds/quat" ]; then
     > "$ccell/logs/chamfer_quality.log" 2>&1 && quality=(--chamfer-quality "$out/chamfer_quality") \
     || say "   chamfer quality failed (see $ccell/logs/chamfer_quality.log)"
 fi
-# One short video per kind of grind, rendered once every cell is down (the cells ran alone):
-# 320x240, played faster than real time.
+# With --videos, one short video per kind of grind, rendered once every cell is down (the cells
+# ran alone): 320x240, played faster than real time.
 videos=()
-mkdir -p "$out/report/videos"
 video() {  # video NAME BAG PART SPEED
-  [ -d "$2" ] || return 0
+  [ "$with_videos" = 1 ] && [ -d "$2" ] || return 0
+  mkdir -p "$out/report/videos"
   if geo-dmp video "$2" --part "$3" --size 320x240 --speed "$4" --out "$out/report/videos/$1.mp4" \
       > "$out/report/videos/$1.log" 2>&1; then
     videos+=(--video "$1=$out/report/videos/$1.mp4")
@@ -192,7 +195,7 @@ video() {  # video NAME BAG PART SPEED
     say "   the video of $1 failed (see $out/report/videos/$1.log)"
   fi
 }
-say "   videos"
+[ "$with_videos" = 0 ] || say "   videos"
 [ "$surface" = 0 ] || { video diagonal "$cell/grinds/diagonal" coated 2; video coverage_field "$cell/coverage/field" coated 8; }
 video chamfer_geo "$ccell/grinds/geo" chamfer 2
 geo-dmp report --out "$out/report" \
