@@ -214,3 +214,24 @@ __all__: Sequence[str] = [
     "BEST_EFFORT", "RELIABLE", "Probe", "StreamPublisher", "bag_path_of", "read_log", "ros_env",
     "start_node", "stop_process", "wait_exit",
 ]
+
+
+def start_grinding_nodes(run: Path, sh: Callable[..., subprocess.CompletedProcess], demo_dir: Path) -> None:
+    """In a cell that scripts/cell_up.sh brought up in ``run``: start surface_encoder (on the
+    bags in ``demo_dir``), trajectory_generator and dmp_stepper (disc tool) with
+    scripts/start_node.sh, wait for their services and encode. ``sh(*args, timeout=...)`` runs a
+    command on the cell's domain."""
+    root = Path(__file__).resolve().parents[1]
+    for node, params in (("surface_encoder", [f"demo_dir:={demo_dir}", f"model_path:={run}/model.npz"]),
+                         ("trajectory_generator", []), ("dmp_stepper", ["tool_frame:=tool_disc_tcp"])):
+        args: list[Any] = [root / "scripts/start_node.sh", run, node]
+        for p in params:
+            args += ["-p", p]
+        started = sh(*args)
+        assert started.returncode == 0, started.stderr
+    py = [sys.executable, "-m"]
+    waited = sh(*py, "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",
+                "/surface_encoder/encode", "/trajectory_generator/plan_grind", "/dmp_stepper/start", timeout=120)
+    assert waited.returncode == 0, waited.stderr
+    enc = sh(*py, "geo_dmp_ros.tools.call_trigger", "/surface_encoder/encode", "--timeout", "300", timeout=320)
+    assert enc.returncode == 0, enc.stderr

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from bag_ros_helpers import Probe
+from bag_ros_helpers import Probe, start_grinding_nodes
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.nodes.controller_status import CONTROLLER_STATUS_QOS
 from geo_dmp_ros.nodes.grind_motion import plan_request
@@ -93,17 +93,7 @@ def test_grind_service_runs_refuses_and_cancels(tmp_path):
     probe = None
     try:
         assert up.returncode == 0, up.stderr
-        for node, params in (("surface_encoder", [f"demo_dir:={BAGS}", f"model_path:={run}/model.npz"]),
-                             ("trajectory_generator", []), ("dmp_stepper", ["tool_frame:=tool_disc_tcp"])):
-            args = [ROOT / "scripts/start_node.sh", run, node]
-            for p in params:
-                args += ["-p", p]
-            assert _sh(*args).returncode == 0
-        py = [sys.executable, "-m", "geo_dmp_ros.tools."]
-        assert _sh(py[0], py[1], py[2] + "wait_for", "--quiet", "--timeout", "90", "--services",
-                   "/surface_encoder/encode", "/trajectory_generator/plan_grind", "/dmp_stepper/start").returncode == 0
-        enc = _sh(py[0], py[1], py[2] + "call_trigger", "/surface_encoder/encode", "--timeout", "300", timeout=320)
-        assert enc.returncode == 0, enc.stderr
+        start_grinding_nodes(run, _sh, BAGS)
         probe = SequencerProbe()
         part = get_freeform_part("curved")
 

@@ -73,6 +73,7 @@ class PassProbe(LightProbe):
         self.echo = False
         self.hold: PoseStamped | None = None
         self.last_msg: PoseStamped | None = None
+        self.last_pose_t = 0.0  # time.monotonic() of the last set-point received
         self.pub_ctl = n.create_publisher(String, CONTROLLER_STATUS, CONTROLLER_STATUS_QOS)
         self.pub_tool = n.create_publisher(PoseStamped, "tool_pose", qos_profile_sensor_data)
         n.create_subscription(String, f"{STEPPER}/status", lambda m: self.status.append(m.data), STATUS_QOS)
@@ -83,6 +84,7 @@ class PassProbe(LightProbe):
 
     def _on_pose(self, msg: PoseStamped) -> None:
         self.poses += 1
+        self.last_pose_t = time.monotonic()
         self.last_msg = msg
         if self.poses % 4:
             return
@@ -247,8 +249,8 @@ def test_a_stepper_frozen_for_a_second_resumes_instead_of_jumping_ahead(stepper)
     assert probe.call(f"{STEPPER}/start").success
     assert probe.spin_until(lambda: bool(probe.progress) and probe.progress[-1] > 0.2, 30.0), probe.status[mark:]
     os.kill(proc.pid, signal.SIGSTOP)
-    try:
-        time.sleep(1.0)
+    try:  # frozen until no set-point has come for 1 s
+        assert probe.spin_until(lambda: time.monotonic() - probe.last_pose_t >= 1.0, 10.0)
     finally:
         os.kill(proc.pid, signal.SIGCONT)
     end = probe.wait_ended(30.0, since=mark)

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 
+from bag_ros_helpers import start_grinding_nodes
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.experiments.cell_report import grind_metrics
 
@@ -46,18 +47,7 @@ def _grind_in(profile: str, run: Path) -> dict:
              "--record-topics", TOPICS[profile], "--lockstep", *extra)
     try:
         assert up.returncode == 0, up.stderr
-        for node, params in (("surface_encoder", [f"demo_dir:={BAGS}", f"model_path:={run}/model.npz"]),
-                             ("trajectory_generator", []), ("dmp_stepper", ["tool_frame:=tool_disc_tcp"])):
-            args = [ROOT / "scripts/start_node.sh", run, node]
-            for p in params:
-                args += ["-p", p]
-            assert _sh(domain, *args).returncode == 0
-        py = [sys.executable, "-m"]
-        assert _sh(domain, *py, "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",
-                   "/surface_encoder/encode", "/trajectory_generator/plan_grind", "/dmp_stepper/start").returncode == 0
-        enc = _sh(domain, *py, "geo_dmp_ros.tools.call_trigger", "/surface_encoder/encode", "--timeout", "300",
-                  timeout=320)
-        assert enc.returncode == 0, enc.stderr
+        start_grinding_nodes(run, lambda *a, **kw: _sh(domain, *a, **kw), BAGS)
         part = get_freeform_part("curved")
         a, b = part.point(0.65, -0.04), part.point(0.65, 0.04)
         g = _sh(domain, ROOT / "scripts/grind.sh", run, *a, *b, timeout=300)

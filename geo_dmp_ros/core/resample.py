@@ -49,6 +49,14 @@ def smooth_quaternions(q: ArrayLike, window: int, order: int = 3) -> Array:
     return sm / np.linalg.norm(sm, axis=1, keepdims=True)
 
 
+def interp_rows(u_new: ArrayLike, u: ArrayLike, rows: ArrayLike) -> Array:
+    """Each column of ``rows`` (N, K) linearly interpolated at ``u_new`` (M,) (or a scalar)
+    from the increasing ``u`` (N,): (M, K)."""
+    u_new = np.atleast_1d(np.asarray(u_new, float))
+    rows = np.asarray(rows, float)
+    return np.stack([np.interp(u_new, u, rows[:, j]) for j in range(rows.shape[1])], axis=1)
+
+
 def interp_quaternions(u_new: ArrayLike, u: ArrayLike, q: ArrayLike) -> Array:
     """Interpolate sign-continuous quaternions at u_new (normalized linear = nlerp), (M, 4)."""
     qc = quat.make_continuous(np.asarray(q, dtype=float))

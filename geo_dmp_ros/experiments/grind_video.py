@@ -43,7 +43,8 @@ from numpy.typing import NDArray
 from ..core import quaternion as quat
 from ..core.demonstration import stamps_usable
 from ..core.removal import DEFAULT_CELL, DEFAULT_CONTACT_N, KP_DEFAULT, HeightMap, get_footprint, preston_removal
-from ..io.bag_reader import BagInfo, open_bag, read_topics
+from ..core.resample import interp_rows
+from ..io.bag_reader import BagInfo, header_stamp_ns, open_bag, read_topics
 from ..robot import model as desc
 from .cell_report import moving_average
 
@@ -145,9 +146,6 @@ class GroundTruth:
         return float(self.t_joints[0]), float(self.t_joints[-1])
 
 
-def _stamp_ns(m: Any) -> int:
-    return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
-
 
 def _joint_rows(info: BagInfo, msgs: list[tuple[Any, Any]]) -> Array:
     """Joint positions (N, 7) in the chain order, matched by name (a message without names
@@ -205,7 +203,7 @@ def read_ground_truth(bag: str | os.PathLike[str]) -> GroundTruth:
             raise ValueError(f"{info.path}: /{n} is {info.topics[f'/{n}'].msgtype}, expected {TOPIC_TYPES[n]}")
     data = read_topics(info, wanted)
     js, poses, wrenches = (data[n] for n in GROUND_TRUTH_TOPICS)
-    stamps = [np.array([_stamp_ns(m) for _, m in data[n]], dtype=np.int64) for n in GROUND_TRUTH_TOPICS]
+    stamps = [np.array([header_stamp_ns(m) for _, m in data[n]], dtype=np.int64) for n in GROUND_TRUTH_TOPICS]
     if all(stamps_usable(st) for st in stamps):
         times, clock = stamps, "header stamps"
     else:  # no usable stamps: when the recorder got the messages
@@ -223,8 +221,8 @@ def read_ground_truth(bag: str | os.PathLike[str]) -> GroundTruth:
     p_des, t_cmd, fn_cmd = np.zeros((0, 3)), np.zeros(0), np.zeros(0)
     if setpoints:
         dp, dw = data["grind/desired_pose"], data["grind/desired_wrench"]
-        st_dp = np.array([_stamp_ns(m) for _, m in dp], dtype=np.int64)
-        st_dw = np.array([_stamp_ns(m) for _, m in dw], dtype=np.int64)
+        st_dp = np.array([header_stamp_ns(m) for _, m in dp], dtype=np.int64)
+        st_dw = np.array([header_stamp_ns(m) for _, m in dw], dtype=np.int64)
         if not (clock == "header stamps" and stamps_usable(st_dp) and stamps_usable(st_dw)):
             st_dp = np.array([r.log_time_ns for r, _ in dp], dtype=np.int64)
             st_dw = np.array([r.log_time_ns for r, _ in dw], dtype=np.int64)
@@ -352,10 +350,6 @@ def frame_times(span: tuple[float, float], fps: float, speed: float, start: floa
     n = int(np.floor((t1 - t0) * fps / speed + 1e-9)) + 1
     return t0 + np.arange(n) * (speed / fps)
 
-
-def _interp_rows(t: Array | float, tk: Array, rows: Array) -> Array:
-    t = np.atleast_1d(np.asarray(t, float))
-    return np.stack([np.interp(t, tk, rows[:, j]) for j in range(rows.shape[1])], axis=1)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -636,8 +630,8 @@ class GrindRenderer:
             if get_freeform_part(opts.part).coating is not None:
                 inside = (gt.t_wrench >= gt.t_pose[0]) & (gt.t_wrench <= gt.t_pose[-1])
                 tw = gt.t_wrench[inside]
-                p = _interp_rows(tw, gt.t_pose, gt.p)
-                ax = _interp_rows(tw, gt.t_pose, gt.axis)
+                p = interp_rows(tw, gt.t_pose, gt.p)
+                ax = interp_rows(tw, gt.t_pose, gt.axis)
                 ax /= np.linalg.norm(ax, axis=1, keepdims=True)
                 self.painter = CoatingPainter(m, opts.part, opts.tool, tw, p, ax, gt.fn[inside], opts.kp,
                                               opts.contact_n, opts.cell)
@@ -662,8 +656,8 @@ class GrindRenderer:
         gt, m, d = self.gt, self.model, self.data
         if fn < ARROW_MIN_N or not (gt.t_pose[0] <= t <= gt.t_pose[-1]):
             return
-        p = _interp_rows(t, gt.t_pose, gt.p)[0]
-        ax = _interp_rows(t, gt.t_pose, gt.axis)[0]
+        p = interp_rows(t, gt.t_pose, gt.p)[0]
+        ax = interp_rows(t, gt.t_pose, gt.axis)[0]
         ax /= np.linalg.norm(ax)
         # Beside the tool on the camera's side, standing on the part (a ray down the tool axis).
         v = d.cam_xpos[self._cam] - p
@@ -683,7 +677,7 @@ class GrindRenderer:
         import mujoco
 
         gt, m, d, opts = self.gt, self.model, self.data, self.opts
-        d.qpos[self._qadr] = _interp_rows(t, gt.t_joints, gt.q)[0]
+        d.qpos[self._qadr] = interp_rows(t, gt.t_joints, gt.q)[0]
         mujoco.mj_forward(m, d)
         if self.painter is not None:
             self.painter.advance(t)
@@ -708,7 +702,7 @@ class GrindRenderer:
             _add_geom(scene, capsule, self.trace_w, a, b, TRACE_RGBA)
         if done and gt.t_pose[0] <= t <= gt.t_pose[-1] and gt.grinding(np.array([t]), np.array([fn]), opts.contact_n)[0]:
             # on to where the tool is now
-            now = _interp_rows(t, gt.t_pose, gt.p - 0.001 * gt.axis)[0]
+            now = interp_rows(t, gt.t_pose, gt.p - 0.001 * gt.axis)[0]
             if np.linalg.norm(now - tb[done - 1]) < TRACE_BREAK:
                 _add_geom(scene, capsule, self.trace_w, tb[done - 1], now, TRACE_RGBA)
         self._arrow(scene, t, fn)

@@ -34,7 +34,8 @@ from ..core.demonstration import Demonstration, sorted_unique, stamps_usable
 from ..core.parts import get_freeform_part
 from ..core.removal import (DEFAULT_CELL, DEFAULT_CONTACT_N, GONE_TOL, KP_DEFAULT, HeightMap, RemovalRun,
                             ToolFootprint, get_footprint, preston_removal)
-from ..io.bag_reader import BagInfo, MissingTopicError, open_bag, read_topics
+from ..core.resample import interp_rows
+from ..io.bag_reader import BagInfo, MissingTopicError, header_stamp_ns, open_bag, read_topics
 
 Array = NDArray[np.float64]
 
@@ -83,9 +84,6 @@ def _z_axes(q: Array) -> Array:
     return quat.rotate(q, np.array([0.0, 0.0, 1.0]))
 
 
-def _stamp_ns(m: Any) -> int:
-    return int(m.header.stamp.sec) * 1_000_000_000 + int(m.header.stamp.nanosec)
-
 
 def _pose_and_force(info: BagInfo, topics: tuple[str, str], force_sign: float, what: str
                     ) -> tuple[NDArray[np.int64], Array, Array, NDArray[np.int64], Array]:
@@ -103,8 +101,8 @@ def _pose_and_force(info: BagInfo, topics: tuple[str, str], force_sign: float, w
             raise ValueError(f"{info.path}: no {what}: /{name} has no messages")
     data = read_topics(info, topics)
     poses, wrenches = data[topics[0]], data[topics[1]]
-    st_p = np.array([_stamp_ns(m) for _, m in poses], dtype=np.int64)
-    st_w = np.array([_stamp_ns(m) for _, m in wrenches], dtype=np.int64)
+    st_p = np.array([header_stamp_ns(m) for _, m in poses], dtype=np.int64)
+    st_w = np.array([header_stamp_ns(m) for _, m in wrenches], dtype=np.int64)
     if stamps_usable(st_p) and stamps_usable(st_w):
         tp, tw = st_p, st_w
     else:  # no usable stamps: when the recorder got the messages
@@ -116,9 +114,6 @@ def _pose_and_force(info: BagInfo, topics: tuple[str, str], force_sign: float, w
     fn = force_sign * np.array([m.wrench.force.z for _, m in wrenches], float)
     return tp, p, q, tw, fn
 
-
-def _interp_rows(t: Array, tk: Array, rows: Array) -> Array:
-    return np.stack([np.interp(t, tk, rows[:, j]) for j in range(rows.shape[1])], axis=1)
 
 
 def read_ground_truth(bag: str | Path) -> ToolSamples:
@@ -141,9 +136,9 @@ def read_ground_truth(bag: str | Path) -> ToolSamples:
     t0 = int(tw[inside][0])
     t = (tw[inside] - t0) * 1e-9
     tps = (tp - t0) * 1e-9
-    axis = _interp_rows(t, tps, _z_axes(q))  # (the axis does not depend on q's sign)
+    axis = interp_rows(t, tps, _z_axes(q))  # (the axis does not depend on q's sign)
     axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-    return ToolSamples(str(bag), "ground_truth", t, _interp_rows(t, tps, p), axis, fn[inside], BAG_MAX_GAP)
+    return ToolSamples(str(bag), "ground_truth", t, interp_rows(t, tps, p), axis, fn[inside], BAG_MAX_GAP)
 
 
 def read_setpoints(bag: str | Path) -> ToolSamples:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..core.demonstration import Demonstration, stamps_usable
-from .bag_reader import BagInfo, open_bag, read_topics
+from .bag_reader import BagInfo, header_stamp_ns, open_bag, read_topics
 from .bag_writer import BagSummary, BagWriter, default_typestore
 
 POSE_TYPE = "geometry_msgs/msg/PoseStamped"
@@ -28,19 +28,15 @@ WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
 DEFAULT_START_NS = 1_704_067_200 * 10**9
 
 
-def _stamp_ns(header: Any) -> int:
-    return int(header.stamp.sec) * 10**9 + int(header.stamp.nanosec)
-
-
 def _times(raws: list[Any], msgs: list[Any], source: str) -> np.ndarray:
     if source == "header":
-        return np.array([_stamp_ns(m.header) for m in msgs], dtype=np.int64)
+        return np.array([header_stamp_ns(m) for m in msgs], dtype=np.int64)
     return np.array([r.log_time_ns for r in raws], dtype=np.int64)
 
 
 def _header_usable(msgs: list[Any]) -> bool:
     """Header stamps are usable when all are set and they never go backwards."""
-    return stamps_usable([_stamp_ns(m.header) for m in msgs])
+    return stamps_usable([header_stamp_ns(m) for m in msgs])
 
 
 def read_demo_bag(

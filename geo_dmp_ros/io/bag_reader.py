@@ -403,6 +403,11 @@ def iter_messages(
         yield raw, msg
 
 
+def header_stamp_ns(msg: Any) -> int:
+    """Integer nanoseconds of a decoded stamped message's ``header.stamp``."""
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
 def read_topics(
     path: str | os.PathLike[str] | BagInfo, topics: Sequence[str]
 ) -> dict[str, list[tuple[BagMessage, Any]]]:
@@ -421,7 +426,7 @@ def read_topics(
     return {t: by_bag[n] for t, n in names.items()}
 
 
-__all__ = [
+__all__ = ["header_stamp_ns", 
     "BagInfo",
     "BagMessage",
     "CorruptBagError",

@@ -270,6 +270,7 @@ class ImpedanceController(Node):
                 float(v["estimate_settle"]), float(v["estimate_lag"]))) if v["force_estimate"] else None)
         except ValueError as exc:
             raise ValueError(f"impedance_controller: driver profile: {exc}") from None
+        self._convert_wrench = not self.profile.identity_wrench  # the 1 kHz path skips a no-op
         self.tool_frames = tuple(dict.fromkeys([str(v["tool_frame"]) or robot.tcp_frame, "tool"]))
         self.sensor_frame = str(v["sensor_frame"])
         self.controller = GrindingController(robot, law_params)
@@ -301,6 +302,7 @@ class ImpedanceController(Node):
         # presses: a moving arm's F/T reading carries the tool's inertia, a few newtons of
         # zero-mean ripple that is not contact (the law's limits use each raw reading).
         self._fn_recent: deque[tuple[int, float]] = deque()  # (stamp ns, fn) over PRESSING_WINDOW_NS
+        self._fn_sum = 0.0  # their sum
         self._pose_target: tuple[np.ndarray, np.ndarray] | None = None
         self._fn_target = 0.0
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None  # jump reference
@@ -486,7 +488,8 @@ class ImpedanceController(Node):
         except safety.Rejected as rej:
             self._reject("ft_sensor/wrench", rej)
             return
-        w = self.profile.wrench_to_sensor(w)
+        if self._convert_wrench:
+            w = self.profile.wrench_to_sensor(w)
         if self._estimate is not None:
             w = self._estimate.correct(w, stamp_ns * 1e-9, force_asked=self._fn_target > 0.0)
         self._wrench = w
@@ -497,9 +500,12 @@ class ImpedanceController(Node):
         recent = self._fn_recent
         if recent and stamp_ns < recent[-1][0]:
             recent.clear()  # the driver's clock went back (it restarted)
-        recent.append((stamp_ns, float(-w[2])))
+            self._fn_sum = 0.0
+        fn = float(-w[2])
+        recent.append((stamp_ns, fn))
+        self._fn_sum += fn
         while recent[0][0] < stamp_ns - PRESSING_WINDOW_NS:
-            recent.popleft()
+            self._fn_sum -= recent.popleft()[1]
         self._stamp_ns["wrench"] = stamp_ns
         self.supervisor.on_wrench(stamp_ns * 1e-9 if self.lockstep else t)
 
@@ -735,8 +741,7 @@ class ImpedanceController(Node):
         # Contact felt: the 20 ms mean above the contact threshold (an arm accelerating in the air
         # reads its tool's inertia, over a newton at the start of a fast move; a touch below the
         # threshold with no force wanted is safe to hold).
-        recent = self._fn_recent
-        if recent and sum(fn for _, fn in recent) / len(recent) > ctl.params.contact_force:
+        if self._fn_recent and self._fn_sum / len(self._fn_recent) > ctl.params.contact_force:
             return True
         if ctl.in_fault:
             return not ctl.retract_done

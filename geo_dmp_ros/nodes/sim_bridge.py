@@ -365,7 +365,7 @@ class SimBridge(Node):
             w = self.estimator.reading()
         if not state_due:
             return None
-        return self.profile.wrench_from_sensor(w).tolist()
+        return (self.profile.wrench_from_sensor(w) if self.true_wrench else w).tolist()
 
     def _publish(self, n: int) -> None:
         stamp_ns = self._stamp_ns()
