@@ -9,7 +9,7 @@ from geo_dmp_ros.core import quaternion as quat
 from geo_dmp_ros.core.demonstration import Demonstration
 from geo_dmp_ros.core.dmp.euclidean import EuclideanDMP
 from geo_dmp_ros.core.dmp.orientation import OrientationDMP, unwrapped_goal_errors
-from geo_dmp_ros.core.dmp.riemannian import RiemannianDMP
+from geo_dmp_ros.core.dmp.goal_error import GoalErrorDMP
 from geo_dmp_ros.core.rollout import closed_loop
 from geo_dmp_ros.core.skill import SynchronizedSkill, TimeIndexedSkill, fit_skill
 from geo_dmp_ros.experiments.chamfer import path_errors
@@ -136,7 +136,7 @@ def test_time_based_quat_and_riemannian_fit_their_demo(chamfer_clean_short):
     from geo_dmp_ros.core.resample import interp_quaternions
 
     q = interp_quaternions(t, d.t - d.t[0], d.q)
-    for cls in (OrientationDMP, RiemannianDMP):
+    for cls in (OrientationDMP, GoalErrorDMP):
         dmp = cls.fit(t, q, n_basis=60)
         _, qq, _ = dmp.rollout(n=1500)
         assert quat.angle_error_deg(q, qq).max() < 0.5, cls.__name__

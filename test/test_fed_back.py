@@ -8,7 +8,7 @@ from geo_dmp_ros.core import quaternion as quat
 from geo_dmp_ros.core.dmp.euclidean import EuclideanDMP
 from geo_dmp_ros.core.dmp.fed_back import FedBackEuclidean, FedBackQuat, FedBackRiemannian
 from geo_dmp_ros.core.dmp.orientation import OrientationDMP
-from geo_dmp_ros.core.dmp.riemannian import RiemannianDMP
+from geo_dmp_ros.core.dmp.goal_error import GoalErrorDMP
 
 DU = 0.004
 
@@ -78,7 +78,7 @@ def test_fed_back_quat_matches_the_dmp_step(motion):
 
 def test_fed_back_riemannian_matches_the_error_dmp_step(motion):
     t, _p, q = motion
-    dmp = RiemannianDMP.fit(t, q, smooth=25)
+    dmp = GoalErrorDMP.fit(t, q, smooth=25)
     fed = FedBackRiemannian(dmp, DU, len(t))
     meas = _measured(q, np.random.default_rng(4))
     r, e_prev, z = None, None, np.zeros(3)

@@ -2,7 +2,7 @@
 
 :class:`SynchronizedSkill` is the paper's method done so that its synchronization claim holds
 (METHOD.md section 7): AL-DMP for position in arc length s, Geo-DMP for orientation in
-geodesic length l, force regressed on the same progress, all read from **one** progress
+geodesic length l (both fitted in :mod:`.geo_dmp`), force regressed on the same progress, all read from **one** progress
 variable lambda (combined length, d lambda^2 = ds^2 + (rho dl)^2). lambda advances at the
 demonstrated (or a commanded) feed rate, and only while the robot keeps up: the measured pose
 is projected onto the path at every step and the phase stops while the tracking error is large.
@@ -29,9 +29,10 @@ from . import quaternion as quat
 from .demonstration import Demonstration
 from .dmp.euclidean import EuclideanDMP
 from .dmp.fed_back import FedBackComponents, FedBackEuclidean, FedBackQuat, FedBackRiemannian
+from .dmp.goal_error import GoalErrorDMP
 from .dmp.orientation import OrientationDMP
-from .dmp.riemannian import RiemannianDMP
 from .force_profile import ForceProfile
+from .geo_dmp import GeoForm, fit_al_dmp, fit_geo_dmp
 from .resample import (DEFAULT_RHO, PhaseReference, build_reference, interp_quaternions, resample_uniform_time,
                        savgol, smooth_quaternions)
 
@@ -39,10 +40,6 @@ Array = NDArray[np.float64]
 
 Method = Literal["geo", "quat", "riemannian", "classical"]
 METHODS: tuple[str, ...] = ("geo", "quat", "riemannian", "classical")
-
-#: Below these totals a pass has no translation (m) or no rotation (rad) worth a DMP.
-_MIN_ARC = 1e-3
-_MIN_GEODESIC = np.deg2rad(0.5)
 
 
 @dataclass(frozen=True)
@@ -99,7 +96,7 @@ class SynchronizedSkill:
         The demonstration resampled in progress.
     position : EuclideanDMP or None
         AL-DMP over arc length; None when the pass does not translate.
-    orientation : RiemannianDMP or OrientationDMP or None
+    orientation : GoalErrorDMP or OrientationDMP or None
         Geo-DMP over geodesic length; None when the pass does not rotate. By default in
         goal-error coordinates (a linear DMP on e = 2 log(g * conj(q)) over l), which is stable
         for any remaining rotation; ``geo_form='s3'`` gives the paper's eq. 26 on S3, whose
@@ -116,7 +113,7 @@ class SynchronizedSkill:
 
     reference: PhaseReference
     position: EuclideanDMP | None
-    orientation: RiemannianDMP | OrientationDMP | None
+    orientation: GoalErrorDMP | OrientationDMP | None
     force: ForceProfile
     stop_error: float = 0.002
     max_lead: float = 0.004
@@ -143,7 +140,7 @@ class SynchronizedSkill:
         window_m: float = 0.02,
         window_rad: float = 0.35,
         a_z: float = 25.0,
-        geo_form: Literal["error", "s3"] = "error",
+        geo_form: GeoForm = "error",
     ) -> "SynchronizedSkill":
         """Learn the skill from one demonstration (or a planned reference).
 
@@ -163,25 +160,8 @@ class SynchronizedSkill:
             (rad): second derivatives in length amplify what noise the smoothing left.
         """
         ref = build_reference(demo, rho=rho, spacing=spacing, smooth_s=smooth_s)
-        position = None
-        if ref.s[-1] > _MIN_ARC:
-            keep = np.concatenate([[True], np.diff(ref.s) > 1e-12])
-            s_grid = np.linspace(0.0, ref.s[-1], max(int(ref.s[-1] / spacing) + 1, 16))
-            p_s = np.column_stack([np.interp(s_grid, ref.s[keep], ref.p[keep, i]) for i in range(3)])
-            position = EuclideanDMP.fit(s_grid, p_s, n_basis=n_basis, start_at_rest=False, a_z=a_z,
-                                        smooth=int(min(window_m, ref.s[-1] / 8) / (s_grid[1] - s_grid[0])) | 1)
-        orientation = None
-        if ref.l[-1] > _MIN_GEODESIC:
-            keep = np.concatenate([[True], np.diff(ref.l) > 1e-12])
-            l_grid = np.linspace(0.0, ref.l[-1], max(int(ref.l[-1] * rho / spacing) + 1, 200))
-            q_l = interp_quaternions(l_grid, ref.l[keep], ref.q[keep])
-            win = int(min(window_rad, ref.l[-1] / 8) / (l_grid[1] - l_grid[0])) | 1
-            if geo_form == "s3":
-                orientation = OrientationDMP.fit(l_grid, q_l, n_basis=n_basis, start_at_rest=False, a_z=a_z, smooth=win)
-            elif geo_form == "error":
-                orientation = RiemannianDMP.fit(l_grid, q_l, n_basis=n_basis, start_at_rest=False, a_z=a_z, smooth=win)
-            else:
-                raise ValueError(f"geo_form must be 'error' or 's3', got {geo_form!r}")
+        position = fit_al_dmp(ref, n_basis, spacing, window_m, a_z)
+        orientation = fit_geo_dmp(ref, n_basis, rho, spacing, window_rad, a_z, geo_form)
         force = ForceProfile.fit(ref.lam / ref.length, ref.fn, n_basis=n_basis)
         return cls(ref, position, orientation, force)
 
@@ -395,7 +375,7 @@ class TimeIndexedSkill:
         components, renormalized: the naive form the paper criticises).
     position : EuclideanDMP
         Classical DMP in time.
-    orientation : OrientationDMP or RiemannianDMP or EuclideanDMP
+    orientation : OrientationDMP or GoalErrorDMP or EuclideanDMP
     force : ForceProfile
     duration : float
         Demonstrated duration tau, s.
@@ -403,7 +383,7 @@ class TimeIndexedSkill:
 
     method: str
     position: EuclideanDMP
-    orientation: OrientationDMP | RiemannianDMP | EuclideanDMP
+    orientation: OrientationDMP | GoalErrorDMP | EuclideanDMP
     force: ForceProfile
     duration: float
     _tau: float = 1.0
@@ -431,11 +411,11 @@ class TimeIndexedSkill:
         t = d.t
         smooth_n = max(5, int(round(window_s * rate_hz)) | 1)
         position = EuclideanDMP.fit(t, d.p, n_basis=n_basis, smooth=smooth_n)
-        orientation: OrientationDMP | RiemannianDMP | EuclideanDMP
+        orientation: OrientationDMP | GoalErrorDMP | EuclideanDMP
         if method == "quat":
             orientation = OrientationDMP.fit(t, d.q, n_basis=n_basis, smooth=smooth_n)
         elif method == "riemannian":
-            orientation = RiemannianDMP.fit(t, d.q, n_basis=n_basis, smooth=smooth_n)
+            orientation = GoalErrorDMP.fit(t, d.q, n_basis=n_basis, smooth=smooth_n)
         else:
             orientation = EuclideanDMP.fit(t, d.q, n_basis=n_basis, smooth=smooth_n)
         force = ForceProfile.fit(t / t[-1], d.fn, n_basis=n_basis)
@@ -466,7 +446,7 @@ class TimeIndexedSkill:
             self._ori = FedBackComponents(ori.with_endpoints(
                 None if q0 is None else quat.as_quaternions(q0, "start orientation"),
                 None if goal_q is None else quat.as_quaternions(goal_q, "goal orientation")), du, n)
-        elif isinstance(ori, RiemannianDMP):
+        elif isinstance(ori, GoalErrorDMP):
             self._ori = FedBackRiemannian(ori.with_endpoints(q0, goal_q), du, n)
         else:
             self._ori = FedBackQuat(ori.with_endpoints(q0, goal_q), du, n)

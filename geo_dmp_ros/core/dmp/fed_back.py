@@ -16,7 +16,7 @@ from .. import quat_tuple as qt
 from ..quat_tuple import Q4
 from .euclidean import EuclideanDMP
 from .orientation import OrientationDMP
-from .riemannian import RiemannianDMP
+from .goal_error import GoalErrorDMP
 
 Vec = tuple[float, ...]
 
@@ -106,7 +106,7 @@ class FedBackQuat:
 class FedBackRiemannian:
     """A goal-error (Koutras-Doulgeri) DMP stepped from the measured orientation."""
 
-    def __init__(self, dmp: RiemannianDMP, du: float, n_steps: int) -> None:
+    def __init__(self, dmp: GoalErrorDMP, du: float, n_steps: int) -> None:
         self._dmp = dmp
         self._goal: Q4 = tuple(float(v) for v in dmp.goal)  # type: ignore[assignment]
         self._r: Q4 | None = None

@@ -23,7 +23,7 @@ Array = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
-class RiemannianDMP:
+class GoalErrorDMP:
     """A fitted Riemannian orientation DMP.
 
     Attributes
@@ -38,7 +38,7 @@ class RiemannianDMP:
 
     @classmethod
     def fit(cls, u: ArrayLike, q: ArrayLike, n_basis: int | None = None, a_z: float = 25.0, a_x: float = 3.0,
-            smooth: int = 15, start_at_rest: bool = True) -> "RiemannianDMP":
+            smooth: int = 15, start_at_rest: bool = True) -> "GoalErrorDMP":
         """Fit to q(u) on a uniform grid u (time in s; or geodesic length in rad for the
         Geo-DMP, with ``start_at_rest=False``)."""
         qq = quat.make_continuous(quat.as_quaternions(q, "orientations", tol=1e-2))
@@ -66,7 +66,7 @@ class RiemannianDMP:
         """q = conj(exp(e/2)) * g, shape (..., 4)."""
         return quat.multiply(quat.conjugate(quat.exp(0.5 * np.asarray(e, float))), self.goal)
 
-    def with_endpoints(self, q0: ArrayLike | None = None, goal: ArrayLike | None = None) -> "RiemannianDMP":
+    def with_endpoints(self, q0: ArrayLike | None = None, goal: ArrayLike | None = None) -> "GoalErrorDMP":
         """The same skill from a new start and/or to a new goal orientation."""
         g = self.goal if goal is None else quat.as_quaternions(goal, "goal orientation")
         new = replace(self, goal=g)
