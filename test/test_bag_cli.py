@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from geo_dmp_ros.core.demonstration import Demonstration
 from geo_dmp_ros.io.bag_demo import write_demo_bag
@@ -27,6 +28,7 @@ def _demo(n: int = 60) -> Demonstration:
     return Demonstration.from_arrays(t, p, q, 12 + np.cos(t))
 
 
+@pytest.mark.slow
 def test_import_info_export_round_trip(tmp_path: Path) -> None:
     demo = _demo()
     write_demo_csv(tmp_path / "in.csv", demo)
@@ -46,6 +48,7 @@ def test_import_info_export_round_trip(tmp_path: Path) -> None:
     np.testing.assert_allclose(back.fn, demo.fn, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_recover_and_errors(tmp_path: Path) -> None:
     write_demo_bag(tmp_path / "full", _demo(400))
     killed = tmp_path / "killed"
@@ -72,6 +75,7 @@ def test_recover_and_errors(tmp_path: Path) -> None:
     assert r.returncode == 2 and "no such bag" in r.stderr
 
 
+@pytest.mark.cell
 def test_bench_recorder_smoke(tmp_path: Path) -> None:
     """A 2 s run of `geo-dmp bench recorder` (the 60 s / 600 s runs are measurements, not tests)."""
     report = tmp_path / "r.json"

@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
@@ -105,6 +106,7 @@ def _wait_publishers(probe: Probe, sink: Sink, n: int, timeout: float = 20.0) ->
     assert probe.spin_until(lambda: all(s.get_publisher_count() >= n for s in sink.subs), timeout), "player not matched"
 
 
+@pytest.mark.cell
 def test_replays_counts_and_order(tmp_path: Path) -> None:
     bag = _make_bag(tmp_path / "rec")
     log = tmp_path / "player.log"
@@ -134,6 +136,7 @@ def test_replays_counts_and_order(tmp_path: Path) -> None:
     assert proc.returncode == 0, read_log(log)
 
 
+@pytest.mark.cell
 def test_topic_filter_loop_and_refused_bag_change(tmp_path: Path) -> None:
     bag = _make_bag(tmp_path / "small", n_wrench=50, n_joint=50, n_pose=7)
     broken = tmp_path / "killed"
@@ -174,6 +177,7 @@ def test_topic_filter_loop_and_refused_bag_change(tmp_path: Path) -> None:
     assert proc.returncode == 0, read_log(log)
 
 
+@pytest.mark.cell
 def test_replay_into_recorder_gives_same_bag(tmp_path: Path) -> None:
     src = _make_bag(tmp_path / "orig")
     plog, rlog = tmp_path / "player.log", tmp_path / "rec.log"
@@ -208,6 +212,7 @@ def test_replay_into_recorder_gives_same_bag(tmp_path: Path) -> None:
         assert per_topic(again, t) == per_topic(orig, t)  # byte-identical messages, same order
 
 
+@pytest.mark.cell
 def test_unreadable_bag_is_one_clear_error(tmp_path: Path) -> None:
     killed = tmp_path / "killed"
     killed.mkdir()
@@ -223,6 +228,7 @@ def test_unreadable_bag_is_one_clear_error(tmp_path: Path) -> None:
         assert want in read_log(log)
 
 
+@pytest.mark.cell
 def test_wait_for_subscribers_holds_playback_until_the_subscriber_is_matched(tmp_path: Path) -> None:
     """Not paused, and nobody listening yet: the player waits for the subscriptions, so a
     subscriber that appears 1.5 s later still gets every message from the first."""

@@ -27,6 +27,8 @@ from geo_dmp_ros.nodes.fault_probe import (CellProbe, Grinder, bridge_process, c
                                            controller_process)
 from geo_dmp_ros.robot.kinematics import RobotModel  # noqa: E402
 
+pytestmark = pytest.mark.cell
+
 # This module's ROS_DOMAIN_ID (the fault tests own 90-101); another run of the suite at the same
 # time (a second checkout, a developer's run) picks another with GEO_DMP_FAULT_TEST_DOMAIN.
 DOMAIN = int(os.environ.get("GEO_DMP_FAULT_TEST_DOMAIN", "90"))

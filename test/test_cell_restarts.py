@@ -2,13 +2,17 @@
 starting it again brings the cell back (the controller's and the driver's own kills are in
 test_cell_faults.py).
 
-One cell (scripts/cell_up.sh plus the encoder, the generator and the stepper, each its own
-process), three grinds across the curved part, one kill in each:
+One cell (scripts/cell_up.sh --lockstep plus the encoder, the generator and the stepper, each
+its own process), three grinds across the curved part, one kill in each. Lockstep, so that only
+the kills end a grind: in real time this VM's stalls (the hypervisor takes 45 % of the CPU under
+load, 60-150 ms at a time) tripped the controller's 50 ms set-point watchdog in the first grind
+beside a CPU hog.
 
 - the generator and the encoder: the running grind does not need them and ends normally; started
   again, they encode and plan again;
-- the stepper: the controller's set-point watchdog retracts (force off), the grind client says
-  the stepper went silent; started again (and the fault cleared), the next grind runs;
+- the stepper: the controller waits 3 s of wall time for the pressing stream's next set-point,
+  then its set-point watchdog retracts (force off); the grind client says the stepper went
+  silent; started again (and the fault cleared), the next grind runs;
 - the recorder while it records the grind: the grind ends normally, the killed bag recovers.
 """
 from __future__ import annotations
@@ -25,6 +29,8 @@ import pytest
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.io.bag_reader import open_bag
 from geo_dmp_ros.nodes.fault_probe import CellProbe
+
+pytestmark = pytest.mark.cell
 
 ROOT = Path(__file__).resolve().parents[1]
 DOMAIN = 87
@@ -114,7 +120,7 @@ def _others_alive(run: Path, killed: tuple[str, ...]) -> None:
 def test_sigkill_of_any_node_during_a_grind_leaves_the_cell_safe_and_restartable(tmp_path):
     run = tmp_path / "cell"
     up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", DOMAIN,
-            "--record-topics", TOPICS, timeout=240)
+            "--record-topics", TOPICS, "--lockstep", timeout=240)
     probe = None
     try:
         assert up.returncode == 0, up.stderr

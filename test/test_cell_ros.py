@@ -22,6 +22,8 @@ from geo_dmp_ros.core.parts import FREEFORM_PARTS  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
 from geo_dmp_ros.nodes.spinning import spin_for  # noqa: E402
 
+pytestmark = pytest.mark.cell
+
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 DOMAIN = 21  # this test's own ROS_DOMAIN_ID (robot-cell tests use 20-23)

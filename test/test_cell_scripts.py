@@ -1,6 +1,6 @@
 """The shell orchestration as a user runs it: cell_up.sh, record_demos.sh, cell_down.sh.
 
-One multi-process run on a free-form part: the cell comes up, one demonstrated pass is recorded
+One multi-process run on a free-form part (in lockstep): the cell comes up, one demonstrated pass is recorded
 to a bag, the cell goes down; the bag reads with ``read_demo_bag``, the tool pressed during the
 pass and stayed on the design surface, and none of the started processes is left running.
 Also: Ctrl-C while the cell comes up brings it down, and bad arguments are refused. Domain ids
@@ -50,7 +50,9 @@ def _stamp(msg) -> float:
 
 
 def _pids(run_dir: Path) -> dict[str, int]:
-    return {f.stem: int(f.read_text()) for f in (run_dir / "pids").glob("*.pid")}
+    """The PID files' PIDs (one being written, still empty, is left out)."""
+    texts = {f.stem: f.read_text().strip() for f in (run_dir / "pids").glob("*.pid")}
+    return {name: int(text) for name, text in texts.items() if text.isdigit()}
 
 
 def _logs(run_dir: Path) -> str:
@@ -60,18 +62,23 @@ def _logs(run_dir: Path) -> str:
     return "\n".join(out)
 
 
+@pytest.mark.cell
 def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path) -> None:
     run = tmp_path / "run"
     part = FREEFORM_PARTS["gentle"]
     # A shorter line (margin 6 cm, 170 mm): about 8 s of grinding. The desired force is
-    # recorded too, to tell the pass from the approach, the touch and the lift.
+    # recorded too, to tell the pass from the approach, the touch and the lift. In lockstep:
+    # in real time this VM's CPU, 45 % of it taken by the hypervisor under load, froze the
+    # demonstrator or the bridge for 60-150 ms and the pressing controller retracted (CI,
+    # 2026-12-16; 1 run in 4 beside a CPU hog).
     up = _script("cell_up.sh", str(run), "--part", "gentle", "--domain", "74", "--demo-param", "margin:=0.06",
-                 "--record-topics", "ft_sensor/wrench,tool_pose,grind/desired_wrench")
+                 "--record-topics", "ft_sensor/wrench,tool_pose,grind/desired_wrench", "--lockstep")
     pids = _pids(run)
     try:
         assert up.returncode == 0, up.stderr + _logs(run)
         assert set(pids) == set(NODES)
         assert (run / "env.sh").read_text().count("ROS_DOMAIN_ID=74") == 1
+        assert "GEO_DMP_LOCKSTEP=1" in (run / "env.sh").read_text()
         assert all(_running(pid) for pid in pids.values())
 
         rec = _script("record_demos.sh", str(run), "--passes", "1", "--timeout", "60")
@@ -112,19 +119,32 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path) -> N
     assert demo.fn[0] < 1.0 and demo.fn[-1] < 1.0  # starts and ends in the air
 
 
+@pytest.mark.cell
 def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path) -> None:
     run = tmp_path / "run"
-    # Its own session, so the "terminal" Ctrl-C can go to its whole foreground group.
-    proc = subprocess.Popen(["bash", str(SCRIPTS / "cell_up.sh"), str(run), "--domain", "75"],
+    # Its own session, so the "terminal" Ctrl-C can go to its whole foreground group. The nodes
+    # at normal niceness, and the bridge held stopped from its start until the Ctrl-C, so the
+    # cell is still coming up when it comes: at niceness -10 five importing nodes starved this
+    # process for seconds and the cell was up (cell_up exited 0) before the Ctrl-C was sent.
+    proc = subprocess.Popen(["bash", str(SCRIPTS / "cell_up.sh"), str(run), "--domain", "75", "--nice", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             start_new_session=True)
+    bridge = None
     try:
         deadline = time.monotonic() + 60.0
-        while len(_pids(run)) < len(NODES) and proc.poll() is None and time.monotonic() < deadline:
-            time.sleep(0.1)
+        while proc.poll() is None and time.monotonic() < deadline:
+            pids = _pids(run)
+            if bridge is None and "sim_bridge" in pids:
+                bridge = pids["sim_bridge"]
+                os.kill(bridge, signal.SIGSTOP)
+            if len(pids) == len(NODES):
+                break
+            time.sleep(0.01)
         pids = _pids(run)
         assert set(pids) == set(NODES), proc.stderr.read() if proc.poll() is not None else "no PID files"
+        assert proc.poll() is None, "the cell came up before the Ctrl-C"
         os.killpg(proc.pid, signal.SIGINT)
+        os.kill(bridge, signal.SIGCONT)  # it takes cell_down's SIGINT like the others
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -138,6 +158,7 @@ def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path) -> None:
     assert not [name for name, pid in pids.items() if _running(pid)], "processes left running"
 
 
+@pytest.mark.cell
 def test_the_demonstrator_refuses_bad_parameters_at_start_up() -> None:
     exe = Path(sys.executable).parent / "demonstrator"
     env = dict(os.environ, ROS_DOMAIN_ID="75")
@@ -148,6 +169,7 @@ def test_the_demonstrator_refuses_bad_parameters_at_start_up() -> None:
         assert "bad parameters" in out.stderr and says in out.stderr, out.stderr
 
 
+@pytest.mark.cell
 def test_the_demonstrator_validates_parameter_changes_and_needs_feedback() -> None:
     import rclpy
     from rclpy.parameter import Parameter

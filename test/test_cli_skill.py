@@ -66,6 +66,7 @@ def test_bad_input_gives_one_line_reason_and_nonzero_exit(tmp_path, content, rea
     assert not (tmp_path / "o.csv").exists()
 
 
+@pytest.mark.slow
 def test_missing_file_and_bad_options(tmp_path, demo_csv):
     res = run("reproduce", tmp_path / "nope.csv", "--out", tmp_path / "o.csv")
     assert res.returncode != 0 and "no such file" in res.stderr

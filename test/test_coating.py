@@ -94,6 +94,7 @@ def test_force_ramps_left_out_of_the_fit(crossing_demos: list) -> None:
     assert with_ramps.design_error_max > 3 * without.design_error_max, (with_ramps.to_dict(), without.to_dict())
 
 
+@pytest.mark.slow
 def test_the_force_field_takes_the_paint_off_where_one_constant_force_does_not(crossing_demos: list) -> None:
     """Planned coverage of the demonstrated area, ground as if tracked perfectly (the removal
     model): with the encoded force the paint comes off both halves; with the demonstrations'

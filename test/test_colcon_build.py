@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ["sim_bridge", "impedance_controller", "dmp_stepper", "trajectory_generator", "surface_encoder",
          "demo_recorder", "bag_player", "demonstrator"]

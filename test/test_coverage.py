@@ -271,6 +271,7 @@ def _set_width(probe, width: float) -> None:
     probe.node.destroy_client(client)
 
 
+@pytest.mark.cell
 def test_plan_coverage_service_answers_start_goal_pairs(generator, model) -> None:
     from nav_msgs.msg import Path as PathMsg
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -315,6 +316,7 @@ def test_plan_coverage_service_answers_start_goal_pairs(generator, model) -> Non
     ((-0.1, 0.0), (0.1, 0.0), 0.05, "larger than the tool footprint 30.0"),
     ((0.0, 0.3), (0.1, 0.0), 0.01, "outside the demonstrated region"),
 ])
+@pytest.mark.cell
 def test_plan_coverage_refusals_say_why(generator, start, goal, tolerance, reason) -> None:
     probe, status, _ = generator
     n = len(status)
@@ -335,6 +337,7 @@ def _sh(*args, timeout=180, env=None):
     return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=env)
 
 
+@pytest.mark.cell
 @pytest.mark.skipif(not BAGS.is_dir(), reason="bags/curved_raster not shipped")
 def test_grind_coverage_runs_two_passes_in_the_cell(tmp_path) -> None:
     from geo_dmp_ros.io.bag_demo import read_demo_passes

@@ -228,6 +228,7 @@ def _csv(demo: Demonstration):
 _CLEAN_SHORT = make_chamfer_demo(mean_speed=0.06, rest_s=0.4, noise_p=0.0, noise_deg=0.0, noise_f=0.0)[0]
 
 
+@pytest.mark.cell
 @pytest.mark.parametrize("stepper", [(50, {"speed": 2.0})], indirect=True)
 def test_learns_from_reference_streams_and_completes(stepper, chamfer) -> None:
     proc, probe = stepper
@@ -272,6 +273,7 @@ def test_learns_from_reference_streams_and_completes(stepper, chamfer) -> None:
     assert not probe.call(f"{STEPPER}/stop").success  # nothing runs any more
 
 
+@pytest.mark.cell
 @pytest.mark.parametrize("stepper", [(51, {"speed": 2.0, "demo_csv": _csv(_CLEAN_SHORT)})], indirect=True)
 def test_phase_stops_while_the_robot_is_held(stepper) -> None:
     _, probe = stepper
@@ -297,6 +299,7 @@ def test_phase_stops_while_the_robot_is_held(stepper) -> None:
     assert probe.progress[-1][1] == pytest.approx(1.0, abs=1e-9)
 
 
+@pytest.mark.cell
 @pytest.mark.parametrize("stepper", [(52, {})], indirect=True)
 def test_start_refused_without_a_skill(stepper) -> None:
     _, probe = stepper
@@ -308,6 +311,7 @@ def test_start_refused_without_a_skill(stepper) -> None:
     assert not probe.poses
 
 
+@pytest.mark.cell
 @pytest.mark.parametrize("stepper", [(53, {"method": "classical", "demo_csv": _csv(_CLEAN_SHORT)})], indirect=True)
 def test_method_parameter_is_range_checked(stepper) -> None:
     _, probe = stepper
@@ -330,6 +334,7 @@ def test_method_parameter_is_range_checked(stepper) -> None:
     assert probe.saw("idle:", "stopped by ~/stop", since=mark)
 
 
+@pytest.mark.cell
 @pytest.mark.parametrize("stepper", [(54, {"speed": 2.0, "max_force": 10.0, "demo_csv": _csv(_CLEAN_SHORT)})],
                          indirect=True)
 def test_a_refused_set_point_stops_the_stream_and_is_never_published(stepper) -> None:

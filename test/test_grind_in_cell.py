@@ -14,6 +14,8 @@ import pytest
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.experiments.cell_report import grind_metrics
 
+pytestmark = pytest.mark.cell
+
 ROOT = Path(__file__).resolve().parents[1]
 DOMAIN = 86
 BAGS = ROOT / "bags" / "curved_raster"

@@ -23,6 +23,8 @@ from geo_dmp_ros.nodes.controller_status import CONTROLLER_STATUS_QOS
 from geo_dmp_ros.nodes.grind_motion import plan_request
 from geo_dmp_ros.nodes.grind_sequencer import HISTORY
 
+pytestmark = pytest.mark.cell
+
 ROOT = Path(__file__).resolve().parents[1]
 DOMAIN = 98
 BAGS = ROOT / "bags" / "curved_raster"

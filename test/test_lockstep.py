@@ -19,6 +19,8 @@ import pytest
 
 from geo_dmp_ros.experiments.cell_report import grind_metrics
 
+pytestmark = pytest.mark.cell
+
 ROOT = Path(__file__).resolve().parents[1]
 DOMAIN = 71
 DEMO = ROOT / "bags" / "curved_raster" / "pass_3"

@@ -193,6 +193,7 @@ def _bag_messages(bag: Path) -> list[tuple[str, int, int, object]]:
                 for _, ch, m, dec in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages()]
 
 
+@pytest.mark.cell
 def test_latched_views_are_in_every_bag(model, tmp_path: Path) -> None:
     from nav_msgs.srv import GetPlan
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -319,6 +320,7 @@ def test_latched_views_are_in_every_bag(model, tmp_path: Path) -> None:
             assert np.allclose(b - a, FORCE_ARROW_SCALE * force_world, atol=1e-6)
 
 
+@pytest.mark.cell
 @pytest.mark.parametrize("reliability", ["auto", "best_effort"])
 def test_recorder_repeats_a_latched_topic_at_each_bag_start(reliability: str, tmp_path: Path) -> None:
     """The last message of a topic whose publishers are all transient local opens every bag

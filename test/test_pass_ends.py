@@ -33,6 +33,8 @@ from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
 from geo_dmp_ros.nodes.controller_status import CONTROLLER_STATUS_QOS  # noqa: E402
 from geo_dmp_ros.nodes.dmp_stepper import STATUS_QOS  # noqa: E402
 
+pytestmark = pytest.mark.cell
+
 STEPPER = "dmp_stepper"
 CONTROLLER_STATUS = "/impedance_controller/status"
 DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)

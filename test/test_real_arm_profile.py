@@ -21,6 +21,8 @@ from bag_ros_helpers import start_grinding_nodes
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.experiments.cell_report import grind_metrics
 
+pytestmark = pytest.mark.cell
+
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags" / "curved_raster"
 CELLS = {"default": 99, "lbr_fri_ros2_stack": 100}

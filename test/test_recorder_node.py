@@ -20,6 +20,8 @@ from geo_dmp_ros.io.bag_reader import IncompleteBagError, open_bag
 from geo_dmp_ros.io.bag_recover import recover_bag
 from geo_dmp_ros.io.bag_writer import default_typestore
 
+pytestmark = pytest.mark.cell
+
 TOPICS = ["/joint_states", "/ft_sensor/wrench", "/tool_pose"]
 
 

@@ -14,6 +14,8 @@ from geo_dmp_ros.core.surface_model import encode
 from geo_dmp_ros.io.surface_model_file import load_surface_model
 from geo_dmp_ros.nodes.surface_encoder import read_demonstrations
 
+pytestmark = pytest.mark.cell
+
 DOMAIN = 81  # surface node tests use 80-81
 #: The middle three of the five shipped raster passes (two of them run backwards), 34 s of replay.
 BAGS = sorted((Path(__file__).resolve().parents[1] / "bags" / "curved_raster").glob("pass_*"))[1:4]

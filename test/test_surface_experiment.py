@@ -4,9 +4,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from geo_dmp_ros.experiments.surface import TARGET_ORIENTATION_DEG, TARGET_POSITION_MM, run_surface_experiment
 
 
+@pytest.mark.slow
 def test_quick_experiment_meets_the_targets_on_the_dome(tmp_path: Path) -> None:
     payload = run_surface_experiment(tmp_path, seed=1, parts=["curved"], quick=True, plots=False)
     res = payload["parts"]["curved"]["methods"]

@@ -17,6 +17,8 @@ from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrat
 from geo_dmp_ros.io.bag_demo import write_demo_bag
 from geo_dmp_ros.nodes.reference_msgs import cloud_to_reference
 
+pytestmark = pytest.mark.cell
+
 DOMAIN = 80
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

@@ -84,6 +84,7 @@ def _frames(path: Path) -> list[np.ndarray]:
         return [np.asarray(f) for f in reader]
 
 
+@pytest.mark.slow
 def test_video_of_a_grind_from_its_ground_truth(grind: Path, tmp_path: Path, capsys) -> None:
     from geo_dmp_ros.experiments import grind_video as gv
 

@@ -41,6 +41,10 @@ Parameters (validated; changing one restarts the walk at ``pass_index``)
 - ``feedback_timeout`` (double s, 0.5): feedback older than this counts as missing
 - ``enable_service`` (string, ``impedance_controller/enable``): called with true before each
   pass (clears a controller FAULT; the controller then holds the current pose); empty = never
+- ``thread_priority`` (int 0-99, 50): SCHED_FIFO priority of the whole process while a pass is
+  played, as the dmp_stepper's stream (:mod:`.realtime`; 0 = normal scheduling). At normal
+  scheduling, beside a cell whose bridge, controller and recorder run at real-time priority, the
+  125 Hz stream went silent for 61 ms in the suite and the controller, pressing, retracted.
 """
 from __future__ import annotations
 
@@ -63,6 +67,7 @@ from std_srvs.srv import SetBool, Trigger
 from ..sim import craftsman as cm
 from . import conversions as conv
 from .intake import IntakeGroup
+from .realtime import promoted
 from .runner import run_node
 
 #: Parameters that choose the passes (a change restarts the walk through the lines).
@@ -94,6 +99,9 @@ class Demonstrator(Node):
         # Lockstep: paced by the controller's tool_pose (one set-point per control cycle, stamped
         # and timed in simulated time) instead of the wall clock.
         self.lockstep = bool(p("lockstep", False).value)
+        self.thread_priority = int(p("thread_priority", 50).value)
+        if not 0 <= self.thread_priority <= 99:
+            raise ValueError(f"thread_priority must be in [0, 99], got {self.thread_priority}")
         if not 10.0 <= self.rate <= 1000.0:
             raise ValueError(f"rate must be in [10, 1000] Hz, got {self.rate}")
         if not self.contact_timeout > 0 or not self.feedback_timeout > 0:
@@ -296,6 +304,10 @@ class Demonstrator(Node):
         result: dict[str, tuple[bool, str]] = {}
 
         def loop() -> None:
+            with promoted(self.thread_priority, self.get_logger().warning, "the demonstration stream"):
+                stream()
+
+        def stream() -> None:
             period = 1.0 / self.rate
             pose_msg, wrench_msg = PoseStamped(), WrenchStamped()
             nxt = time.monotonic()
