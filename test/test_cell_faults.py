@@ -13,6 +13,7 @@ retried after such a stall.
 """
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import time
@@ -174,7 +175,11 @@ def test_limits_trip_a_safe_retract(cell) -> None:
     p, q, f = grinder.p_surface.copy(), grinder.q, grinder.fn
     x = r0[:, 0]
     n_cmd = len(probe.cmds)
-    probe.stream(lambda t: (p + min(t, 0.04) * x, q, f))
+    # 8 mm a set-point (1 m/s at the stream's 125 Hz), by count and not by time: timed, a stall
+    # of this process made the whole 40 mm one step whose stamps said under 0.5 m/s, and the arm
+    # went after it until the force tripped (78 N, in the suite).
+    steps = itertools.count(1)
+    probe.stream(lambda t: (p + min(next(steps) * 0.008, 0.04) * x, q, f))
     _retracted(probe, p0, r0[:, 2], "max_cartesian_speed")
     probe.stream(None)
     ok, why = command_stream_ok(probe.cmds[n_cmd:], MAX_STEP)
