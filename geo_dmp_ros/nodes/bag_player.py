@@ -47,11 +47,12 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from ..io.bag_reader import BagInfo, TopicInfo, iter_raw, open_bag
 from .demo_recorder import message_class
+from .qos import keep_last
 from .runner import run_node
 
 
@@ -70,7 +71,7 @@ def recorded_qos(topic: TopicInfo, depth: int, reliability: str) -> QoSProfile:
             rel = ReliabilityPolicy.BEST_EFFORT
         if str(first.get("durability", "")).lower() in ("transient_local", "1"):
             dur = DurabilityPolicy.TRANSIENT_LOCAL
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=rel, durability=dur)
+    return keep_last(depth, reliable=rel == ReliabilityPolicy.RELIABLE, latched=dur == DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def starts_with_header(msgdef: str) -> bool:

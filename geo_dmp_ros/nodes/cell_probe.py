@@ -34,7 +34,6 @@ from typing import Callable, Sequence
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, WrenchStamped
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -43,6 +42,7 @@ from std_srvs.srv import Trigger
 
 from . import cdr
 from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
+from .qos import best_effort, latched
 
 #: What the external subscriber takes: topic -> message type (all taken raw).
 SUBSCRIBED = {
@@ -58,9 +58,8 @@ POLL_PERIOD = 0.005
 SUBSCRIBER_NODE = "cell_subscriber"
 #: How long (s) the stepper has to end the pass itself once the controller reported a fault.
 FAULT_GRACE = 2.0
-_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT,
-                  durability=DurabilityPolicy.VOLATILE)
-_LATCHED = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+_QOS = best_effort(1000)
+_LATCHED = latched(50)
 
 
 def _npz_key(topic: str) -> str:

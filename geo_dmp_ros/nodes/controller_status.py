@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import json
 
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from .qos import LATCHED
 
 #: How the controller publishes ``~/status``: reliable, transient local, depth 1 (its latest state).
-CONTROLLER_STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
+CONTROLLER_STATUS_QOS = LATCHED
 #: Controller states that end a running pass (latched until the controller's reset; its
 #: transient ``sensor_lost`` either recovers or becomes ``sensor_fault``).
 CONTROLLER_FAULT_STATES: tuple[str, ...] = ("fault", "sensor_fault")

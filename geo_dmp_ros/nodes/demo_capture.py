@@ -16,14 +16,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ..core.demonstration import Demonstration, stamps_usable
 from .conversions import stamp_to_ns
+from .qos import best_effort
 
 #: Best effort matches reliable and best-effort publishers alike; a deep queue rides out an
 #: executor busy for a moment (1 s of a 1 kHz wrench).
-CAPTURE_QOS = QoSProfile(depth=1000, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)
+CAPTURE_QOS = best_effort(1000)
 
 
 @dataclass

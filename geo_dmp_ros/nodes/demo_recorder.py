@@ -64,12 +64,13 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType, FloatingPoint
 from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from std_srvs.srv import Trigger
 
 from ..io.bag_writer import BagWriter
 from .intake import IntakeGroup
+from .qos import keep_last
 from .realtime import promoted
 from .runner import run_node
 
@@ -255,11 +256,7 @@ class DemoRecorder(Node):
         """(Re)subscribe ``s`` (transient local if ``latched``); an old subscription is replaced
         only once the new one exists."""
         assert s.msgtype is not None
-        qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST, depth=self._depth,
-            reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-        )
+        qos = keep_last(self._depth, reliable=reliable, latched=latched)
         sub = self.create_subscription(
             message_class(s.msgtype), s.name, lambda _msg: None, qos, callback_group=self._intake_group, raw=True
         )

@@ -60,13 +60,13 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.subscription import Subscription
 from std_srvs.srv import SetBool, Trigger
 
 from ..sim import craftsman as cm
 from . import conversions as conv
 from .intake import IntakeGroup
+from .qos import LATEST, SENSOR
 from .realtime import promoted
 from .runner import run_node
 
@@ -121,15 +121,13 @@ class Demonstrator(Node):
         self._stop = threading.Event()
 
         services = ReentrantCallbackGroup()
-        qos = qos_profile_sensor_data
+        qos = SENSOR
         # Feedback is polled (the latest sample) by whoever needs it, not called back per
         # message: the 1 kHz wrench would cost a tenth of a core in executor callbacks.
-        latest = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                            history=HistoryPolicy.KEEP_LAST, durability=DurabilityPolicy.VOLATILE)
         polled = IntakeGroup()
-        self._sub_pose = self.create_subscription(PoseStamped, "tool_pose", lambda _m: None, latest,
+        self._sub_pose = self.create_subscription(PoseStamped, "tool_pose", lambda _m: None, LATEST,
                                                   callback_group=polled)
-        self._sub_wrench = self.create_subscription(WrenchStamped, "ft_sensor/wrench", lambda _m: None, latest,
+        self._sub_wrench = self.create_subscription(WrenchStamped, "ft_sensor/wrench", lambda _m: None, LATEST,
                                                     callback_group=polled)
         self.pub_pose = self.create_publisher(PoseStamped, "grind/desired_pose", qos)
         self.pub_wrench = self.create_publisher(WrenchStamped, "grind/desired_wrench", qos)
@@ -291,13 +289,13 @@ class Demonstrator(Node):
         if self._enable is None:
             return
         if not self._enable.wait_for_service(timeout_sec=1.0):
-            self.get_logger().warn(f"{self._enable.srv_name} not available: controller not re-enabled")
+            self.get_logger().warning(f"{self._enable.srv_name} not available: controller not re-enabled")
             return
         done = threading.Event()
         fut = self._enable.call_async(SetBool.Request(data=True))
         fut.add_done_callback(lambda _f: done.set())
         if not done.wait(2.0) or fut.result() is None or not fut.result().success:
-            self.get_logger().warn(f"{self._enable.srv_name} did not confirm")
+            self.get_logger().warning(f"{self._enable.srv_name} did not confirm")
 
     def _play(self, player: cm.PassPlayer) -> tuple[bool, str]:
         """Stream the player's commands at ``rate`` until it finishes (worker thread)."""

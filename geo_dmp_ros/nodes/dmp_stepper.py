@@ -153,7 +153,6 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
@@ -164,6 +163,7 @@ from . import cdr
 from . import conversions as conv
 from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
 from .intake import SubscriptionWaiter
+from .qos import LATEST, SENSOR, STATUS_HISTORY, best_effort
 from .realtime import promoted
 from .reference_msgs import REFERENCE_QOS, cloud_to_reference
 from .runner import run_node
@@ -180,15 +180,12 @@ QUAT_NORM_TOL = 1e-6
 #: A measured orientation further than this from unit norm is ignored.
 MEASURED_NORM_TOL = 1e-2
 #: tool_pose: best effort (matches any publisher), only the newest sample is kept.
-FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                          durability=DurabilityPolicy.VOLATILE)
+FEEDBACK_QOS = LATEST
 #: Lockstep: every tool_pose is kept until taken, in order (each is one control cycle).
-LOCKSTEP_FEEDBACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
-                                   durability=DurabilityPolicy.VOLATILE)
+LOCKSTEP_FEEDBACK_QOS = best_effort(50)
 
 #: ``~/status``: reliable, transient local, the last 10 (a late subscriber sees the recent story).
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATUS_QOS = STATUS_HISTORY
 #: Lockstep: the control period assumed until two tool_pose stamps tell it (the controller's
 #: 125 Hz), and the longest gap between two tool_pose stamps taken as one period, ns.
 DEFAULT_CYCLE_NS = 8_000_000
@@ -396,8 +393,8 @@ class DmpStepper(Node):
         self._controller_fault = ""  # the controller's latest fault, "" while it reports none (executor thread)
 
         self.pub_status = self.create_publisher(String, "~/status", STATUS_QOS)
-        self.pub_pose = self.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
-        self.pub_wrench = self.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
+        self.pub_pose = self.create_publisher(PoseStamped, "grind/desired_pose", SENSOR)
+        self.pub_wrench = self.create_publisher(WrenchStamped, "grind/desired_wrench", SENSOR)
         self.pub_progress = self.create_publisher(Float64, "grind/progress", 10)
 
         method = str(self.get_parameter("method").value)

@@ -30,7 +30,6 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64, String
 from std_srvs.srv import SetBool, Trigger
@@ -38,6 +37,7 @@ from std_srvs.srv import SetBool, Trigger
 from ..core import quaternion as quat
 from ..robot import model as desc
 from . import conversions as conv
+from .qos import SENSOR, latched
 from .spinning import spin_for, spin_until
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -178,7 +178,7 @@ class CellProbe:
         self.status: list[tuple[float, dict]] = []
         self.rtf: list[float] = []
         self._clients: dict[str, Any] = {}
-        qos = qos_profile_sensor_data
+        qos = SENSOR
         n = self.node
         n.create_subscription(JointState, "joint_commands", self._on_cmd, qos)
         # The driver's 1 kHz F/T stream doubles as its liveness (joint_states come with it).
@@ -188,9 +188,7 @@ class CellProbe:
         # Deep, so that no transition is lost: a controller starved past sensor_recovery publishes
         # sensor_lost and sensor_fault one cycle (8 ms) apart, and a depth-1 reader kept only the
         # second (test_driver_hang saw ['sensor_fault'] once in a full suite run).
-        latched = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        n.create_subscription(String, f"{CONTROLLER}/status", self._on_status, latched)
+        n.create_subscription(String, f"{CONTROLLER}/status", self._on_status, latched(100))
         self.pub_pose = n.create_publisher(PoseStamped, "grind/desired_pose", qos)
         self.pub_wrench = n.create_publisher(WrenchStamped, "grind/desired_wrench", qos)
         self._setpoint: Callable[[float], Setpoint | None] | None = None

@@ -22,13 +22,13 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from ..core import quaternion as quat
 from .conversions import pose_from_msg, pose_stamped, stamp_from_ns, stamp_to_ns, wrench_stamped
 from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
+from .qos import SENSOR, STATUS_HISTORY
 from .realtime import promote_threads, restore_threads
 
 #: Is the caller asking to stop? (polled by every waiting loop; None: never).
@@ -132,8 +132,8 @@ def _follow(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], fra
             tol: float, timeout: float, turn_rate: float, rate_hz: float, priority: int, controller: str,
             lockstep: bool, what: str, cancel: Callable[[], bool]) -> str:
     """The body of :func:`follow_legs` (which removes what this makes on ``node``)."""
-    pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", qos_profile_sensor_data)
-    pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", qos_profile_sensor_data)
+    pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", SENSOR)
+    pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", SENSOR)
     measured: list[tuple[np.ndarray, np.ndarray]] = []
     stamps: list[int] = []  # their header stamps: the controller's cycles (lockstep pacing)
 
@@ -152,7 +152,7 @@ def _follow(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], fra
         else:
             faults.clear()
 
-    node.create_subscription(PoseStamped, "tool_pose", on_pose, qos_profile_sensor_data)
+    node.create_subscription(PoseStamped, "tool_pose", on_pose, SENSOR)
     node.create_subscription(String, f"{controller}/status", on_status, CONTROLLER_STATUS_QOS)
     end = time.monotonic() + timeout
     while not measured and time.monotonic() < end and not cancel():
@@ -287,10 +287,9 @@ def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_t
         if fault is not None:
             ctl_fault[:] = [f"{fault[0]}: {fault[1]}"] if fault[0] else []
 
-    node.create_subscription(Float64, "grind/progress", on_progress, qos_profile_sensor_data)
+    node.create_subscription(Float64, "grind/progress", on_progress, SENSOR)
     node.create_subscription(String, f"{stepper}/status", lambda m: status.append(m.data),
-                             QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+                             STATUS_HISTORY)
     if controller:
         node.create_subscription(String, f"{controller}/status", on_controller, CONTROLLER_STATUS_QOS)
     client = node.create_client(Trigger, f"{stepper}/start")

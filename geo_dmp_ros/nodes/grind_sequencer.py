@@ -60,16 +60,16 @@ import rclpy
 from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from .conversions import stamp_to_ns
 from .grind_motion import CANCELLED, call_service, hover_above, lift_off, plan_request, start_and_wait, wait_learned
+from .qos import SENSOR, STATUS_HISTORY
 from .runner import run_node
 
 #: ``~/status`` and ``~/outcome``: a late subscriber gets the recent history.
-HISTORY = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+HISTORY = STATUS_HISTORY
 
 
 @dataclass
@@ -143,7 +143,7 @@ class GrindSequencer(Node):
         # Kept on this node (spun all the time): the history is never mistaken for news.
         self.create_subscription(String, f"{gp('stepper').value}/status",
                                  lambda m: self._stepper_status.append(m.data), HISTORY)
-        self.create_subscription(Float64, "grind/progress", self._on_pass_progress, qos_profile_sensor_data)
+        self.create_subscription(Float64, "grind/progress", self._on_pass_progress, SENSOR)
         self.create_service(GetPlan, "~/grind", self._on_grind)
         self.create_service(GetPlan, "~/cover", self._on_cover)
         self.create_service(Trigger, "~/cancel", self._on_cancel)

@@ -70,7 +70,6 @@ from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import SetBool, Trigger
@@ -88,6 +87,7 @@ from . import conversions as conv
 from .driver_params import declare_profile_parameters, profile_from_parameters
 from .intake import IntakeGroup, RawIntake, SubscriptionWaiter
 from .markers import TOOL_DIAMETER, ToolMarkers
+from .qos import LATCHED, SENSOR, best_effort, keep_last
 from .realtime import promoted
 from .runner import run_node
 
@@ -310,7 +310,7 @@ class ImpedanceController(Node):
         self._status_key: tuple = ()
         self._log_times: dict[tuple[str, str], float] = {}
 
-        qos = qos_profile_sensor_data
+        qos = SENSOR
         self.legacy_io = bool(v["legacy_io"])
         self.lockstep = bool(v["lockstep"])
         self.lockstep_wait = float(v["lockstep_wait"])
@@ -324,12 +324,10 @@ class ImpedanceController(Node):
         self._float_cmd = Float64MultiArray()
         self.pub_pose = self.create_publisher(PoseStamped, "tool_pose", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.pub_status = self.create_publisher(String, "~/status", latched)
+        self.pub_status = self.create_publisher(String, "~/status", LATCHED)
         self.pub_markers = self.create_publisher(
             MarkerArray, "grind/tool_markers",
-            QoSProfile(depth=5, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE))
+            keep_last(5, reliable=True))
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_service(Trigger, "~/reset_fault", self._on_reset_fault)
         self._cmd = JointState()
@@ -363,7 +361,7 @@ class ImpedanceController(Node):
             # Read by the control thread, not the executor: joint_states wake it (a wait set),
             # the rest is taken in a batch at each cycle. The DDS history holds a cycle and more.
             group = IntakeGroup()
-            batch = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=64, reliability=ReliabilityPolicy.BEST_EFFORT)
+            batch = best_effort(64)
             self._in_joints = RawIntake(self, JointState, prof.joint_states_topic, batch, group)
             self._in_wrench = RawIntake(self, WrenchStamped, prof.wrench_topic, batch, group)
             self._in_pose = RawIntake(self, PoseStamped, "grind/desired_pose", batch, group)
@@ -441,7 +439,7 @@ class ImpedanceController(Node):
         now = time.monotonic()
         if now - self._log_times.get(key, -math.inf) >= 1.0:
             self._log_times[key] = now
-            self.get_logger().warn(f"{topic} rejected ({rej.reason}, {n} so far): {rej}")
+            self.get_logger().warning(f"{topic} rejected ({rej.reason}, {n} so far): {rej}")
         self._publish_status()
 
     def _joints_in(self, stamp_ns: int, names: Sequence[str], position: Sequence[float],
@@ -870,7 +868,7 @@ class ImpedanceController(Node):
             if status["state"] in ("running", "holding"):
                 self.get_logger().info(text)
             else:
-                self.get_logger().warn(text)
+                self.get_logger().warning(text)
         self._status_key = key
         self.pub_status.publish(String(data=json.dumps(status)))
 

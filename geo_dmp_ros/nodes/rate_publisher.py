@@ -18,7 +18,9 @@ from typing import Any, Callable, Sequence
 
 import rclpy
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
+
+from .qos import keep_last
 
 
 def _makers() -> dict[str, tuple[Any, Callable[[Any, int, int], None]]]:
@@ -106,12 +108,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: stop.set())
-    qos = QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=ns.depth,
-        reliability=ReliabilityPolicy.RELIABLE if ns.reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.VOLATILE,
-    )
+    qos = keep_last(ns.depth, reliable=ns.reliability == "reliable")
     try:
         report = publish_at_rate(node, ns.topic, ns.kind, ns.rate, ns.count, stop, qos, ns.wait_subscribers,
                                  settle=ns.settle)

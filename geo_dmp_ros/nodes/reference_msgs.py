@@ -30,17 +30,16 @@ from __future__ import annotations
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2, PointField
 
 from ..core.demonstration import Demonstration
+from .qos import LATCHED
 
 #: Field names, in the order this module writes them.
 REFERENCE_FIELDS: tuple[str, ...] = ("t", "x", "y", "z", "qw", "qx", "qy", "qz", "fn")
 
 #: QoS of ``grind/reference``: reliable, transient local, depth 1 (the latest reference).
-REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+REFERENCE_QOS = LATCHED
 
 _NUMPY_OF_FIELD = {
     PointField.INT8: "i1", PointField.UINT8: "u1", PointField.INT16: "i2", PointField.UINT16: "u2",

@@ -58,7 +58,6 @@ from typing import Sequence
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -72,6 +71,7 @@ from . import cdr
 from . import conversions as conv
 from .driver_params import declare_profile_parameters, profile_from_parameters
 from .intake import RawIntake, SubscriptionWaiter
+from .qos import SENSOR
 from .realtime import promoted
 from .runner import run_node
 
@@ -156,7 +156,7 @@ class SimBridge(Node):
         self._last_command = float("nan")  # monotonic time of the last accepted command; nan: none yet
         self._holding = False
 
-        sensor_qos = qos_profile_sensor_data
+        sensor_qos = SENSOR
         prof = self.profile
         self.pub_js = self.create_publisher(JointState, prof.joint_states_topic, sensor_qos)
         self.pub_w = self.create_publisher(WrenchStamped, prof.wrench_topic, sensor_qos)
@@ -215,10 +215,10 @@ class SimBridge(Node):
         try:
             q = self.profile.model_order(names, position)
         except ValueError as exc:
-            self.get_logger().warn(f"joint_commands ignored: {exc}", throttle_duration_sec=1.0)
+            self.get_logger().warning(f"joint_commands ignored: {exc}", throttle_duration_sec=1.0)
             return False
         if not self.cell.robot.within_limits(q):
-            self.get_logger().warn("joint_commands ignored: outside the joint limits", throttle_duration_sec=1.0)
+            self.get_logger().warning("joint_commands ignored: outside the joint limits", throttle_duration_sec=1.0)
             return False
         with self._lock:
             self._set_point = q
@@ -241,7 +241,7 @@ class SimBridge(Node):
                     names, pos = [], deserialize_message(data, Float64MultiArray).data
                     stamp_ns = self._cycle_stamp_ns
             except Exception as exc:  # noqa: BLE001 - a malformed command is refused, never applied
-                self.get_logger().warn(f"joint_commands ignored: {exc}", throttle_duration_sec=1.0)
+                self.get_logger().warning(f"joint_commands ignored: {exc}", throttle_duration_sec=1.0)
                 continue
             if self._accept_command(names, pos):
                 newest = max(newest, stamp_ns)
@@ -266,7 +266,7 @@ class SimBridge(Node):
             if left <= 0.0:
                 self._locked, self._heard = False, False
                 self._lockstep_waits += 1
-                self.get_logger().warn(f"lockstep: no joint_commands for the cycle at t = {stamp_ns * 1e-9:.3f} s "
+                self.get_logger().warning(f"lockstep: no joint_commands for the cycle at t = {stamp_ns * 1e-9:.3f} s "
                                        f"within {self.lockstep_timeout:g} s: running free until they come")
                 return
             self._cmd_waiter.wait(min(left, 0.05))
@@ -351,7 +351,7 @@ class SimBridge(Node):
         if silent > self.command_timeout:
             self._set_point = self.cell.state.q.copy()
             self._holding = True
-            self.get_logger().warn(f"no joint_commands for {silent * 1e3:.0f} ms (command_timeout "
+            self.get_logger().warning(f"no joint_commands for {silent * 1e3:.0f} ms (command_timeout "
                                    f"{self.command_timeout:g} s): holding the measured joints")
 
     def _driver_wrench(self, state_due: bool) -> list[float] | None:

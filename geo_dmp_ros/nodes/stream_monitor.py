@@ -17,18 +17,18 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from .conversions import stamp_to_ns
 from .dmp_stepper import STATUS_QOS
+from .qos import SENSOR, best_effort
 from .realtime import promote_threads, restore_threads
 from .spinning import spin_for, spin_until
 
 #: Deep best-effort queue: a briefly descheduled monitor still receives what was sent.
-MONITOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+MONITOR_QOS = best_effort(200)
 
 
 @dataclass
@@ -80,7 +80,7 @@ class StreamMonitor:
         self._recording = False
         self._count = 0
         self._echo_every = max(0, int(echo_every))
-        self._pub = self.node.create_publisher(PoseStamped, "tool_pose", qos_profile_sensor_data)
+        self._pub = self.node.create_publisher(PoseStamped, "tool_pose", SENSOR)
         self.node.create_subscription(PoseStamped, "grind/desired_pose", self._on_pose, MONITOR_QOS)
         self.node.create_subscription(String, f"{stepper}/status", lambda m: self.record.statuses.append(m.data),
                                       STATUS_QOS)

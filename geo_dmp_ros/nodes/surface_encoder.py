@@ -37,7 +37,6 @@ from pathlib import Path
 import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
 from std_srvs.srv import Trigger
@@ -48,10 +47,11 @@ from ..core.surface_mesh import surface_mesh
 from ..core.surface_model import encode
 from .demo_capture import DemoCapture
 from .markers import surface_marker
+from .qos import LATCHED
 from .runner import run_node
 from .surface_msgs import cloud_from_fields, model_from_bytes, model_to_bytes
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 
 
 def read_demonstrations(bags: list[str], csvs: list[str], demo_dir: str = "", allow_none: bool = False) -> list:

@@ -43,18 +43,18 @@ from nav_msgs.msg import Path as PathMsg
 from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String, UInt8MultiArray
 
 from ..core.coverage import footprint_of, plan_coverage
 from ..core.surface_planner import constant_force_of, plan_pass
 from .conversions import pose_stamped
+from .qos import LATCHED
 from .reference_msgs import reference_to_cloud
 from .runner import run_node
 from .surface_msgs import model_from_bytes
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
 
 
 def _range(lo: float, hi: float, text: str) -> ParameterDescriptor:
