@@ -14,14 +14,14 @@ import pytest
 
 rclpy = pytest.importorskip("rclpy")
 from geometry_msgs.msg import PoseStamped, WrenchStamped  # noqa: E402
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_srvs.srv import SetBool, Trigger  # noqa: E402
+from std_srvs.srv import SetBool  # noqa: E402
 
+from bag_ros_helpers import LightProbe  # noqa: E402
 from geo_dmp_ros.core.parts import FREEFORM_PARTS  # noqa: E402
-from geo_dmp_ros.nodes import cdr  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
-from geo_dmp_ros.nodes.intake import IntakeGroup, RawIntake  # noqa: E402
+from geo_dmp_ros.nodes.qos import SENSOR  # noqa: E402
+from geo_dmp_ros.nodes.spinning import spin_for  # noqa: E402
 
 pytestmark = pytest.mark.cell
 
@@ -72,42 +72,24 @@ def test_arm_reaches_the_desired_pose_and_force(cell_processes) -> None:
     q_des = part.design_orientation(x, y)
     fn_des = 15.0
 
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=DOMAIN)
-    node = rclpy.create_node("cell_probe", context=ctx)
-    executor = rclpy.executors.SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
+    # A probe that keeps up with the 1 kHz wrench on a loaded machine (the EventsExecutor, at
+    # SCHED_FIFO): with rclpy's SingleThreadedExecutor, 1.3k callbacks a second starved this
+    # process, its set-points fell 528 ms behind and the controller, pressing, retracted.
+    probe = LightProbe(DOMAIN, "cell_probe")
+    node, executor = probe.node, probe.executor
     got: dict[str, list] = {"fn": [], "pose": [], "cmd": []}
-    # The 1 kHz wrench and the 125 Hz streams are taken raw by this loop, not called back: 1.3k
-    # executor callbacks a second starved this process on a loaded machine, its set-points fell
-    # behind and the controller, pressing, retracted.
-    deep = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
-    group = IntakeGroup()
-    intakes = {"fn": RawIntake(node, WrenchStamped, "ft_sensor/wrench", deep, group),
-               "pose": RawIntake(node, PoseStamped, "tool_pose", deep, group),
-               "cmd": RawIntake(node, JointState, "joint_commands", deep, group)}
-
-    def take() -> None:
-        got["fn"] += [-cdr.read_wrench(m)[3][2] for m in intakes["fn"].drain()]
-        for m in intakes["pose"].drain():
-            v = cdr.read_pose(m)[3]
-            got["pose"].append((np.array(v[:3]), np.array([v[6], v[3], v[4], v[5]])))
-        now = time.monotonic()
-        got["cmd"] += [now for _ in intakes["cmd"].drain()]
-
-    def wait(seconds: float) -> None:
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
-            time.sleep(min(0.005, max(end - time.monotonic(), 0.0)))
-            take()
-
+    node.create_subscription(WrenchStamped, "ft_sensor/wrench",
+                             lambda m: got["fn"].append(conv.measured_normal_force(m.wrench)), SENSOR)
+    node.create_subscription(PoseStamped, "tool_pose", lambda m: got["pose"].append(conv.pose_from_msg(m.pose)),
+                             SENSOR)
+    node.create_subscription(JointState, "joint_commands", lambda m: got["cmd"].append(time.monotonic()), SENSOR)
     pub_pose = node.create_publisher(PoseStamped, "grind/desired_pose", 10)
     pub_wrench = node.create_publisher(WrenchStamped, "grind/desired_wrench", 10)
     try:
         deadline = time.monotonic() + 40.0
         while not (got["pose"] and got["fn"]) and time.monotonic() < deadline:
             assert all(p.poll() is None for p in procs), "a node died at start-up"
-            wait(0.05)
+            executor.spin_once(timeout_sec=0.05)
         assert got["pose"] and got["fn"], "no tool_pose / wrench from the nodes"
 
         # Come down from the start (10 mm above) at 10 mm/s: a target stepped onto a hard part
@@ -124,7 +106,7 @@ def test_arm_reaches_the_desired_pose_and_force(cell_processes) -> None:
             w.header.stamp, w.header.frame_id = stamp, "tool"
             conv.desired_wrench(fn_des, w.wrench)
             pub_wrench.publish(w)
-            wait(0.02)
+            spin_for(executor, 0.02, step=0.005)
             if len(got["fn"]) > 600 and len(got["pose"]) > 60:
                 fn_recent = np.mean(got["fn"][-500:])
                 p_now, q_now = got["pose"][-1]
@@ -143,14 +125,8 @@ def test_arm_reaches_the_desired_pose_and_force(cell_processes) -> None:
         executor.spin_until_future_complete(fut, timeout_sec=10.0)
         assert fut.result() is not None and fut.result().success
         t_off = time.monotonic()
-        wait(0.6)
+        spin_for(executor, 0.6, step=0.02)
         assert not [t for t in got["cmd"] if t > t_off + 0.2], "commands kept coming after disable"
-        reset = node.create_client(Trigger, "sim_bridge/reset")
-        assert reset.wait_for_service(timeout_sec=10.0)
-        fut = reset.call_async(Trigger.Request())
-        executor.spin_until_future_complete(fut, timeout_sec=10.0)
-        assert fut.result() is not None and fut.result().success
+        assert probe.call("sim_bridge/reset", timeout=10.0).success
     finally:
-        executor.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
+        probe.close()

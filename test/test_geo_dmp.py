@@ -11,7 +11,7 @@ from geo_dmp_ros.core.demonstration import Demonstration
 from geo_dmp_ros.core.dmp.goal_error import GoalErrorDMP
 from geo_dmp_ros.core.dmp.orientation import OrientationDMP
 from geo_dmp_ros.core.geo_dmp import fit_al_dmp, fit_geo_dmp
-from geo_dmp_ros.core.resample import DEFAULT_RHO, build_reference, interp_quaternions
+from geo_dmp_ros.core.resample import DEFAULT_RHO, build_reference, interp_quaternions, interp_rows, uniform_in
 
 FIT = dict(n_basis=None, spacing=0.0005)
 
@@ -28,7 +28,7 @@ def test_the_geo_dmp_reproduces_the_orientation_over_geodesic_length(reference, 
     l_roll, q_roll, _ = dmp.rollout(n=2000)
     # Its phase is geodesic length: it runs over the demonstration's total turn, in rad.
     assert l_roll[-1] == pytest.approx(reference.l[-1], rel=1e-6)
-    keep = np.concatenate([[True], np.diff(reference.l) > 1e-12])
+    keep, _ = uniform_in(reference.l, 2)
     q_demo = interp_quaternions(l_roll, reference.l[keep], reference.q[keep])
     err_deg = np.rad2deg(quat.distance(q_roll, q_demo))
     assert err_deg.max() < 0.25, err_deg.max()  # 0.05 (error) and 0.01 deg (s3) measured over a 272 deg turn
@@ -39,8 +39,8 @@ def test_the_al_dmp_reproduces_the_position_over_arc_length(reference) -> None:
     dmp = fit_al_dmp(reference, window_m=0.02, a_z=25.0, **FIT)
     s_roll, p_roll, _ = dmp.rollout(n=2000)
     assert s_roll[-1] == pytest.approx(reference.s[-1], rel=1e-6)
-    keep = np.concatenate([[True], np.diff(reference.s) > 1e-12])
-    p_demo = np.column_stack([np.interp(s_roll, reference.s[keep], reference.p[keep, i]) for i in range(3)])
+    keep, _ = uniform_in(reference.s, 2)
+    p_demo = interp_rows(s_roll, reference.s[keep], reference.p[keep])
     assert np.linalg.norm(p_roll - p_demo, axis=1).max() < 1e-4  # 7 um measured
 
 

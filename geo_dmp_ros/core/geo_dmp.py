@@ -22,18 +22,13 @@ import numpy as np
 from .dmp.euclidean import EuclideanDMP
 from .dmp.goal_error import GoalErrorDMP
 from .dmp.orientation import OrientationDMP
-from .resample import PhaseReference, interp_quaternions
+from .resample import PhaseReference, interp_quaternions, interp_rows, uniform_in
 
 GeoForm = Literal["error", "s3"]
 
 #: Below these totals a pass has no translation (m) or no rotation (rad) worth a DMP.
 MIN_ARC = 1e-3
 MIN_GEODESIC = float(np.deg2rad(0.5))
-
-
-def _strictly_increasing(u: np.ndarray) -> np.ndarray:
-    """Mask keeping the first sample and every one after which ``u`` grew (rests carry no length)."""
-    return np.concatenate([[True], np.diff(u) > 1e-12])
 
 
 def _window(width: float, total: float, step: float) -> int:
@@ -66,9 +61,8 @@ def fit_al_dmp(ref: PhaseReference, n_basis: int | None, spacing: float, window_
     total = float(ref.s[-1])
     if total <= MIN_ARC:
         return None
-    keep = _strictly_increasing(ref.s)
-    s_grid = np.linspace(0.0, total, max(int(total / spacing) + 1, 16))
-    p_s = np.column_stack([np.interp(s_grid, ref.s[keep], ref.p[keep, i]) for i in range(3)])
+    keep, s_grid = uniform_in(ref.s, max(int(total / spacing) + 1, 16))  # rests carry no length
+    p_s = interp_rows(s_grid, ref.s[keep], ref.p[keep])
     return EuclideanDMP.fit(s_grid, p_s, n_basis=n_basis, start_at_rest=False, a_z=a_z,
                             smooth=_window(window_m, total, s_grid[1] - s_grid[0]))
 
@@ -105,8 +99,7 @@ def fit_geo_dmp(ref: PhaseReference, n_basis: int | None, rho: float, spacing: f
     total = float(ref.l[-1])
     if total <= MIN_GEODESIC:
         return None
-    keep = _strictly_increasing(ref.l)
-    l_grid = np.linspace(0.0, total, max(int(total * rho / spacing) + 1, 200))
+    keep, l_grid = uniform_in(ref.l, max(int(total * rho / spacing) + 1, 200))
     q_l = interp_quaternions(l_grid, ref.l[keep], ref.q[keep])
     win = _window(window_rad, total, l_grid[1] - l_grid[0])
     dmp_class = OrientationDMP if form == "s3" else GoalErrorDMP

@@ -67,7 +67,7 @@ from ..sim import craftsman as cm
 from . import conversions as conv
 from .intake import IntakeGroup
 from .qos import LATEST, SENSOR
-from .realtime import promoted
+from .realtime import checked_priority, promoted
 from .runner import run_node
 
 #: Parameters that choose the passes (a change restarts the walk through the lines).
@@ -99,9 +99,7 @@ class Demonstrator(Node):
         # Lockstep: paced by the controller's tool_pose (one set-point per control cycle, stamped
         # and timed in simulated time) instead of the wall clock.
         self.lockstep = bool(p("lockstep", False).value)
-        self.thread_priority = int(p("thread_priority", 50).value)
-        if not 0 <= self.thread_priority <= 99:
-            raise ValueError(f"thread_priority must be in [0, 99], got {self.thread_priority}")
+        self.thread_priority = checked_priority(p("thread_priority", 50).value)
         if not 10.0 <= self.rate <= 1000.0:
             raise ValueError(f"rate must be in [10, 1000] Hz, got {self.rate}")
         if not self.contact_timeout > 0 or not self.feedback_timeout > 0:

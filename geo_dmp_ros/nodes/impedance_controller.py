@@ -84,10 +84,11 @@ from ..robot.force_estimate import EstimateCorrection, EstimateParams
 from ..robot.kinematics import RobotModel
 from . import cdr
 from . import conversions as conv
+from .controller_status import CONTROLLER_STATUS_QOS
 from .driver_params import declare_profile_parameters, profile_from_parameters
 from .intake import IntakeGroup, RawIntake, SubscriptionWaiter
 from .markers import TOOL_DIAMETER, ToolMarkers
-from .qos import LATCHED, SENSOR, best_effort, keep_last
+from .qos import SENSOR, best_effort, keep_last
 from .realtime import promoted
 from .runner import run_node
 
@@ -324,7 +325,7 @@ class ImpedanceController(Node):
         self._float_cmd = Float64MultiArray()
         self.pub_pose = self.create_publisher(PoseStamped, "tool_pose", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.pub_status = self.create_publisher(String, "~/status", LATCHED)
+        self.pub_status = self.create_publisher(String, "~/status", CONTROLLER_STATUS_QOS)
         self.pub_markers = self.create_publisher(
             MarkerArray, "grind/tool_markers",
             keep_last(5, reliable=True))

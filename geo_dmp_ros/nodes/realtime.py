@@ -36,6 +36,15 @@ class Promotion:
     refused: str = ""
 
 
+def checked_priority(value: int) -> int:
+    """A ``thread_priority`` parameter: a SCHED_FIFO priority 1-99, or 0 for normal scheduling;
+    ValueError otherwise."""
+    priority = int(value)
+    if not 0 <= priority <= 99:
+        raise ValueError(f"thread_priority must be in [0, 99], got {priority}")
+    return priority
+
+
 def promote_threads(priority: int, favoured: dict[int, int] | None = None, others: int | None = None) -> Promotion:
     """Raise the calling thread to SCHED_FIFO ``priority``, the other threads of this process
     to ``others`` (default ``priority - 2``; ``favoured`` maps thread ids to their own priority).

@@ -72,7 +72,7 @@ from . import conversions as conv
 from .driver_params import declare_profile_parameters, profile_from_parameters
 from .intake import RawIntake, SubscriptionWaiter
 from .qos import SENSOR
-from .realtime import promoted
+from .realtime import checked_priority, promoted
 from .runner import run_node
 
 
@@ -107,9 +107,7 @@ class SimBridge(Node):
         # The physics thread is the plant: SCHED_FIFO where permitted (0 = normal scheduling), so
         # other work on the machine cannot slow it; rate-monotonic with the cell's other loops:
         # above the stepper (50, also 1 kHz) and the controller's 125 Hz cycle (45).
-        self.thread_priority = int(p("thread_priority", 60).value)
-        if not 0 <= self.thread_priority <= 99:
-            raise ValueError(f"thread_priority must be in [0, 99], got {self.thread_priority}")
+        self.thread_priority = checked_priority(p("thread_priority", 60).value)
         if self.lockstep and self.legacy_io:
             raise ValueError("lockstep needs legacy_io false (the physics thread takes the commands)")
         if not 0.05 <= self.lockstep_timeout <= 60.0:
