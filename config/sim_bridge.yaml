@@ -16,6 +16,8 @@
     start_clearance: 0.02     # m above the part along its normal
     world_frame: world
     command_timeout: 0.5      # s without joint_commands -> hold the measured joints (0: keep the last set-point)
+    command_ramp: 0.008       # s: each joint command is reached by a linear ramp this long, as a drive
+                              # interpolates its controller (one 125 Hz cycle; 0: applied whole, a staircase)
     legacy_io: false          # true: message objects, one executor callback per command (for comparison)
     lockstep: false           # true: every lockstep_steps steps wait for the controller's command (sim time)
     lockstep_steps: 8         # physics steps per control cycle in lockstep (1 kHz / 125 Hz)

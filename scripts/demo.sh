@@ -202,6 +202,7 @@ geo-dmp report --out "$out/report" \
   --grinds "${surface_bags[@]}" --part coated \
   "${removal[@]}" "${quality[@]}" "${videos[@]}" \
   --chamfer "${chamfer_bags[@]}" \
+  --chamfer-demo "$demo_bag" \
   --chamfer-experiment "$out/chamfer/results.json" \
   "${failed[@]}"
 say "done: $out/report/report.md"

@@ -292,3 +292,43 @@ def test_report_shows_what_the_grinds_removed_and_the_chamfer_quality(tmp_path, 
     assert "expected NAME=MP4 with an existing file" in capsys.readouterr().err
     assert main(["report", "--out", str(out), "--removal", f"x={tmp_path / 'nothing'}"]) == 2
     assert "removal.json not found" in capsys.readouterr().err
+
+
+def test_errors_against_the_demonstration_at_equal_progress() -> None:
+    from geo_dmp_ros.core import quaternion as quat
+    from geo_dmp_ros.experiments.cell_report import demonstration_errors
+
+    s = np.linspace(0.0, 0.1, 1001)
+    demo_p = np.stack([s, np.zeros_like(s), np.zeros_like(s)], axis=1)
+    demo_q = quat.exp(np.stack([np.zeros_like(s), np.zeros_like(s), 2.0 * s], axis=1))  # turning about z along x
+    # Executed: 0.5 mm beside every other demonstrated point, turned 2 deg further about x.
+    tilt = quat.exp(np.array([np.deg2rad(1.0), 0.0, 0.0]))  # half-angle log: a 2 deg rotation
+    p, q = demo_p[::2] + [0.0, 0.5e-3, 0.0], quat.multiply(demo_q[::2], tilt)
+    pos_mm, ori_deg = demonstration_errors(p, q, demo_p, demo_q)
+    np.testing.assert_allclose(pos_mm, 0.5, atol=1e-9)
+    np.testing.assert_allclose(ori_deg, 2.0, atol=1e-6)
+    with pytest.raises(ValueError, match="no samples where it ground"):
+        demonstration_errors(p, q, np.zeros((0, 3)), np.zeros((0, 4)))
+
+
+def test_report_measures_chamfer_grinds_against_their_demonstration(slow_bag, tmp_path) -> None:
+    from geo_dmp_ros.cli.main import main
+    from geo_dmp_ros.core import quaternion as quat
+    from geo_dmp_ros.core.demonstration import Demonstration
+    from geo_dmp_ros.io.bag_demo import write_demo_bag
+
+    # The demonstration: the set-points' arc itself, the tool turned 3 deg about its own axis.
+    t = np.arange(0.0, 10.0, 0.001)
+    q = quat.multiply(np.array(DOWN), quat.exp(np.array([0.0, 0.0, np.deg2rad(1.5)])))
+    demo = Demonstration.from_arrays(t, np.array([_arc(x) for x in t]), np.tile(q, (len(t), 1)), np.full(len(t), 15.0))
+    write_demo_bag(tmp_path / "demo", demo)
+    out = tmp_path / "report"
+    assert main(["report", "--out", str(out), "--chamfer", str(slow_bag), "--chamfer-demo", str(tmp_path / "demo")]) == 0
+    doc = json.loads((out / "report.json").read_text())
+    against = doc["grinds"]["chamfer_slow"]["against_demonstration"]
+    assert against["orientation_error_deg"]["max"] == pytest.approx(3.0, abs=1e-6)
+    # 0.3 then 0.6 mm outside the arc and 0.2 mm above it.
+    assert against["position_error_mm"]["max"] == pytest.approx(np.hypot(0.6, 0.2), abs=0.01)
+    assert "## Against the demonstration, in contact" in (out / "report.md").read_text()
+    assert main(["report", "--out", str(tmp_path / "bad"), "--chamfer", str(slow_bag),
+                 "--chamfer-demo", str(tmp_path / "absent")]) == 2

@@ -36,4 +36,5 @@
   ros__parameters:
     state_divider: 10                          # 1 kHz physics -> 100 Hz joint_states and wrench
     lockstep_steps: 10                         # one control cycle per 10 ms (lockstep)
+    command_ramp: 0.01                         # s: each command ramped in over one 100 Hz cycle
     wrench_mode: estimated

@@ -13,6 +13,8 @@ def _add(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grinds", nargs="*", default=[], help="execution bags on a free-form part")
     p.add_argument("--part", default="curved", help="the free-form part of --grinds")
     p.add_argument("--chamfer", nargs="*", default=[], help="execution bags on the chamfer part")
+    p.add_argument("--chamfer-demo", default=None, metavar="BAG",
+                   help="the demonstration the --chamfer grinds reproduce: they are also measured against it")
     p.add_argument("--chamfer-experiment", help="results.json of geo-dmp experiment chamfer, summarized too")
     p.add_argument("--removal", action="append", default=[], metavar="NAME=DIR",
                    help="a `geo-dmp removal` output folder to summarize (repeatable): paint removed, putty worn, maps")
@@ -51,15 +53,21 @@ def parse_removal(items: list[str]) -> dict[str, dict]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..experiments.cell_report import grind_metrics, write_report
+    from ..experiments.cell_report import grind_metrics, read_demonstration, write_report
 
     failed = parse_failed(args.failed)
     removal = parse_removal(args.removal)
     if not args.grinds and not args.chamfer and not failed and not removal:
         raise CliError("no bags given (--grinds and/or --chamfer), no --removal results and no --failed grinds")
+    demo = None
+    if args.chamfer_demo:
+        try:
+            demo = read_demonstration(args.chamfer_demo)
+        except (OSError, ValueError) as exc:
+            raise CliError(f"--chamfer-demo {args.chamfer_demo}: {exc}") from exc
     results = []
     for bag, part in [(b, args.part) for b in args.grinds] + [(b, "chamfer") for b in args.chamfer]:
-        m, streams = grind_metrics(bag, part)
+        m, streams = grind_metrics(bag, part, demonstration=demo if part == "chamfer" else None)
         name = f"{'chamfer_' if part == 'chamfer' else ''}{Path(bag).name}"
         results.append((name, m, streams))
     extra = {}
@@ -74,6 +82,10 @@ def _run(args: argparse.Namespace) -> int:
             if other != "geo" and m["orientation_error_deg"]["max"] > 0:
                 extra[f"chamfer in the cell, max orientation error geo/{other}"] = round(
                     cell["geo"]["orientation_error_deg"]["max"] / m["orientation_error_deg"]["max"], 3)
+            against, geo_against = m.get("against_demonstration"), cell["geo"].get("against_demonstration")
+            if other != "geo" and against and geo_against and against["orientation_error_deg"]["max"] > 0:
+                extra[f"chamfer in the cell, max orientation error against the demonstration geo/{other}"] = round(
+                    geo_against["orientation_error_deg"]["max"] / against["orientation_error_deg"]["max"], 3)
     quality = None
     if args.chamfer_quality:
         qpath = Path(args.chamfer_quality) / "chamfer_quality.md"

@@ -9,6 +9,11 @@ An execution bag holds ``sim/tool_pose`` (ground truth from the simulator), ``ft
 exceeds ``contact_n``; the pass is the span from the first to the last set-point received while
 grinding. A grind whose simulation ran slower than real time over the pass (real-time factor
 below 0.98) is flagged as not representative.
+
+Against the design model, a reproduction's error also holds the craftsman's own deviations (his
+lean wobbles by degrees on the chamfer), which every method reproduces alike. Given the
+demonstration the skill learned from, :func:`demonstration_errors` measures what the paper does
+(its Fig. 9): the executed pose against the demonstrated one at equal progress.
 """
 from __future__ import annotations
 
@@ -178,6 +183,49 @@ def _chamfer_errors(part: ChamferPart, p: Array, q: Array) -> tuple[Array, Array
     return dist * 1e3, err
 
 
+def demonstration_errors(p: Array, q: Array, demo_p: Array, demo_q: Array) -> tuple[Array, Array]:
+    """Executed tool poses against a demonstration at equal progress (the paper's Fig. 9 measure).
+
+    Equal progress is the nearest demonstrated tool point: the orientation is compared with the
+    one the craftsman held where the tool now is, whatever the timing.
+
+    Parameters
+    ----------
+    p, q : ndarray, shapes (n, 3), (n, 4)
+        Executed tool points (m) and orientations (wxyz).
+    demo_p, demo_q : ndarray, shapes (m, 3), (m, 4)
+        The demonstration's tool points (m) and orientations (wxyz), where it ground.
+
+    Returns
+    -------
+    position_mm, orientation_deg : ndarray, shape (n,)
+        Distance to the nearest demonstrated point, mm, and the rotation angle between the
+        orientations there, degrees (:func:`~geo_dmp_ros.core.quaternion.angle_error_deg`).
+    """
+    from scipy.spatial import cKDTree
+
+    if len(demo_p) == 0:
+        raise ValueError("demonstration_errors: the demonstration has no samples where it ground")
+    if len(p) == 0:
+        return np.zeros(0), np.zeros(0)
+    dist, idx = cKDTree(demo_p).query(p)
+    return dist * 1e3, quat.angle_error_deg(demo_q[idx], q)
+
+
+def read_demonstration(bag: str | Path, contact_n: float = 3.0) -> tuple[Array, Array]:
+    """The tool points (m, (m, 3)) and orientations (wxyz, (m, 4)) of a demonstration bag where
+    the craftsman pressed with more than ``contact_n`` N: ground truth (``sim/tool_pose``) when
+    the bag has it, else the measured ``tool_pose``."""
+    from ..io.bag_demo import read_demo_bag
+
+    have = {t.strip("/") for t in open_bag(bag).topics}
+    demo = read_demo_bag(Path(bag), pose_topic="sim/tool_pose" if "sim/tool_pose" in have else "tool_pose")
+    pressing = demo.fn > contact_n
+    if not pressing.any():
+        raise ValueError(f"{bag}: the demonstration never pressed with more than {contact_n:g} N")
+    return demo.p[pressing], demo.q[pressing]
+
+
 def grinding_mask(t: Array, s: Streams, contact_n: float, settle_s: float = 0.0) -> Array:
     """Where the tool grinds: force commanded (> 1 N) and measured (> ``contact_n``), optionally
     without the first ``settle_s`` seconds after the command rises (the force step's transient),
@@ -306,10 +354,12 @@ def deviation_from_setpoints(s: Streams, contact: Array) -> dict[str, Array]:
     return pm.path_deviation(s.p[contact], path, axes)
 
 
-def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: float = 0.5) -> tuple[dict[str, Any], Streams]:
+def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: float = 0.5,
+                  demonstration: tuple[Array, Array] | None = None) -> tuple[dict[str, Any], Streams]:
     """Metrics of one executed grind (see the module doc). Force tracking is reported after the
     first ``settle_s`` seconds of each pressing phase (``force_error_n``) and over all of it
-    (``force_error_all_n``)."""
+    (``force_error_all_n``). With ``demonstration`` (:func:`read_demonstration`) the path in
+    contact is also measured against it (``against_demonstration``)."""
     s = read_streams(bag)
     contact = grinding_mask(s.t_pose, s, contact_n)
     if part == "chamfer":
@@ -325,6 +375,10 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: 
     dev = deviation_from_setpoints(s, contact)
     lateral = stats(dev["lateral"] * 1e3)
     ok, why = pm.representative(passing["real_time_factor"], lockstep=s.lockstep)
+    against_demo = None
+    if demonstration is not None:
+        d_pos, d_ori = demonstration_errors(s.p[contact], s.q[contact], *demonstration)
+        against_demo = {"position_error_mm": stats(d_pos), "orientation_error_deg": stats(d_ori)}
     out = {
         "bag": str(bag),
         "part": part,
@@ -353,6 +407,7 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: 
             "lateral_rms_within_target": (bool(lateral["rms"] <= pm.LATERAL_RMS_TARGET_MM)
                                           if np.isfinite(lateral["rms"]) else None),
         },
+        "against_demonstration": against_demo,
     }
     return out, s
 
@@ -474,6 +529,17 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
                "in stamp order (the stepper's DMP reproduces the planned reference to within ~0.05 mm). Lateral is "
                "positive to the right of the feed seen from behind the tool; along the tool axis, positive is into "
                f"the part. Target (issue 10): lateral RMS <= {pm.LATERAL_RMS_TARGET_MM:g} mm.\n")
+        against = [(n, m["against_demonstration"]) for n, m, _ in results if m.get("against_demonstration")]
+        if against:
+            lines = ["| grind | ori err max / RMS (deg) | pos err max / RMS (mm) |", "|---|---|---|"]
+            for name, d in against:
+                oe, pe = d["orientation_error_deg"], d["position_error_mm"]
+                lines.append(f"| {name} | {oe['max']:.2f} / {oe['rms']:.2f} | {pe['max']:.2f} / {pe['rms']:.2f} |")
+            md += ("\n## Against the demonstration, in contact (the paper's measure, its Fig. 9)\n\n" + "\n".join(lines)
+                   + "\n\nEach executed tool pose (ground truth) against the demonstrated one at equal progress: the "
+                   "nearest point of the demonstration the skill learned from (its ground truth, where the craftsman "
+                   "pressed). Against the design model (above) the craftsman's own lean, which every method "
+                   "reproduces, is in the error too.\n")
     if removal:
         md += ("\n## What the grinds removed (Preston's law over the coating: docs/removal.md)\n\n"
                + "\n".join(removal_table(removal, out)) + "\n")

@@ -29,6 +29,11 @@ come, a gap longer than ``command_timeout`` makes the drive hold the joints wher
 measured, which takes the impedance spring's pre-load off: a tool pressing on the part stops
 pressing instead of pushing on with the last set-point. The next command is followed again.
 
+Command interpolation (what a real drive does between its controller's set-points): each command
+is reached by a linear ramp over ``command_ramp`` s (default 0.008, one 125 Hz control cycle;
+:mod:`geo_dmp_ros.sim.command_ramp`). Applied whole, the 8 ms staircase drove a 125 Hz ripple of
+the contact force that made up most of its error. 0 applies each command whole at the next step.
+
 The 1 kHz streams go out as CDR bytes (:mod:`.cdr`) and the physics thread takes
 ``joint_commands`` itself (``legacy_io`` true: message objects and an executor callback per
 command, for comparison). ``lockstep`` true: every ``lockstep_steps`` steps the simulation waits
@@ -66,6 +71,7 @@ from std_srvs.srv import Trigger
 
 from ..robot import model as desc
 from ..sim.cell import Cell
+from ..sim.command_ramp import CommandRamp
 from ..sim.wrench_estimate import LBR_THRESHOLD, EstimatedWrench
 from . import cdr
 from . import conversions as conv
@@ -98,6 +104,9 @@ class SimBridge(Node):
         initial = [] if initial_value is None else [float(v) for v in initial_value]
         self.world_frame = str(p("world_frame", "world").value)
         self.command_timeout = float(p("command_timeout", 0.5).value)
+        # A drive interpolates between its controller's set-points (sim/command_ramp.py): each
+        # command is reached by a linear ramp over command_ramp s (0: applied whole, a staircase).
+        self.command_ramp = float(p("command_ramp", 0.008).value)
         self.legacy_io = bool(p("legacy_io", False).value)
         self.lockstep = bool(p("lockstep", False).value)
         self.lockstep_steps = int(p("lockstep_steps", 8).value)
@@ -116,6 +125,9 @@ class SimBridge(Node):
             raise ValueError(f"lockstep_steps must be in [1, 1000], got {self.lockstep_steps}")
         if self.rate <= 0 or 1.0 / self.rate > 0.005:
             raise ValueError(f"rate must be >= 200 Hz, got {self.rate}")
+        if not 0.0 <= self.command_ramp <= 0.1:
+            raise ValueError(f"command_ramp must be in [0, 0.1] s, got {self.command_ramp}")
+        self.ramp_steps = max(1, int(round(self.command_ramp * self.rate)))
         if not 0.0 <= self.command_timeout <= 10.0:
             raise ValueError(f"command_timeout must be in [0, 10] s, got {self.command_timeout}")
         # The driver this bridge presents (default: this package's own contract).
@@ -149,7 +161,7 @@ class SimBridge(Node):
             where = start_where[0] if part == "chamfer" else (start_where[0], start_where[1])
             self.q_start = self.cell.reset_above(where, start_clearance).q
         self.cell.reset(self.q_start)
-        self._set_point = self.q_start.copy()
+        self._ramp = CommandRamp(self.q_start, self.ramp_steps)  # the set-point, interpolated
         self._lock = threading.Lock()
         self._last_command = float("nan")  # monotonic time of the last accepted command; nan: none yet
         self._holding = False
@@ -219,7 +231,7 @@ class SimBridge(Node):
             self.get_logger().warning("joint_commands ignored: outside the joint limits", throttle_duration_sec=1.0)
             return False
         with self._lock:
-            self._set_point = q
+            self._ramp.command(q)
             self._last_command = time.monotonic()
             resumed, self._holding = self._holding, False
         if resumed:
@@ -272,7 +284,7 @@ class SimBridge(Node):
     def _on_reset(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         with self._lock:
             self.cell.reset(self.q_start)
-            self._set_point = self.q_start.copy()
+            self._ramp.hold(self.q_start)
             self._last_command, self._holding = float("nan"), False
             self._anchor_stamps()  # the simulated time restarted
             if self.estimator is not None:
@@ -305,7 +317,7 @@ class SimBridge(Node):
                 self._heard = True  # lockstep: commands are coming (locked at the next cycle)
             with self._lock:
                 self._watch_commands()
-                self.cell.step(self._set_point)
+                self.cell.step(self._ramp.step())
                 self._steps += 1
                 try:
                     self._publish(self._steps)
@@ -347,7 +359,7 @@ class SimBridge(Node):
             return
         silent = time.monotonic() - self._last_command
         if silent > self.command_timeout:
-            self._set_point = self.cell.state.q.copy()
+            self._ramp.hold(self.cell.state.q)
             self._holding = True
             self.get_logger().warning(f"no joint_commands for {silent * 1e3:.0f} ms (command_timeout "
                                    f"{self.command_timeout:g} s): holding the measured joints")
