@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The main job, headless, on the simulated cell. Sets up .venv if needed, then:
-#   1. the chamfer experiment offline (all methods, all scenarios)      -> OUT/chamfer/
+#   1. the chamfer experiment offline (all methods, all scenarios), beside the cells at
+#      SCHED_IDLE (it takes only the CPU the real-time cell leaves)     -> OUT/chamfer/
 #   2. the free-form cell: a craftsman demonstrates raster passes over the coated part (paint
 #      2 mm on the left half, 1 mm on the right, over putty; he presses harder on the thick
 #      paint) while the recorder records one bag per pass; the surface encoder encodes them;
@@ -48,13 +49,22 @@ cells=()
 failed=()  # --failed NAME=REASON for the report: each grind that did not complete, and why
 # The last line a failed step printed on stderr (its reason), or 'did not complete'.
 reason_of() { local r=""; [ ! -s "$1" ] || r=$(grep -v '^[[:space:]]*$' "$1" | tail -n 1 || true); echo "${r:-did not complete}"; }
-cleanup() { for c in "${cells[@]}"; do "$s/cell_down.sh" "$c" 2>/dev/null || true; done; }
+batch=()  # PIDs of the offline work running beside the cells
+# Offline work (the chamfer experiment, the removal model) runs beside the cells at SCHED_IDLE:
+# it takes only the CPU the real-time cell leaves (the cell's loops run at SCHED_FIFO).
+idle() { if command -v chrt > /dev/null; then chrt -i 0 "$@"; else nice -n 19 "$@"; fi; }
+cleanup() {
+  for c in "${cells[@]}"; do "$s/cell_down.sh" "$c" 2>/dev/null || true; done
+  for p in "${batch[@]}"; do kill "$p" 2>/dev/null || true; done
+}
 trap 'say "interrupted"; cleanup; exit 130' INT TERM
 trap cleanup EXIT
 
 if [ "$offline" = 1 ]; then
-  say "1/4 chamfer experiment (offline) -> $out/chamfer"
-  geo-dmp experiment chamfer --out "$out/chamfer" > "$out/chamfer.log"
+  say "1/4 chamfer experiment (offline, beside the cells) -> $out/chamfer"
+  idle geo-dmp experiment chamfer --out "$out/chamfer" > "$out/chamfer.log" 2>&1 &
+  offline_pid=$!
+  batch+=("$offline_pid")
 fi
 
 if [ "$surface" = 1 ]; then
@@ -123,8 +133,9 @@ for mode in field mean; do
        geo-dmp grind --coverage --step-over 0.015 --start "$bx0" "$by0" "$bz0" --goal "$bx1" "$by1" "$bz1" \
          --width "$cov_width" --force "$mode" < /dev/null > "$log" 2>&1 ); then
     mv "$(cat "$cell/coverage/$mode.path")" "$cell/coverage/$mode"
-    geo-dmp removal "$cell/coverage/$mode" --part coated --model "$cell/surface_model.npz" \
-      --box "$box_x0" "$box_y0" "$box_x1" "$box_y1" --out "$cell/removal/$mode" > "$cell/logs/removal_$mode.log"
+    idle geo-dmp removal "$cell/coverage/$mode" --part coated --model "$cell/surface_model.npz" \
+      --box "$box_x0" "$box_y0" "$box_x1" "$box_y1" --out "$cell/removal/$mode" > "$cell/logs/removal_$mode.log" 2>&1 &
+    batch+=($!)
   else
     failed+=(--failed "coverage_$mode=$(reason_of "$log")")
     say "   the $mode coverage did not complete (see $log); going on"
@@ -168,6 +179,10 @@ for method in geo quat; do
 done
 
 say "4/4 report -> $out/report"
+if [ "$offline" = 1 ] && ! wait "$offline_pid"; then
+  say "   the offline chamfer experiment failed (see $out/chamfer.log)"
+fi
+for p in "${batch[@]}"; do wait "$p" 2>/dev/null || true; done  # the removals (a failed one: no removal.json)
 chamfer_bags=()
 for m in geo quat; do [ ! -d "$ccell/grinds/$m" ] || chamfer_bags+=("$ccell/grinds/$m"); done
 surface_bags=()

@@ -82,7 +82,7 @@ def _arc(tau_s: float, outward: float = 0.0, up: float = 0.0) -> np.ndarray:
     return CENTER + np.array([(RADIUS + outward) * np.cos(th), (RADIUS + outward) * np.sin(th), up])
 
 
-def _write_execution_bag(path, rtf: float = 0.95, clock: bool = True):
+def _write_execution_bag(path, rtf: float = 0.95, clock: bool = True, dip_ms: range = range(0)):
     store = default_typestore()
     T = store.types
     Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
@@ -123,7 +123,8 @@ def _write_execution_bag(path, rtf: float = 0.95, clock: bool = True):
             bag.write(ch["grind/desired_wrench"], wrench(st_ns, 20.0 if 1900 <= k <= 10100 else 0.0), recv)
         for k in range(1500, 10501):  # F/T: fn = -force.z
             ns = T0_NS + (k * 1000 + 200) * us
-            bag.write(ch["ft_sensor/wrench"], wrench(ns, -19.0 if 2000 <= k <= 10000 else 0.0), ns)
+            pressing = 2000 <= k <= 10000 and k not in dip_ms
+            bag.write(ch["ft_sensor/wrench"], wrench(ns, -19.0 if pressing else 0.0), ns)
         for j in range(0, 1126):  # ground truth, 125 Hz from 1.5002 s
             t_us = 1_500_200 + 8000 * j
             out = 0.3e-3 if t_us < 6_000_000 else 0.6e-3
@@ -332,3 +333,14 @@ def test_report_measures_chamfer_grinds_against_their_demonstration(slow_bag, tm
     assert "## Against the demonstration, in contact" in (out / "report.md").read_text()
     assert main(["report", "--out", str(tmp_path / "bad"), "--chamfer", str(slow_bag),
                  "--chamfer-demo", str(tmp_path / "absent")]) == 2
+
+
+def test_contact_lost_while_pressing_is_counted_in_simulated_time(slow, slow_bag, tmp_path) -> None:
+    from geo_dmp_ros.experiments.cell_report import contact_lost_s, read_streams
+
+    assert slow["contact_lost_s"] == 0.0  # touch-down and lift-off are not losses
+    assert contact_lost_s(read_streams(slow_bag)) == 0.0
+    dipped = read_streams(_write_execution_bag(tmp_path / "dip", dip_ms=range(5000, 5100)))
+    # 100 ms of bag time below 1 N mid-pass, at RTF 0.95: 95 ms of simulated time.
+    assert contact_lost_s(dipped) == pytest.approx(0.095, abs=0.002)
+    assert contact_lost_s(dipped, settle_s=4.0) == 0.0  # inside the settle window: not counted

@@ -183,6 +183,26 @@ def _chamfer_errors(part: ChamferPart, p: Array, q: Array) -> tuple[Array, Array
     return dist * 1e3, err
 
 
+def contact_lost_s(s: Streams, contact_n: float = 3.0, settle_s: float = 0.5, lost_n: float = 1.0) -> float:
+    """How long the tool lost contact while pressing: simulated seconds with the measured normal
+    force below ``lost_n`` N while a force was commanded (> 1 N), after each touch-down's first
+    ``settle_s`` s and between the first and the last reading above ``contact_n`` (so the
+    approach and the lift-off are not counted)."""
+    t = s.t_wrench
+    if len(t) < 2 or not len(s.t_des_wrench):
+        return 0.0
+    cmd = np.interp(t, s.t_des_wrench, s.fn_des, left=0.0, right=0.0)
+    pressing = grinding_mask(t, s, -np.inf, settle_s) & (cmd > 1.0)
+    touched = np.flatnonzero(s.fn > contact_n)
+    if not len(touched):
+        return 0.0
+    inside = np.zeros(len(t), bool)
+    inside[touched[0]:touched[-1] + 1] = True
+    t_sim = s.sim_time(t)
+    dt = np.diff(t_sim, append=t_sim[-1])
+    return float(np.sum(dt[pressing & inside & (s.fn < lost_n)]))
+
+
 def demonstration_errors(p: Array, q: Array, demo_p: Array, demo_q: Array) -> tuple[Array, Array]:
     """Executed tool poses against a demonstration at equal progress (the paper's Fig. 9 measure).
 
@@ -384,6 +404,8 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: 
         "part": part,
         "contact_fraction": float(np.mean(contact)) if len(contact) else 0.0,
         "contact_s": float(np.sum(np.diff(s.t_pose)[contact[1:]])) if len(s.t_pose) > 1 else 0.0,
+        #: simulated s below 1 N while pressing (after the touch-down's settle_s; issue 10: none)
+        "contact_lost_s": contact_lost_s(s, contact_n, settle_s),
         "position_error_mm": stats(pos_err),
         "orientation_error_deg": stats(ori_err),
         "force_error_n": stats(ferr),
@@ -425,9 +447,10 @@ def summary_table(results: list[tuple[str, dict[str, Any], Streams]], failed: di
     """The report's per-grind summary (markdown lines), failed grinds last with their reason."""
     target = pm.LATERAL_RMS_TARGET_MM
     lines = [f"| grind | RTF over the pass | missed periods (set-point gaps > {pm.GAP_LIMIT_S * 1e3:g} ms) | contact (s) | "
+             "contact lost (s, fn < 1 N) | "
              f"force err RMS / max (N) | lateral dev RMS / max (mm), target RMS <= {target:g} | ori err max (deg) | "
              "representative |",
-             "|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|"]
     for name, m, _ in results:
         fe, oe, lat = m["force_error_n"], m["orientation_error_deg"], m["path_deviation_mm"]["lateral"]
         within = m["path_deviation_mm"]["lateral_rms_within_target"]
@@ -435,10 +458,11 @@ def summary_table(results: list[tuple[str, dict[str, Any], Streams]], failed: di
         missed = m["pass"]["setpoints_stamped"]
         lines.append(f"| {_cell(name)} | {m['real_time_factor_pass']:.3f} | "
                      f"{missed['gaps_over_limit'] if missed['n'] >= 2 else 'n/a'} | {m['contact_s']:.1f} | "
+                     f"{m['contact_lost_s']:.3f} | "
                      f"{fe['rms']:.2f} / {fe['max']:.2f} | {lat['rms']:.3f} / {lat['max']:.3f} ({verdict}) | "
                      f"{oe['max']:.2f} | {_yes_no(m['representative'])} |")
     for name, reason in (failed or {}).items():
-        lines.append(f"| {_cell(name)} | - | - | - | - | - | - | failed: {_cell(reason)} |")
+        lines.append(f"| {_cell(name)} | - | - | - | - | - | - | - | failed: {_cell(reason)} |")
     return lines
 
 
