@@ -1,12 +1,12 @@
 """Shared pieces of the recorder and player tests: nodes as separate processes, an rclpy probe.
 
 Each test passes its own ROS_DOMAIN_ID (30-49 belong to the bag/recorder tests); discovery is
-kept on this machine; every process a test starts is ended by PID.
+kept on this machine; every process a test starts is ended by PID. The processes are
+:mod:`geo_dmp_ros.bench.processes`' (``ros_env``, ``start_node``, ``stop_process`` are exported
+from here for the tests).
 """
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
 import sys
 import threading
@@ -22,45 +22,10 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
+from geo_dmp_ros.bench.processes import ros_env, start_node, stop_process
+from geo_dmp_ros.bench.stream_monitor import make_light_executor
 from geo_dmp_ros.nodes.realtime import promote_threads, restore_threads
 from geo_dmp_ros.nodes.spinning import spin_until
-from geo_dmp_ros.nodes.stream_monitor import make_light_executor
-
-VENV_BIN = Path(sys.executable).parent
-
-
-def ros_env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
-def start_node(exe: str, domain: int, params: dict[str, Any], log: Path) -> subprocess.Popen:
-    """Start a console script of .venv/bin as its own process, output into ``log``."""
-    args = [str(VENV_BIN / exe), "--ros-args"]
-    for k, v in params.items():
-        if isinstance(v, bool):
-            v = "true" if v else "false"
-        elif isinstance(v, (list, tuple)):
-            v = "[" + ",".join(f"'{x}'" for x in v) + "]"
-        args += ["-p", f"{k}:={v}"]
-    fh = log.open("w")
-    return subprocess.Popen(args, env=ros_env(domain), stdout=fh, stderr=subprocess.STDOUT)
-
-
-def stop_process(proc: subprocess.Popen, sig: int = signal.SIGTERM, timeout: float = 10.0) -> int:
-    """Signal our own process by PID and wait; SIGKILL if it does not go. Returns the exit code."""
-    if proc.poll() is None:
-        proc.send_signal(sig)
-        try:
-            proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-    return proc.returncode
-
 
 BEST_EFFORT = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from geo_dmp_ros.cli.cell_bench import METRICS, NODES
+from geo_dmp_ros.bench.cell import METRICS, NODES
 
 pytestmark = pytest.mark.cell
 
@@ -70,7 +70,7 @@ def test_bench_cell_smoke(tmp_path: Path) -> None:
     assert set(res["checks"]["new"]) >= {"passes_completed", "cpu_nodes_sum", "real_time_factor"}
     # Every process the bench started has ended.
     assert set(details["pids"]) == {*NODES, "subscriber"}
-    name_in_cmdline = {"subscriber": "cell_probe"}
+    name_in_cmdline = {"subscriber": "cell_subscriber"}
     assert not [n for n, pid in details["pids"].items() if _running(pid, name_in_cmdline.get(n, n))]
     for name in (*NODES, "subscriber"):
         assert (work / "new_1" / "logs" / f"{name}.log").is_file()

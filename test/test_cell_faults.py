@@ -24,8 +24,8 @@ import pytest
 pytest.importorskip("rclpy")
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 
-from geo_dmp_ros.nodes.fault_probe import (CellProbe, Grinder, bridge_process, command_stream_ok,  # noqa: E402
-                                           controller_process)
+from geo_dmp_ros.bench.cell_probe import CellProbe  # noqa: E402
+from geo_dmp_ros.bench.faults import Grinder, bridge_process, command_stream_ok, controller_process  # noqa: E402
 from geo_dmp_ros.robot.kinematics import RobotModel  # noqa: E402
 
 pytestmark = pytest.mark.cell

@@ -28,7 +28,7 @@ import pytest
 
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.io.bag_reader import open_bag
-from geo_dmp_ros.nodes.fault_probe import CellProbe
+from geo_dmp_ros.bench.cell_probe import CellProbe
 
 pytestmark = pytest.mark.cell
 

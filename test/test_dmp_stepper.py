@@ -379,7 +379,7 @@ def test_time_based_baselines_run_on_their_own_state_unless_fed_back(chamfer, me
 
 
 def test_bench_stream_statistics() -> None:
-    from geo_dmp_ros.cli.node_cmds import cpu_seconds, stream_stats
+    from geo_dmp_ros.bench.measure import cpu_seconds, stream_stats
 
     t = list(np.arange(0, 1000) * 1_000_000)
     t[500:] = [v + 7_000_000 for v in t[500:]]  # one 8 ms gap

@@ -3,7 +3,7 @@ and print what survived, what was lost and the time to a safe state.
 
 The bench starts its own bridge and controller (package configuration, default parameters) on
 ``--domain`` (discovery on this machine only), plays the faults of
-:func:`geo_dmp_ros.nodes.fault_probe.run_fault_bench` in turn (each from a fresh pressing
+:func:`geo_dmp_ros.bench.faults.run_fault_bench` in turn (each from a fresh pressing
 state, cleared with ``~/reset_fault``), stops every node it started and writes the rows as
 JSON. It needs rclpy (the probe is a ROS node); the other ``geo-dmp`` commands do not.
 """
@@ -13,7 +13,7 @@ import argparse
 import os
 import time
 
-from .bench_output import write_json
+from ..bench.output import write_json
 from .main import CliError, Command
 
 BENCH_DOMAIN_ID = 101  # the fault bench's own ROS_DOMAIN_ID (the fault tests use 90-95)
@@ -33,7 +33,7 @@ def _run(args: argparse.Namespace) -> int:
     if not 0 <= args.domain <= 101:
         raise CliError(f"--domain must be 0-101, got {args.domain}")
     try:
-        from ..nodes.fault_probe import rows_as_dicts, run_fault_bench
+        from ..bench.faults import rows_as_dicts, run_fault_bench
     except ImportError as exc:
         raise CliError(f"bench faults needs rclpy and the ROS message packages: {exc}") from None
 

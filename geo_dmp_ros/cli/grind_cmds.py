@@ -32,7 +32,7 @@ def _add(p: argparse.ArgumentParser) -> None:
 
 
 def _run_coverage(args: argparse.Namespace) -> int:
-    from ..nodes.grind_client import PassOutcome, request_coverage
+    from ..clients.grind_client import PassOutcome, request_coverage
 
     if args.no_wait:
         raise CliError("--no-wait does not apply to --coverage (its passes are reported as they end)")
@@ -71,7 +71,7 @@ def _run_coverage(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace) -> int:
     if args.coverage:
         return _run_coverage(args)
-    from ..nodes.grind_client import request_grind
+    from ..clients.grind_client import request_grind
 
     if args.start is None or args.goal is None:
         raise CliError("--start and --goal are required (or --coverage)")

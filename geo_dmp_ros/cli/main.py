@@ -14,8 +14,10 @@ import sys
 from dataclasses import dataclass
 from typing import Callable, Sequence
 
+from ..bench.output import BenchError
+
 #: Modules under geo_dmp_ros.cli that contribute commands.
-COMMAND_MODULES: tuple[str, ...] = ("skill_cmds", "sim_cmds", "surface_cmds", "bag_cmds", "node_cmds", "fault_cmds", "grind_cmds", "report_cmds", "cell_bench", "coverage_cmds", "removal_cmds", "chamfer_cmds", "video_cmds")
+COMMAND_MODULES: tuple[str, ...] = ("skill_cmds", "sim_cmds", "surface_cmds", "bag_cmds", "node_cmds", "fault_cmds", "grind_cmds", "report_cmds", "cell_cmds", "coverage_cmds", "removal_cmds", "chamfer_cmds", "video_cmds")
 
 
 @dataclass(frozen=True)
@@ -66,7 +68,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)
-    except (CliError, ValueError, FileNotFoundError, OSError) as exc:
+    except (CliError, BenchError, ValueError, FileNotFoundError, OSError) as exc:
         print(f"geo-dmp {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

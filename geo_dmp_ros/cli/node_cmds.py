@@ -1,4 +1,5 @@
-"""``geo-dmp bench nodes``: the dmp_stepper's 1 kHz stream, measured from another process.
+"""``geo-dmp bench nodes``: the dmp_stepper's 1 kHz stream, measured from another process
+(the bench: :mod:`geo_dmp_ros.bench.stepper_stream`).
 
 The stepper runs as its own process (``.venv/bin/dmp_stepper``, on a ROS_DOMAIN_ID of its own,
 discovery on this machine) and learns a slow chamfer pass from a CSV so that one pass outlasts
@@ -16,112 +17,10 @@ published), the stepper's own count of missed periods, and CPU per process in % 
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
-import sys
-import tempfile
-import time
-from pathlib import Path
-from typing import Any, Sequence
 
-import numpy as np
-
-from .processes import stop_process
-from .bench_output import print_rows, write_json
 from .main import CliError, Command
 
-#: Targets of issue 5 for the stepper on this machine (the rate target scales with ``--rate``).
-RATE_TARGET_HZ = 999.5
-P99_DEVIATION_TARGET_US = 300.0
-MAX_GAP_TARGET_MS = 5.0
-CPU_TARGET_PERCENT = 25.0
 BENCH_DOMAIN_ID = 69
-
-
-def stream_stats(times_ns: Sequence[int], period_s: float) -> dict[str, float]:
-    """Rate and period statistics of a stream of event times.
-
-    Parameters
-    ----------
-    times_ns : sequence of int
-        Event times, ns, non-decreasing (at least 2).
-    period_s : float
-        Nominal period, s.
-
-    Returns
-    -------
-    dict
-        ``n``, ``mean_hz``, ``deviation_us`` (p50, p99, max of |period - period_s|),
-        ``max_gap_ms``, ``gaps_over_5ms``.
-    """
-    t = np.asarray(times_ns, dtype=np.int64)
-    if t.size < 2:
-        raise ValueError(f"need at least 2 events for stream statistics, got {t.size}")
-    periods = np.diff(t) * 1e-9
-    if np.any(periods < 0):
-        raise ValueError("event times must be non-decreasing")
-    dev_us = np.abs(periods - period_s) * 1e6
-    return {
-        "n": int(t.size),
-        "mean_hz": float((t.size - 1) / ((t[-1] - t[0]) * 1e-9)),
-        "deviation_us": {"p50": float(np.percentile(dev_us, 50)), "p99": float(np.percentile(dev_us, 99)),
-                         "max": float(dev_us.max())},
-        "max_gap_ms": float(periods.max() * 1e3),
-        "gaps_over_5ms": int(np.count_nonzero(periods > 0.005)),
-    }
-
-
-def cpu_seconds(pid: int | str = "self") -> float:
-    """User + system CPU time (s) of a process (all its threads) from ``/proc/<pid>/stat``."""
-    text = Path(f"/proc/{pid}/stat").read_text()
-    fields = text[text.rindex(")") + 2:].split()  # after "pid (comm) ": field 3 is fields[0]
-    utime, stime = int(fields[11]), int(fields[12])
-    return (utime + stime) / os.sysconf("SC_CLK_TCK")
-
-
-def steal_seconds() -> float:
-    """CPU time stolen from this (virtual) machine by its host so far, s, all CPUs together
-    (``/proc/stat``): while a vCPU is descheduled no thread in it runs, at any priority."""
-    fields = Path("/proc/stat").read_text().splitlines()[0].split()
-    return int(fields[8]) / os.sysconf("SC_CLK_TCK") if len(fields) > 8 else 0.0
-
-
-def sleep_loop_baseline(seconds: float, rate: float, priority: int) -> dict[str, Any]:
-    """The machine's own floor: a bare Python loop sleeping to absolute deadlines (no ROS, no
-    work), at SCHED_FIFO ``priority`` where permitted, for ``seconds``. Returns its wake-up
-    times' :func:`stream_stats`, the wake-up lateness (p50, p99, max, us) and the host steal."""
-    period_ns = int(round(1e9 / rate))
-    fifo = False
-    if priority > 0:
-        try:
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-            fifo = True
-        except (OSError, AttributeError):
-            pass
-    wakes: list[int] = []
-    steal0 = steal_seconds()
-    try:
-        t0 = time.monotonic_ns()
-        end = t0 + int(seconds * 1e9)
-        k = 0
-        while True:
-            k += 1
-            deadline = t0 + k * period_ns
-            now = time.monotonic_ns()
-            if now >= end:
-                break
-            if now < deadline:
-                time.sleep((deadline - now) * 1e-9)
-            else:
-                k += (now - deadline) // period_ns
-            wakes.append(time.monotonic_ns())
-    finally:
-        if fifo:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-    stats: dict[str, Any] = stream_stats(wakes, 1.0 / rate)
-    stats["fifo"] = fifo
-    stats["host_steal_ms"] = 1e3 * (steal_seconds() - steal0)
-    return stats
 
 
 def _add_bench_nodes(p: argparse.ArgumentParser) -> None:
@@ -140,128 +39,14 @@ def _add_bench_nodes(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="bench_nodes.json", help="JSON file for the results")
 
 
-
-
 def _run_bench_nodes(args: argparse.Namespace) -> int:
     if args.duration <= 0 or args.warmup < 0:
         raise CliError("--duration must be > 0 and --warmup >= 0")
     if not 0 <= args.domain <= 101:
         raise CliError("--domain must be in 0-101")
-    from ..experiments.chamfer import make_chamfer_demo
-    from ..core.parts import CHAMFER_PART
-    from ..io.csv_io import write_demo_csv
+    from ..bench.stepper_stream import run_stepper_stream_bench
 
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    from ..nodes.stream_monitor import StreamMonitor  # rclpy only from here on
-
-    arc = CHAMFER_PART.radius * CHAMFER_PART.sweep
-    move_s = args.duration + args.warmup + 15.0  # one pass outlasts the window
-    noisy, _ = make_chamfer_demo(mean_speed=arc / move_s, rest_s=0.5)
-    bindir = Path(sys.executable).parent
-    env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
-    period = 1.0 / args.rate
-    cpu: dict[str, float] = {}
-    with tempfile.TemporaryDirectory(prefix="bench_nodes_") as tmp:
-        csv = Path(tmp) / "chamfer_slow.csv"
-        write_demo_csv(csv, noisy)
-        log = Path(tmp) / "dmp_stepper.log"
-        with log.open("w") as fh:
-            proc = subprocess.Popen(
-                [str(bindir / "dmp_stepper"), "--ros-args", "-p", f"demo_csv:={csv}", "-p", f"method:={args.method}",
-                 "-p", f"rate_hz:={float(args.rate)}", "-p", f"thread_priority:={int(args.stepper_priority)}"], env=env, stdout=fh, stderr=subprocess.STDOUT)
-        monitor = None
-        try:
-            monitor = StreamMonitor(args.domain, echo_every=args.echo_every)
-
-            def on_window(edge: str) -> None:
-                cpu[f"stepper_{edge}"] = cpu_seconds(proc.pid)
-                cpu[f"bench_{edge}"] = cpu_seconds()
-                cpu[f"wall_{edge}"] = time.monotonic()
-                cpu[f"steal_{edge}"] = steal_seconds()
-
-            print(f"bench nodes: dmp_stepper (pid {proc.pid}, domain {args.domain}) learning a "
-                  f"{move_s:.0f} s chamfer pass; measuring {args.duration:g} s after {args.warmup:g} s of warm-up ...",
-                  flush=True)
-            rec = monitor.measure(args.duration, args.warmup, on_window, priority=args.subscriber_priority)
-        except (TimeoutError, RuntimeError) as exc:
-            raise CliError(f"{exc}; stepper log: {log.read_text()[-1500:]}") from exc
-        finally:
-            if monitor is not None:
-                monitor.close()
-            code = stop_process(proc)
-            stepper_log = log.read_text(errors="replace")
-    if len(rec.recv_ns) < 2:
-        raise CliError(f"no stream recorded; stepper log: {stepper_log[-1500:]}")
-    wall = cpu["wall_end"] - cpu["wall_begin"]
-    recv = stream_stats(rec.recv_ns, period)
-    stamp = stream_stats(sorted(rec.stamp_ns), period)
-    cpu_pct = {"dmp_stepper": 100.0 * (cpu["stepper_end"] - cpu["stepper_begin"]) / wall,
-               "bench_subscriber": 100.0 * (cpu["bench_end"] - cpu["bench_begin"]) / wall}
-    missed = None
-    for word, nxt in zip(rec.stop_message.split(), rec.stop_message.split()[1:]):
-        if nxt == "missed" and word.isdigit():
-            missed = int(word)
-    rate_target = RATE_TARGET_HZ * args.rate / 1000.0
-    baseline = sleep_loop_baseline(args.baseline, args.rate, args.subscriber_priority) if args.baseline > 0 else None
-    checks = {
-        "mean_rate": recv["mean_hz"] >= rate_target,
-        "p99_deviation": recv["deviation_us"]["p99"] <= P99_DEVIATION_TARGET_US,
-        "no_gap_over_5ms": recv["max_gap_ms"] <= MAX_GAP_TARGET_MS,
-        "stepper_cpu": cpu_pct["dmp_stepper"] < CPU_TARGET_PERCENT,
-    }
-    results: dict[str, Any] = {
-        "machine": {"cpus": os.cpu_count(), "load_avg": list(os.getloadavg())},
-        "config": {"duration_s": args.duration, "warmup_s": args.warmup, "method": args.method,
-                   "rate_hz": args.rate, "echo_every": args.echo_every, "domain": args.domain,
-                   "stepper_priority": args.stepper_priority, "subscriber_priority": args.subscriber_priority},
-        "monitor_notes": [s for s in rec.statuses if s.startswith("monitor:")],
-        "window_s": wall,
-        "received": recv,
-        "stamped": stamp,
-        "stepper_missed_periods": missed,
-        "stepper_stop": rec.stop_message,
-        "cpu_percent_of_core": cpu_pct,
-        "host_steal_ms": 1e3 * (cpu["steal_end"] - cpu["steal_begin"]),
-        "targets": {"mean_hz": rate_target, "p99_deviation_us": P99_DEVIATION_TARGET_US,
-                    "max_gap_ms": MAX_GAP_TARGET_MS, "stepper_cpu_percent": CPU_TARGET_PERCENT},
-        "checks": checks,
-        "baseline_sleep_loop": baseline,
-        "stepper_exit_code": code,
-    }
-
-    def verdict(ok: bool) -> str:
-        return "ok" if ok else "MISSED"
-
-    rows = [
-        ("set-points received", f"{recv['n']} in {wall:.1f} s", ""),
-        ("mean rate (Hz)", f"{recv['mean_hz']:.2f} received / {stamp['mean_hz']:.2f} stamped",
-         f">= {rate_target:g}: {verdict(checks['mean_rate'])}"),
-        ("|period - 1/rate| p50 / p99 / max (us), received",
-         f"{recv['deviation_us']['p50']:.0f} / {recv['deviation_us']['p99']:.0f} / {recv['deviation_us']['max']:.0f}",
-         f"p99 <= {P99_DEVIATION_TARGET_US:.0f}: {verdict(checks['p99_deviation'])}"),
-        ("|period - 1/rate| p50 / p99 / max (us), stamped",
-         f"{stamp['deviation_us']['p50']:.0f} / {stamp['deviation_us']['p99']:.0f} / {stamp['deviation_us']['max']:.0f}", ""),
-        ("largest gap (ms) received / stamped", f"{recv['max_gap_ms']:.2f} / {stamp['max_gap_ms']:.2f}",
-         f"<= {MAX_GAP_TARGET_MS:g}: {verdict(checks['no_gap_over_5ms'])}"),
-        ("missed periods (stepper's count)", "?" if missed is None else str(missed), ""),
-        ("CPU dmp_stepper (% of a core)", f"{cpu_pct['dmp_stepper']:.1f}",
-         f"< {CPU_TARGET_PERCENT:g}: {verdict(checks['stepper_cpu'])}"),
-        ("CPU bench subscriber (% of a core)", f"{cpu_pct['bench_subscriber']:.1f}", ""),
-        ("CPU stolen by the host in the window (ms)", f"{results['host_steal_ms']:.0f}", ""),
-        ("load average (1, 5, 15 min)", ", ".join(f"{v:.2f}" for v in results["machine"]["load_avg"]), ""),
-    ]
-    if baseline is not None:
-        rows += [
-            (f"bare sleep loop, no ROS, {args.baseline:g} s: rate (Hz)", f"{baseline['mean_hz']:.2f}", ""),
-            ("  |period - 1/rate| p50 / p99 / max (us)",
-             f"{baseline['deviation_us']['p50']:.0f} / {baseline['deviation_us']['p99']:.0f} / "
-             f"{baseline['deviation_us']['max']:.0f}", ""),
-            ("  largest gap (ms), host steal (ms)", f"{baseline['max_gap_ms']:.2f}, {baseline['host_steal_ms']:.0f}", ""),
-        ]
-    print_rows(rows, 36)
-    write_json(results, args.out)
-    return 0
+    return run_stepper_stream_bench(args)
 
 
 BENCHES = {

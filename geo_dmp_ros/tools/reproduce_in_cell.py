@@ -14,7 +14,7 @@ from geometry_msgs.msg import PoseStamped
 
 from ..io.bag_demo import read_demo_bag
 from ..nodes.conversions import pose_to_msg
-from ..nodes.grind_client import reproduce
+from ..clients.grind_client import reproduce
 
 
 def main(argv: list[str] | None = None) -> int:

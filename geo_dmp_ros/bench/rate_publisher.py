@@ -1,6 +1,6 @@
 """A synthetic high-rate publisher for recorder tests and ``geo-dmp bench recorder``.
 
-``python -m geo_dmp_ros.nodes.rate_publisher --topic joint_states --kind joint --rate 1000
+``python -m geo_dmp_ros.bench.rate_publisher --topic joint_states --kind joint --rate 1000
 --count 5000`` publishes ``count`` messages at ``rate`` Hz from a thread sleeping to absolute
 deadlines (a ``create_timer`` loop drops ticks at 1 kHz), after waiting for ``--wait-subscribers``
 matched subscriptions (plus ``--settle`` seconds), then prints one JSON line ``{"topic", "published", "first_ns",
@@ -20,7 +20,7 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from .qos import keep_last
+from ..nodes.qos import keep_last
 
 
 def _makers() -> dict[str, tuple[Any, Callable[[Any, int, int], None]]]:

@@ -1,14 +1,15 @@
-"""``geo-dmp bench cell``: the whole cell in a running grind, today's design against the new one.
+"""The bench of ``geo-dmp bench cell``: the whole cell in a running grind, today's design against the new one.
 
 Each run ("variant") starts its own cell, every node a process of its own on a private
 ROS_DOMAIN_ID (discovery on this machine only, the binaries next to this interpreter):
 sim_bridge (the chamfer, the pen, the arm at ``tools.start_joints``' hover pose),
 impedance_controller, dmp_stepper (learning ``bags/chamfer/edge``), demo_recorder (recording
-every topic of the cell) and an external subscriber (:func:`geo_dmp_ros.nodes.cell_probe.
+every topic of the cell) and an external subscriber (:func:`geo_dmp_ros.bench.cell_subscriber.
 run_subscriber`: raw takes, no executor) that keeps the receive time of every message of the
 1 kHz streams, ``joint_commands`` and ``clock``. The four nodes run at niceness ``--nice`` where
 permitted, as ``scripts/cell_up.sh`` starts them; the subscriber at normal priority. The bench
-process then runs one pass as :func:`~geo_dmp_ros.nodes.grind_client.reproduce` does
+process then runs one pass (:class:`~geo_dmp_ros.bench.pass_driver.PassDriver`) as
+:func:`~geo_dmp_ros.clients.grind_client.reproduce` does
 (recorder ``~/start``, hover above the demonstration's first pose, stepper ``~/start``, wait,
 recorder ``~/stop``), stops every process it started (by PID, on Ctrl-C and failures too) and
 measures, over the pass (from the stepper's ``running`` status to its ``done``):
@@ -52,11 +53,13 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from .bench_output import print_rows, write_json
-from .main import CliError, Command
-from .node_cmds import cpu_seconds, steal_seconds, stream_stats
+from ..config_paths import SOURCE_TREE, config_dir
+from .measure import cpu_seconds, steal_seconds, stream_stats
+from .output import BenchError, print_rows, write_json
+from .processes import BIN, ros_env, start_process, stop_processes
 
-ROOT = Path(__file__).resolve().parents[2]
+#: The demonstration the stepper learns (a bag of the source tree; bags are not installed).
+DEMO_BAG = SOURCE_TREE / "bags" / "chamfer" / "edge"
 _LEGACY = ["-p", "legacy_io:=true"]
 #: Extra arguments of each variant, per node. The baseline is the design before the CDR path and
 #: the control thread, with its scheduling: the bridge's physics at normal priority (the
@@ -75,7 +78,6 @@ RECORDED_TOPICS = ("joint_states", "ft_sensor/wrench", "tool_pose", "sim/tool_po
                    "grind/desired_wrench", "joint_commands", "clock")
 #: Streams whose received rate is reported: topic -> nominal rate, Hz.
 STREAMS = {"joint_states": 1000.0, "ft_sensor/wrench": 1000.0, "grind/desired_pose": 1000.0, "joint_commands": 125.0}
-DEFAULT_DOMAINS = "60-63"  # the smoke test uses 64
 CPU_SUM_TARGET = 1.2
 RTF_TARGET = 0.99
 COMMANDS_HZ, COMMANDS_TOL_HZ = 125.0, 1.0
@@ -122,38 +124,6 @@ def _key(topic: str) -> str:
     return topic.replace("/", "_")
 
 
-def parse_domains(text: str) -> list[int]:
-    """``60-63`` or ``60,62`` or ``64`` -> ROS_DOMAIN_IDs (each 0-101)."""
-    out: list[int] = []
-    for part in text.split(","):
-        part = part.strip()
-        lo, sep, hi = part.partition("-")
-        try:
-            ids = list(range(int(lo), int(hi) + 1)) if sep else [int(lo)]
-        except ValueError:
-            raise CliError(f"--domains: bad entry {part!r} (e.g. 60-63 or 60,61)") from None
-        out += ids
-    if not out or any(not 0 <= d <= 101 for d in out):
-        raise CliError(f"--domains must name ROS_DOMAIN_IDs in 0-101, got {text!r}")
-    return out
-
-
-def _add_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--variants", default="baseline,new", help="comma-separated: baseline (legacy_io:=true), new")
-    p.add_argument("--runs", type=int, default=1, help="runs of each variant, alternating")
-    p.add_argument("--lockstep", action="store_true",
-                   help="-p lockstep:=true to sim_bridge, impedance_controller, dmp_stepper")
-    p.add_argument("--method", choices=("geo", "quat"), default="geo", help="the stepper's method")
-    p.add_argument("--speed", type=float, default=1.0, help="the stepper's feed factor (speed parameter)")
-    p.add_argument("--domains", default=DEFAULT_DOMAINS, help="ROS_DOMAIN_IDs the runs take in turn (e.g. 60-63)")
-    p.add_argument("--nice", type=int, default=-10,
-                   help="niceness of the four nodes where permitted, as scripts/cell_up.sh (0: unchanged)")
-    p.add_argument("--pass-timeout", type=float, default=180.0, help="s for the pass itself")
-    p.add_argument("--no-grind-metrics", action="store_true", help="skip the force / orientation errors from the bag")
-    p.add_argument("--work", help="folder kept for the logs and bags (default: a temporary one, removed unless a run fails)")
-    p.add_argument("--out", default="bench_cell.json", help="JSON file for the results")
-
-
 # -- child processes ----------------------------------------------------------------------------
 @dataclass
 class Child:
@@ -181,37 +151,12 @@ def _nice_prefix(niceness: int) -> list[str]:
     return ["nice", "-n", str(niceness)] if got.stdout.strip() != now.stdout.strip() else []
 
 
-def _spawn(name: str, cmd: Sequence[str], env: dict[str, str], log: Path) -> Child:
-    with log.open("w") as fh:
-        # A session of its own: a Ctrl-C on the terminal reaches the bench only, which then
-        # stops every node in order (by PID).
-        proc = subprocess.Popen(list(cmd), env=env, stdout=fh, stderr=subprocess.STDOUT, start_new_session=True)
-    return Child(name, proc, log)
-
-
 def stop_children(children: Sequence[Child], timeout: float = 15.0) -> None:
-    """SIGTERM every child still running (our own, by PID), wait up to ``timeout`` s for all,
-    SIGKILL what is left; records each exit code. Signals to the bench are held off meanwhile,
-    so a second Ctrl-C does not leave processes behind."""
-    old = {s: signal.signal(s, signal.SIG_IGN) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        for c in children:
-            if c.proc.poll() is None:
-                try:
-                    c.proc.send_signal(signal.SIGTERM)
-                except ProcessLookupError:
-                    pass
-        end = time.monotonic() + timeout
-        for c in children:
-            try:
-                c.proc.wait(timeout=max(0.1, end - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                c.proc.kill()
-                c.proc.wait(timeout=10)
-            c.code = c.proc.returncode
-    finally:
-        for s, h in old.items():
-            signal.signal(s, h)
+    """Stop every child still running (:func:`~.processes.stop_processes`: SIGTERM by PID, up
+    to ``timeout`` s for all, SIGKILL what is left, the bench's signals held off meanwhile);
+    records each exit code."""
+    for c, code in zip(children, stop_processes([c.proc for c in children], timeout)):
+        c.code = code
 
 
 # -- one run ------------------------------------------------------------------------------------
@@ -269,7 +214,7 @@ def _window(t: np.ndarray, w0: int, w1: int) -> np.ndarray:
 def _analyse(res: RunResult, edges: dict[str, dict[str, Any]], rec: Any, sub_file: Path, final_periods: int,
              grind: bool) -> None:
     from ..io.bag_reader import iter_raw
-    from ..nodes.cell_probe import load_subscriber_record
+    from .cell_subscriber import load_subscriber_record
 
     b, e = edges["begin"], edges["end"]
     wall = e["mono"] - b["mono"]
@@ -350,7 +295,7 @@ def _analyse(res: RunResult, edges: dict[str, dict[str, Any]], rec: Any, sub_fil
 def run_once(spec: RunSpec, q0: str, method: str, speed: float, nice: list[str], first_pose: Any,
              pass_timeout: float, grind: bool, log: Callable[[str], None], lockstep: bool = False) -> RunResult:
     """Start the cell of one run, run its pass, stop every process, measure."""
-    from ..nodes.cell_probe import PassDriver, PassFailed
+    from .pass_driver import PassDriver, PassFailed
     from ..nodes.dmp_stepper import FINAL_PERIODS
 
     res = RunResult(spec.variant, spec.index, spec.domain, str(spec.folder))
@@ -358,22 +303,21 @@ def run_once(spec: RunSpec, q0: str, method: str, speed: float, nice: list[str],
     logs.mkdir(parents=True, exist_ok=True)
     bags.mkdir(parents=True, exist_ok=True)
     sub_file = spec.folder / "subscriber.npz"
-    binary = Path(sys.executable).parent
-    env = dict(os.environ, ROS_DOMAIN_ID=str(spec.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
-    config = ROOT / "config"
+    binary = BIN
+    env = ros_env(spec.domain)
+    config = config_dir()
     x = {n: spec.ros_extra.get(n, []) for n in CELL_NODES}
     commands = {
         "sim_bridge": [*nice, str(binary / "sim_bridge"), "--ros-args", "--params-file", str(config / "sim_bridge.yaml"),
                        "-p", "part:=chamfer", "-p", "tool:=pen", "-p", f"initial_joints:={q0}", *x["sim_bridge"]],
         "impedance_controller": [*nice, str(binary / "impedance_controller"), "--ros-args", "--params-file",
                                  str(config / "impedance_controller.yaml"), "-p", "tool:=pen", *x["impedance_controller"]],
-        "dmp_stepper": [*nice, str(binary / "dmp_stepper"), "--ros-args", "-p", f"demo_bag:={ROOT / 'bags/chamfer/edge'}",
+        "dmp_stepper": [*nice, str(binary / "dmp_stepper"), "--ros-args", "-p", f"demo_bag:={DEMO_BAG}",
                         "-p", "tool_frame:=tool_pen_tcp", "-p", f"method:={method}", "-p", f"speed:={float(speed)}",
                         *x["dmp_stepper"]],
         "demo_recorder": [*nice, str(binary / "demo_recorder"), "--ros-args",
                           "-p", f"topics:=[{','.join(RECORDED_TOPICS)}]", "-p", f"output_dir:={bags}"],
-        "subscriber": [sys.executable, "-m", "geo_dmp_ros.nodes.cell_probe", "--out", str(sub_file)],
+        "subscriber": [sys.executable, "-m", "geo_dmp_ros.bench.cell_subscriber", "--out", str(sub_file)],
     }
     children: dict[str, Child] = {}
     driver = None
@@ -381,7 +325,10 @@ def run_once(spec: RunSpec, q0: str, method: str, speed: float, nice: list[str],
     rec = None
     try:
         for name, cmd in commands.items():
-            children[name] = _spawn(name, cmd, env, logs / f"{name}.log")
+            # A session of its own: a Ctrl-C on the terminal reaches the bench only, which then
+            # stops every node in order (by PID).
+            children[name] = Child(name, start_process(cmd, env, logs / f"{name}.log", new_session=True),
+                                   logs / f"{name}.log")
             res.logs[name] = str(logs / f"{name}.log")
         res.details["pids"] = {n: c.proc.pid for n, c in children.items()}
         pids = ", ".join(f"{n} {c.proc.pid}" for n, c in children.items())
@@ -497,31 +444,26 @@ def _interrupt(_signo: int, _frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def _run(args: argparse.Namespace) -> int:
-    variants = [v.strip() for v in args.variants.split(",") if v.strip()]
-    unknown = [v for v in variants if v not in VARIANTS]
-    if not variants or unknown or len(set(variants)) != len(variants):
-        raise CliError(f"--variants: a comma-separated list of {', '.join(VARIANTS)} (got {args.variants!r})")
-    if args.runs < 1:
-        raise CliError("--runs must be >= 1")
-    if not 0.01 <= args.speed <= 10.0:
-        raise CliError("--speed must be in 0.01-10")
-    domains = parse_domains(args.domains)
-    demo_bag = ROOT / "bags" / "chamfer" / "edge"
+def run_cell_bench(args: argparse.Namespace, variants: Sequence[str], domains: Sequence[int]) -> int:
+    """Run ``geo-dmp bench cell`` with the command's (validated) arguments, ``variants`` (names
+    of :data:`VARIANTS`) and ``domains`` (the ROS_DOMAIN_IDs the runs take in turn): print the
+    table, write ``args.out``; returns the exit code (0: every pass completed). Raises
+    :class:`~.output.BenchError` when the bench cannot start."""
+    demo_bag = DEMO_BAG
     if not demo_bag.is_dir():
-        raise CliError(f"the demonstration bag {demo_bag} is missing")
+        raise BenchError(f"the demonstration bag {demo_bag} is missing")
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     try:
         from geometry_msgs.msg import PoseStamped  # rclpy's message packages from here on
         from ..nodes.conversions import pose_to_msg
     except ImportError as exc:
-        raise CliError(f"bench cell needs rclpy and the ROS message packages: {exc}") from None
+        raise BenchError(f"bench cell needs rclpy and the ROS message packages: {exc}") from None
     from ..io.bag_demo import read_demo_bag
 
     joints = subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.start_joints", "--part", "chamfer", "--tool", "pen"],
                             capture_output=True, text=True, timeout=120)
     if joints.returncode != 0:
-        raise CliError(f"start_joints failed: {joints.stderr.strip()}")
+        raise BenchError(f"start_joints failed: {joints.stderr.strip()}")
     q0 = joints.stdout.strip()
     demo = read_demo_bag(demo_bag)
     first = PoseStamped()
@@ -598,9 +540,3 @@ def _run(args: argparse.Namespace) -> int:
         else:
             print(f"kept {work} for the logs of the failed run(s)")
     return 0 if all(r.completed for r in results) else 1
-
-
-BENCHES = {
-    "cell": Command("the whole cell in a grind (CPU per node, real-time factor, rates, recorder): baseline vs new",
-                    _add_args, _run),
-}

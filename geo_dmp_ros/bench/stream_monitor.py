@@ -1,7 +1,7 @@
 """An rclpy probe for ``geo-dmp bench nodes``: drives a running dmp_stepper and records its stream.
 
-It lives in ``nodes/`` because it is ROS (the CLI imports it only when the bench runs). The
-probe runs in the *calling* process: it waits for the stepper's skill, starts the pass, records
+The CLI imports it only when the bench runs (it is ROS). The probe runs in the *calling*
+process: it waits for the stepper's skill, starts the pass, records
 the receive time (``time.monotonic_ns``) and header stamp of every ``grind/desired_pose``, echoes
 every ``echo_every``-th set-point back as ``tool_pose`` (the 125 Hz of the impedance controller
 by default, so the stepper runs closed loop), and stops the pass at the end.
@@ -21,11 +21,11 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from .conversions import stamp_to_ns
-from .dmp_stepper import STATUS_QOS
-from .qos import SENSOR, best_effort
-from .realtime import promote_threads, restore_threads
-from .spinning import spin_for, spin_until
+from ..nodes.conversions import stamp_to_ns
+from ..nodes.dmp_stepper import STATUS_QOS
+from ..nodes.qos import SENSOR, best_effort
+from ..nodes.realtime import promote_threads, restore_threads
+from ..nodes.spinning import spin_for, spin_until
 
 #: Deep best-effort queue: a briefly descheduled monitor still receives what was sent.
 MONITOR_QOS = best_effort(200)

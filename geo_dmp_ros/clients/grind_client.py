@@ -26,9 +26,9 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
-from .conversions import stamp_to_ns
-from .grind_motion import call_service, hover_above, plan_request, set_parameter, start_and_wait
-from .grind_sequencer import HISTORY
+from ..nodes.conversions import stamp_to_ns
+from ..nodes.grind_motion import call_service, hover_above, plan_request, set_parameter, start_and_wait
+from ..nodes.grind_sequencer import HISTORY
 
 #: How long the sequencer may stay silent (no ``~/progress``, published at 5 Hz while a grind
 #: runs) before a following client gives up on it.

@@ -1,9 +1,14 @@
-"""What every bench ends with: its table on stdout and its results as JSON."""
+"""What every bench ends with: its table on stdout and its results as JSON, or a :class:`BenchError`."""
 from __future__ import annotations
 
 import json
 from pathlib import Path
 from typing import Any, Sequence
+
+
+class BenchError(Exception):
+    """A bench could not run or measure; the message says why (``geo-dmp`` prints it as one
+    line, exit code 2, as it does a :class:`~geo_dmp_ros.cli.main.CliError`)."""
 
 
 def print_rows(rows: Sequence[tuple[str, str, str]], value_width: int) -> None:
