@@ -29,7 +29,7 @@ def _size(text: str) -> tuple[int, int]:
 def _add(p: argparse.ArgumentParser) -> None:
     from ..core.removal import DEFAULT_CONTACT_N
     from ..experiments.grind_video import ARROW_MM_PER_N, CAMERAS, QUALITIES
-    from ..sim.scene import PART_NAMES
+    from ..core.parts import PART_NAMES
 
     p.add_argument("bag", metavar="BAG", help="an execution bag (folder or .mcap) with the simulator's ground truth: "
                    "joint_states, sim/tool_pose, ft_sensor/wrench")

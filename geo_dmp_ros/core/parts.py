@@ -91,6 +91,13 @@ class FreeFormPart:
         hint = np.broadcast_to(np.asarray(feed_dir, float), n.shape)
         return quat.frame_from_z_and_x(-n, hint)
 
+    def top_z(self, samples: int = 61) -> float:
+        """World z of the surface's highest point over its rectangle, m (the maximum over a
+        ``samples`` x ``samples`` grid of the rectangle, corners included)."""
+        gx = np.linspace(self.center[0] - self.half_size[0], self.center[0] + self.half_size[0], samples)
+        gy = np.linspace(self.center[1] - self.half_size[1], self.center[1] + self.half_size[1], samples)
+        return float(np.max(self.height(*np.meshgrid(gx, gy))))
+
     def contains(self, x: ArrayLike, y: ArrayLike, margin: float = 0.0) -> Array:
         """Whether world (x, y) lies inside the demonstrable rectangle shrunk by ``margin``."""
         lx, ly = self._local(x, y)
@@ -199,6 +206,8 @@ class ChamferPart:
         Plate thickness, metres (top face at z_edge + chamfer/2).
     chamfer : float
         Chamfer leg length, metres.
+    inner_radius : float
+        Inner radius of the C, metres.
     """
 
     center: tuple[float, float] = (0.6, 0.0)
@@ -208,6 +217,31 @@ class ChamferPart:
     sweep: float = np.deg2rad(270.0)
     thickness: float = 0.012
     chamfer: float = 0.004
+    inner_radius: float = 0.045
+
+    @property
+    def top_z(self) -> float:
+        """World z of the plate's top face, m (the chamfer centre line is mid-face)."""
+        return self.z_edge + self.chamfer / 2.0
+
+    def cross_section(self) -> Array:
+        """The plate's cross-section, shape (5, 2): (r, z) m of inner bottom, inner top, chamfer
+        top, chamfer bottom, outer bottom.
+
+        Raises
+        ------
+        ValueError
+            If the inner radius does not leave a plate inside the chamfer.
+        """
+        outer = self.radius + self.chamfer / 2.0  # the chamfer centre line is mid-face
+        if not 0.0 < self.inner_radius < outer - self.chamfer:
+            raise ValueError(f"ChamferPart: inner radius {self.inner_radius} must lie in (0, {outer - self.chamfer})")
+        top = self.top_z
+        bottom = top - self.thickness
+        return np.array([
+            [self.inner_radius, bottom], [self.inner_radius, top], [outer - self.chamfer, top],
+            [outer, top - self.chamfer], [outer, bottom],
+        ])
 
     def edge_point(self, phi: ArrayLike) -> Array:
         """Points on the chamfer centre line at angles phi (rad), shape (..., 3)."""
@@ -243,3 +277,16 @@ class ChamferPart:
 
 
 CHAMFER_PART = ChamferPart()
+
+#: Every built-in part by name: the free-form surfaces and the chamfer plate.
+PART_NAMES: tuple[str, ...] = tuple(FREEFORM_PARTS) + ("chamfer",)
+
+
+def get_part(name: str) -> FreeFormPart | ChamferPart:
+    """The built-in part called ``name`` (one of :data:`PART_NAMES`): a free-form surface or the
+    chamfer plate."""
+    if name == "chamfer":
+        return CHAMFER_PART
+    if name in FREEFORM_PARTS:
+        return FREEFORM_PARTS[name]
+    raise ValueError(f"unknown part {name!r}; parts: {', '.join(PART_NAMES)}")

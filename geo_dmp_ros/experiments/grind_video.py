@@ -294,7 +294,7 @@ class VideoOptions:
 
     def check(self) -> None:
         """Raise ValueError naming the first option out of range."""
-        from ..sim.scene import PART_NAMES
+        from ..core.parts import PART_NAMES
 
         if self.part not in PART_NAMES:
             raise ValueError(f"unknown part {self.part!r}; parts: {', '.join(PART_NAMES)}")

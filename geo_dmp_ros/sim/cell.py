@@ -13,11 +13,11 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
-from ..core.parts import ChamferPart, FreeFormPart
+from ..core.parts import ChamferPart, FreeFormPart, get_part
 from ..robot import model as desc
 from ..robot.kinematics import DEFAULT_POSTURE, RobotModel
 from .impedance import damping_from_ratio, impedance_torque
-from .scene import ContactParams, build_model, part_kind
+from .scene import ContactParams, build_model
 
 Array = NDArray[np.float64]
 
@@ -80,7 +80,7 @@ class Cell:
         timestep: float = 0.001,
     ) -> None:
         self.part_name = part
-        self.part: FreeFormPart | ChamferPart = part_kind(part)
+        self.part: FreeFormPart | ChamferPart = get_part(part)
         self.tool = tool
         self.robot = RobotModel(tool)
         self.model = build_model(part, tool, contact, timestep)

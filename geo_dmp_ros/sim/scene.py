@@ -21,12 +21,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..core.parts import CHAMFER_PART, FREEFORM_PARTS, ChamferPart, FreeFormPart
+from ..core.parts import ChamferPart, FreeFormPart, get_part
 from ..robot import model as desc
 from . import workpieces
 
-#: Part names the scene knows: the free-form surfaces and the chamfer plate.
-PART_NAMES: tuple[str, ...] = tuple(FREEFORM_PARTS) + ("chamfer",)
 
 #: Reflected motor inertia per joint, kg m^2. Not published by KUKA; estimates of the order a
 #: 1:160 harmonic drive gives. They also keep the 1 kHz integration of K = 1500 N m/rad stiff
@@ -64,15 +62,6 @@ class ContactParams:
     friction: float = 0.0
 
 
-def part_kind(part: str) -> FreeFormPart | ChamferPart:
-    """The analytic model of scene part ``part`` (a free-form surface or the chamfer plate)."""
-    if part == "chamfer":
-        return CHAMFER_PART
-    if part in FREEFORM_PARTS:
-        return FREEFORM_PARTS[part]
-    raise ValueError(f"unknown part {part!r}; parts: {', '.join(PART_NAMES)}")
-
-
 def build_spec(part: str, tool: str, contact: ContactParams = ContactParams(), timestep: float = 0.001) -> mujoco.MjSpec:
     """The cell as an editable MjSpec: arm with ``tool``, F/T sensor, ``part`` on a table.
 
@@ -88,7 +77,7 @@ def build_spec(part: str, tool: str, contact: ContactParams = ContactParams(), t
         raise ValueError(f"timestep must be in (0, 0.005] s, got {timestep}")
     if contact.timeconst < 2 * timestep:
         raise ValueError(f"contact timeconst {contact.timeconst} s is below two physics steps ({2 * timestep} s)")
-    model_part = part_kind(part)
+    model_part = get_part(part)
     spec = mujoco.MjSpec.from_string(desc.load_urdf(tool))
     spec.modelname = f"iiwa14_{tool}_{part}"
     spec.option.timestep = timestep

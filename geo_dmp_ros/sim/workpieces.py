@@ -68,32 +68,26 @@ def heightfield(part: FreeFormPart, spacing: float = 0.002, margin: float = 0.02
     return HeightFieldData(elevation, (rx, ry, span, base), np.array([part.center[0], part.center[1], zmin]))
 
 
-def chamfer_segments(part: ChamferPart, inner_radius: float = 0.045, segment_deg: float = 2.0) -> list[Array]:
+def chamfer_segments(part: ChamferPart, segment_deg: float = 2.0) -> list[Array]:
     """Vertices of the convex prisms that make up the C-shaped plate.
 
     Parameters
     ----------
     part : ChamferPart
-    inner_radius : float
-        Inner radius of the C, m.
     segment_deg : float
         Angular size of one prism, degrees.
 
     Returns
     -------
     list of ndarray, each shape (10, 3)
-        World-frame vertices of one prism (two cross-sections of five points).
+        World-frame vertices of one prism (two copies of :meth:`ChamferPart.cross_section`).
+
+    Raises
+    ------
+    ValueError
+        If the part's inner radius leaves no plate.
     """
-    outer = part.radius + part.chamfer / 2.0  # the chamfer centre line is mid-face
-    if not 0.0 < inner_radius < outer - part.chamfer:
-        raise ValueError(f"chamfer_segments: inner radius {inner_radius} must lie in (0, {outer - part.chamfer})")
-    top = part.z_edge + part.chamfer / 2.0
-    bottom = top - part.thickness
-    # Cross-section (r, z): inner bottom, inner top, chamfer top, chamfer bottom, outer bottom.
-    section = np.array([
-        [inner_radius, bottom], [inner_radius, top], [outer - part.chamfer, top],
-        [outer, top - part.chamfer], [outer, bottom],
-    ])
+    section = part.cross_section()
     n = max(1, int(np.ceil(np.rad2deg(part.sweep) / segment_deg)))
     phis = np.linspace(part.phi_start, part.phi_end(), n + 1)
     cx, cy = part.center
