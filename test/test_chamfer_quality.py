@@ -14,7 +14,7 @@ from geo_dmp_ros.core import quaternion as quat
 from geo_dmp_ros.core.demonstration import Demonstration
 from geo_dmp_ros.core.parts import CHAMFER_PART
 from geo_dmp_ros.io.bag_demo import write_demo_bag
-from geo_dmp_ros.sim.craftsman import CHAMFER_TILT_DEG
+from geo_dmp_ros.core.parts import CHAMFER_TILT_DEG
 
 PART = CHAMFER_PART
 PHIS = cs.station_angles()

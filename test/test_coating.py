@@ -11,7 +11,7 @@ from geo_dmp_ros.core.coating import Coating, parse_paint_map
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.core.surface_model import encode, pressing_mask
 from geo_dmp_ros.experiments.force_step import measure_step
-from geo_dmp_ros.sim.craftsman import raster_pass
+from geo_dmp_ros.core.craftsman import raster_pass
 
 
 def test_paper_halves_and_the_craftsman_force() -> None:

@@ -18,7 +18,7 @@ from geo_dmp_ros.cli.main import main
 from geo_dmp_ros.core.coverage import TOOL_FOOTPRINT_WIDTH, plan_coverage
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.core.surface_model import Support, encode
-from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrations
+from geo_dmp_ros.core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstrations
 from geo_dmp_ros.io.csv_io import read_demo_csv
 from geo_dmp_ros.io.surface_model_file import save_surface_model
 from surface_helpers import outer_thirds
@@ -30,7 +30,7 @@ FOOT = TOOL_FOOTPRINT_WIDTH["disc"]
 
 @pytest.fixture(scope="module")
 def demos():
-    return craftsman_demonstrations(PART, np.random.default_rng(0), CraftsmanStyle(repeats=1, rate=50.0))
+    return raster_demonstrations(PART, np.random.default_rng(0), SURFACE_EXPERIMENT_STYLE.replace(repeats=1, rate=50.0))
 
 
 @pytest.fixture(scope="module")

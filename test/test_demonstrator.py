@@ -8,9 +8,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from geo_dmp_ros.core import craftsman as cm
 from geo_dmp_ros.core import quaternion as quat
-from geo_dmp_ros.core.parts import CHAMFER_PART, FREEFORM_PARTS
-from geo_dmp_ros.sim import craftsman as cm
+from geo_dmp_ros.core.demo_pass import DemoPass
+from geo_dmp_ros.core.parts import CHAMFER_PART, CHAMFER_TILT_DEG, FREEFORM_PARTS
+from geo_dmp_ros.sim.pass_player import PassPlayer
 
 GENTLE = FREEFORM_PARTS["gentle"]
 
@@ -85,14 +87,14 @@ def test_bad_styles_are_refused() -> None:
 
 # -- one raster pass ---------------------------------------------------------------------------
 @pytest.fixture(scope="module")
-def raster() -> cm.DemoPass:
+def raster() -> DemoPass:
     return cm.raster_pass("gentle", 1, n_passes=5, seed=3)
 
 
-def test_a_raster_pass_is_approach_touch_press_pass_release_lift(raster: cm.DemoPass) -> None:
+def test_a_raster_pass_is_approach_touch_press_pass_release_lift(raster: DemoPass) -> None:
     names = [s.name for s in raster.segments]
     assert names == ["approach", "touch", "press", "pass", "release", "lift"]
-    style = cm.CraftsmanStyle()
+    style = cm.CELL_STYLE
     line = raster.segment("pass")
     start, end = line.p[0], line.p[-1]
     # Hover above the start along the tool axis, come down without force, press, lift at the end.
@@ -114,7 +116,7 @@ def test_a_raster_pass_is_approach_touch_press_pass_release_lift(raster: cm.Demo
     assert len(demo) == sum(len(s.t) for s in raster.segments) - (len(raster.segments) - 1)
 
 
-def test_the_pass_is_on_the_design_surface_with_human_variation(raster: cm.DemoPass) -> None:
+def test_the_pass_is_on_the_design_surface_with_human_variation(raster: DemoPass) -> None:
     line = raster.segment("pass")
     x, y, z = line.p.T
     np.testing.assert_allclose(z, GENTLE.height(x, y), atol=1e-12)
@@ -187,12 +189,12 @@ def test_the_chamfer_pass_covers_the_whole_c_with_the_pen_tilted() -> None:
     assert np.max(np.linalg.norm(line.p - nearest, axis=1)) < 1.3e-3
     # The pen 30 degrees off the chamfer normal (about the feed), wobbling 2-3 degrees.
     off = _angle_deg(_z_axis(line.q), -part.chamfer_normal(phi))
-    assert np.all(np.abs(off - abs(cm.CHAMFER_TILT_DEG)) < 3.05)
+    assert np.all(np.abs(off - abs(CHAMFER_TILT_DEG)) < 3.05)
     # The tool turns ~264 degrees about the vertical along the pass (the paper's trap).
     x_tool = quat.rotate(line.q, np.array([1.0, 0.0, 0.0]))
     yaw = np.unwrap(np.arctan2(x_tool[:, 1], x_tool[:, 0]))
     assert np.degrees(yaw[-1] - yaw[0]) == pytest.approx(264.0, abs=5.0)
-    ratio = line.fn / cm.CraftsmanStyle().chamfer_force
+    ratio = line.fn / cm.CELL_STYLE.chamfer_force
     assert 0.9 - 1e-9 <= ratio.min() and ratio.max() <= 1.1 + 1e-9
 
 
@@ -222,7 +224,7 @@ def test_the_player_holds_the_end_of_a_transfer_until_the_tool_is_there() -> Non
             return None, start
         return c.fn, (start if t < move.duration + lag else c.p)
 
-    player = cm.PassPlayer(demo, move, max_error_air=1.0)  # the lag is what is tested here
+    player = PassPlayer(demo, move, max_error_air=1.0)  # the lag is what is tested here
     t, first_approach = 0.0, None
     cmd = None
     while not player.finished and t < 60.0:
@@ -234,7 +236,7 @@ def test_the_player_holds_the_end_of_a_transfer_until_the_tool_is_there() -> Non
     assert player.result is not None and player.result.success, player.result
     assert first_approach == pytest.approx(move.duration + lag, abs=0.05)
 
-    never = cm.PassPlayer(demo, move, arrive_timeout=1.0, max_error_air=1.0)
+    never = PassPlayer(demo, move, arrive_timeout=1.0, max_error_air=1.0)
     t = 0.0
     while not never.finished and t < 60.0:
         never.step(t, 0.0, start)
@@ -256,8 +258,8 @@ def test_a_transfer_goes_up_across_and_down() -> None:
     assert cm.transfer(a, qa, a + 1e-4, qa, 0.3) is None
 
 
-def _play(demo: cm.DemoPass, feedback, dt: float = 0.008, limit: float = 120.0, **kw):
-    player = cm.PassPlayer(demo, **kw)
+def _play(demo: DemoPass, feedback, dt: float = 0.008, limit: float = 120.0, **kw):
+    player = PassPlayer(demo, **kw)
     t, log = 0.0, []
     cmd = None
     while not player.finished and t < limit:
@@ -341,7 +343,7 @@ def test_a_pass_played_through_the_simulated_cell_stays_on_the_surface() -> None
     cell.reset_to_pose(*demo.hover_pose)
     ctl = GrindingController(cell.robot, law.LawParams())
     ctl.reset(cell.q)
-    player = cm.PassPlayer(demo)
+    player = PassPlayer(demo)
     rows = []
     while not player.finished and cell.t < demo.duration + 10.0:
         p, _ = cell.tool_pose()

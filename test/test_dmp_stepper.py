@@ -25,8 +25,8 @@ from sensor_msgs.msg import PointCloud2, PointField  # noqa: E402
 from std_msgs.msg import Float64, String  # noqa: E402
 
 from bag_ros_helpers import LightProbe, read_log, start_node, stop_process  # noqa: E402
+from geo_dmp_ros.core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonstration  # noqa: E402
 from geo_dmp_ros.core.demonstration import Demonstration  # noqa: E402
-from geo_dmp_ros.experiments.chamfer import make_chamfer_demo  # noqa: E402
 from geo_dmp_ros.io.csv_io import write_demo_csv  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
 from geo_dmp_ros.core.skill import fit_skill  # noqa: E402
@@ -39,10 +39,14 @@ STEPPER = "dmp_stepper"
 DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
+#: The chamfer experiment's craftsman at 60 mm/s with 0.4 s rests, without sensor noise.
+_SHORT_STYLE = CHAMFER_EXPERIMENT_STYLE.replace(feed_speed=(0.06, 0.06), rest=0.4).noise_free()
+
+
 @pytest.fixture(scope="module")
 def chamfer() -> tuple[Demonstration, Demonstration]:
     """(reference: the noise-free 60 mm/s chamfer pass at 200 Hz, the same at 1 kHz for distances)."""
-    clean = make_chamfer_demo(mean_speed=0.06, rest_s=0.4, noise_p=0.0, noise_deg=0.0, noise_f=0.0)[0]
+    clean = chamfer_demonstration(style=_SHORT_STYLE)[0]
     idx = np.arange(0, len(clean), 5)
     return Demonstration(clean.t[idx], clean.p[idx], clean.q[idx], clean.fn[idx]), clean
 
@@ -225,7 +229,7 @@ def _csv(demo: Demonstration):
     return make
 
 
-_CLEAN_SHORT = make_chamfer_demo(mean_speed=0.06, rest_s=0.4, noise_p=0.0, noise_deg=0.0, noise_f=0.0)[0]
+_CLEAN_SHORT = chamfer_demonstration(style=_SHORT_STYLE)[0]
 
 
 @pytest.mark.cell

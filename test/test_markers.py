@@ -21,7 +21,7 @@ from visualization_msgs.msg import Marker
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.core.surface_mesh import surface_mesh
 from geo_dmp_ros.core.surface_model import encode
-from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrations
+from geo_dmp_ros.core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstrations
 from geo_dmp_ros.nodes.markers import FORCE_ARROW_MIN, FORCE_ARROW_SCALE, ToolMarkers, surface_marker, viridis
 
 PART = get_freeform_part("gentle")
@@ -30,8 +30,8 @@ DOMAIN = 97
 
 @pytest.fixture(scope="module")
 def model():
-    demos = craftsman_demonstrations(PART, np.random.default_rng(3), CraftsmanStyle(pass_spacing=0.04, repeats=1,
-                                                                                    rate=250.0))
+    demos = raster_demonstrations(PART, np.random.default_rng(3),
+                                  SURFACE_EXPERIMENT_STYLE.replace(pass_spacing=0.04, repeats=1, rate=250.0))
     return encode(demos)
 
 

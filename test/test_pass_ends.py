@@ -27,7 +27,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_
 from std_msgs.msg import Float64, String  # noqa: E402
 
 from bag_ros_helpers import LightProbe, read_log, ros_env, start_node, stop_process  # noqa: E402
-from geo_dmp_ros.experiments.chamfer import make_chamfer_demo  # noqa: E402
+from geo_dmp_ros.core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonstration  # noqa: E402
 from geo_dmp_ros.io.csv_io import write_demo_csv  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
 from geo_dmp_ros.nodes.controller_status import CONTROLLER_STATUS_QOS  # noqa: E402
@@ -39,7 +39,7 @@ STEPPER = "dmp_stepper"
 CONTROLLER_STATUS = "/impedance_controller/status"
 DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: A noise-free 60 mm/s chamfer pass (7 s at speed 1, pressing up to 22 N).
-DEMO = make_chamfer_demo(mean_speed=0.06, rest_s=0.4, noise_p=0.0, noise_deg=0.0, noise_f=0.0)[0]
+DEMO = chamfer_demonstration(style=CHAMFER_EXPERIMENT_STYLE.replace(feed_speed=(0.06, 0.06), rest=0.4).noise_free())[0]
 NO_CONTACT = {"state": "fault", "fault": "no contact within 30 mm", "phase": "FAULT", "enabled": True,
               "retract_done": False, "rejected": []}
 RUNNING = {"state": "running", "fault": "", "phase": "FREE", "enabled": True, "retract_done": False, "rejected": []}

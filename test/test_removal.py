@@ -199,10 +199,10 @@ def test_contact_threshold_and_quaternion_orientation() -> None:
 
 def test_calibration_follows_the_craftsman() -> None:
     """The constants k_p rests on are the simulated craftsman's and the coating's."""
-    from geo_dmp_ros.sim.craftsman import CraftsmanStyle, raster_lines
+    from geo_dmp_ros.core.craftsman import CELL_STYLE, raster_lines
 
     part = get_freeform_part("coated")
-    assert rm.CRAFTSMAN_FEED == pytest.approx(np.mean(CraftsmanStyle().feed_speed))
+    assert rm.CRAFTSMAN_FEED == pytest.approx(np.mean(CELL_STYLE.feed_speed))
     assert float(np.max(part.coating.paint_at(np.linspace(-0.1, 0.1, 41), np.linspace(-0.1, 0.1, 41)))) == pytest.approx(
         rm.CRAFTSMAN_PAINT)
     thick = np.array([[-0.1, 0.1], [0.1, 0.1], [0.1, -0.1], [-0.1, -0.1]])

@@ -12,7 +12,8 @@ import pytest
 
 from geo_dmp_ros.cli.main import main
 from geo_dmp_ros.core.parts import get_freeform_part
-from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrations, pass_errors
+from geo_dmp_ros.core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstrations
+from geo_dmp_ros.experiments.surface import pass_errors
 from geo_dmp_ros.io.csv_io import read_demo_csv, write_demo_csv
 
 PART = get_freeform_part("ridge")
@@ -21,7 +22,8 @@ PART = get_freeform_part("ridge")
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("surface_cli")
-    demos = craftsman_demonstrations(PART, np.random.default_rng(7), CraftsmanStyle(repeats=1, rate=40.0))
+    demos = raster_demonstrations(PART, np.random.default_rng(7),
+                                   SURFACE_EXPERIMENT_STYLE.replace(repeats=1, rate=40.0))
     for k, demo in enumerate(demos):
         write_demo_csv(d / f"pass_{k:02d}.csv", demo)
     return d

@@ -33,11 +33,13 @@ def test_plots_are_written(tmp_path: Path) -> None:
     import numpy as np
     from geo_dmp_ros.core.surface_model import encode
     from geo_dmp_ros.core.surface_planner import plan_pass
-    from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrations, crossing_passes
+    from geo_dmp_ros.core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstrations
+    from geo_dmp_ros.experiments.surface import crossing_passes
     from geo_dmp_ros.experiments.surface_plots import plot_fields, plot_passes
 
     part = get_freeform_part("gentle")
-    demos = craftsman_demonstrations(part, np.random.default_rng(0), CraftsmanStyle(repeats=1, rate=30.0, pass_spacing=0.03))
+    demos = raster_demonstrations(part, np.random.default_rng(0),
+                                  SURFACE_EXPERIMENT_STYLE.replace(repeats=1, rate=30.0, pass_spacing=0.03))
     model = encode(demos)
     refs = [plan_pass(model, a, b) for _, a, b in crossing_passes(part)[:2]]
     plot_fields(tmp_path / "f.png", part, model, demos)

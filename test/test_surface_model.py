@@ -10,16 +10,17 @@ from geo_dmp_ros.core.demonstration import Demonstration
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.core.surface_model import (encode, find_repeats, pool_demonstrations, thin_by_arc_length)
 from geo_dmp_ros.core.surface_planner import plan_pass, plan_raster
-from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrations, craftsman_pass, pass_errors
+from geo_dmp_ros.core.craftsman import SURFACE_EXPERIMENT_STYLE, line_demonstration, raster_demonstrations
+from geo_dmp_ros.experiments.surface import pass_errors
 from surface_helpers import outer_thirds
 
-QUICK = CraftsmanStyle(repeats=1, rate=50.0)
+QUICK = SURFACE_EXPERIMENT_STYLE.replace(repeats=1, rate=50.0)
 PART = get_freeform_part("gentle")
 
 
 @pytest.fixture(scope="module")
 def demos() -> list[Demonstration]:
-    return craftsman_demonstrations(PART, np.random.default_rng(0), QUICK)
+    return raster_demonstrations(PART, np.random.default_rng(0), QUICK)
 
 
 @pytest.fixture(scope="module")
@@ -176,11 +177,11 @@ def test_a_tilted_part_is_encoded_over_its_own_plane(demos) -> None:
 
 def test_repeats_are_found_and_merged_by_dtw() -> None:
     rng = np.random.default_rng(2)
-    style = CraftsmanStyle(rate=50.0)
+    style = SURFACE_EXPERIMENT_STYLE.replace(rate=50.0)
     x0, x1 = PART.center[0] - 0.1, PART.center[0] + 0.1
-    a = craftsman_pass(PART, rng, PART.center[1], x0, x1, style)
-    b = craftsman_pass(PART, rng, PART.center[1], x0, x1, style)
-    c = craftsman_pass(PART, rng, PART.center[1] + 0.02, x0, x1, style)
+    a = line_demonstration(PART, rng, PART.center[1], x0, x1, style)
+    b = line_demonstration(PART, rng, PART.center[1], x0, x1, style)
+    c = line_demonstration(PART, rng, PART.center[1] + 0.02, x0, x1, style)
     back = Demonstration(b.t[-1] - b.t[::-1], b.p[::-1], b.q[::-1], b.fn[::-1])  # the same line, run back
     assert sorted(map(sorted, find_repeats([a, b, c, back], tol=0.006))) == [[0, 1, 3], [2]]
     merged = pool_demonstrations([a, b, c, back], spacing=0.001)

@@ -11,7 +11,7 @@ import pytest
 from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.core.surface_model import encode
 from geo_dmp_ros.core.surface_planner import plan_pass
-from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrations
+from geo_dmp_ros.core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstrations
 from geo_dmp_ros.io import surface_model_file as smf
 from geo_dmp_ros.io.surface_model_file import load_surface_model, save_surface_model
 
@@ -20,7 +20,8 @@ PART = get_freeform_part("curved")
 
 @pytest.fixture(scope="module")
 def model():
-    demos = craftsman_demonstrations(PART, np.random.default_rng(5), CraftsmanStyle(repeats=1, rate=40.0, pass_spacing=0.025))
+    demos = raster_demonstrations(PART, np.random.default_rng(5),
+                                  SURFACE_EXPERIMENT_STYLE.replace(repeats=1, rate=40.0, pass_spacing=0.025))
     return encode(demos)
 
 

@@ -13,7 +13,7 @@ from std_msgs.msg import String
 
 from bag_ros_helpers import Probe, read_log, start_node, stop_process
 from geo_dmp_ros.core.parts import get_freeform_part
-from geo_dmp_ros.experiments.surface import CraftsmanStyle, craftsman_demonstrations
+from geo_dmp_ros.core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstrations
 from geo_dmp_ros.io.bag_demo import write_demo_bag
 from geo_dmp_ros.nodes.reference_msgs import cloud_to_reference
 
@@ -27,8 +27,8 @@ LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durabilit
 def cell(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("surface_nodes")
     part = get_freeform_part("gentle")
-    style = CraftsmanStyle(pass_spacing=0.04, repeats=1, rate=250.0)
-    demos = craftsman_demonstrations(part, np.random.default_rng(3), style)
+    style = SURFACE_EXPERIMENT_STYLE.replace(pass_spacing=0.04, repeats=1, rate=250.0)
+    demos = raster_demonstrations(part, np.random.default_rng(3), style)
     for i, d in enumerate(demos):
         write_demo_bag(tmp / "demos" / f"pass_{i}", d)
     procs = [

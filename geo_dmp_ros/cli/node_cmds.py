@@ -147,7 +147,7 @@ def _run_bench_nodes(args: argparse.Namespace) -> int:
         raise CliError("--duration must be > 0 and --warmup >= 0")
     if not 0 <= args.domain <= 101:
         raise CliError("--domain must be in 0-101")
-    from ..experiments.chamfer import make_chamfer_demo
+    from ..core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonstration
     from ..core.parts import CHAMFER_PART
     from ..io.csv_io import write_demo_csv
 
@@ -156,7 +156,9 @@ def _run_bench_nodes(args: argparse.Namespace) -> int:
 
     arc = CHAMFER_PART.radius * CHAMFER_PART.sweep
     move_s = args.duration + args.warmup + 15.0  # one pass outlasts the window
-    noisy, _ = make_chamfer_demo(mean_speed=arc / move_s, rest_s=0.5)
+    mean_speed = arc / move_s
+    style = CHAMFER_EXPERIMENT_STYLE.replace(feed_speed=(mean_speed, mean_speed), rest=0.5)
+    noisy, _ = chamfer_demonstration(style=style)
     bindir = Path(sys.executable).parent
     env = dict(os.environ, ROS_DOMAIN_ID=str(args.domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")

@@ -84,11 +84,11 @@ def _time_steps(setup, fn, n: int, repeats: int) -> list[float]:
 def _run_bench_skill(args: argparse.Namespace) -> int:
     from movement_primitives.dmp import CartesianDMP
 
+    from ..core.craftsman import chamfer_demonstration
     from ..core.resample import resample_uniform_time
     from ..core.skill import SynchronizedSkill
-    from ..experiments.chamfer import make_chamfer_demo
 
-    noisy, _ = make_chamfer_demo()
+    noisy, _ = chamfer_demonstration()
     t0 = time.perf_counter()
     skill = SynchronizedSkill.fit(noisy)
     fit_s = time.perf_counter() - t0

@@ -206,10 +206,10 @@ def _run_bench(args: argparse.Namespace) -> int:
     print(f"encode CPU time ~ points^{exponent:.2f} over the largest three sizes")
 
     # Plan latency: a 0.3 m pass on a model from the default demonstrations.
-    from ..experiments.surface import CraftsmanStyle, craftsman_demonstrations
+    from ..core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstrations
 
-    style = CraftsmanStyle(repeats=1, rate=50.0) if args.quick else CraftsmanStyle()
-    model = encode(craftsman_demonstrations(part, np.random.default_rng(0), style))
+    style = SURFACE_EXPERIMENT_STYLE.replace(repeats=1, rate=50.0) if args.quick else SURFACE_EXPERIMENT_STYLE
+    model = encode(raster_demonstrations(part, np.random.default_rng(0), style))
     fit, fit_name = _skill_fitter()
     c = np.asarray(part.center)
     start = part.point(c[0] - 0.15 + 0.005, c[1] + 0.01)

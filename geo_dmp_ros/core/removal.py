@@ -172,7 +172,7 @@ def get_footprint(name: str) -> ToolFootprint:
 CRAFTSMAN_PAINT = 0.002
 #: The craftsman's force over it (coating.craftsman_force at 2 mm), N.
 CRAFTSMAN_FORCE = FORCE_AT_0 + FORCE_PER_MM * 1000.0 * CRAFTSMAN_PAINT
-#: His mean feed: the middle of CraftsmanStyle.feed_speed (18-26 mm/s), m/s.
+#: His mean feed: the middle of craftsman.CELL_STYLE.feed_speed (18-26 mm/s), m/s.
 CRAFTSMAN_FEED = 0.022
 #: Passes he made over any one point: his raster lines over the coated part (7, 29 mm apart)
 #: are about the disc's track apart (30 mm wide), so every point saw about one.

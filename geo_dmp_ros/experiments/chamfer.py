@@ -1,9 +1,10 @@
 """The chamfer experiment (the paper's Figs. 8-9, and beyond them).
 
-A craftsman-like demonstration of the C-shaped part's chamfer edge (3/4 of a circle, the tool
-pressing along the chamfer normal, i.e. tilted 45 degrees toward the edge, so it turns 270
-degrees about the vertical for a 90-degree net rotation), with human-like non-uniform speed,
-rests at both ends, a slow lean variation, a force profile, and sensor noise at 1 kHz. Each
+A craftsman-like demonstration of the C-shaped part's chamfer edge
+(:func:`geo_dmp_ros.core.craftsman.chamfer_demonstration`: 3/4 of a circle, the tool pressing
+along the chamfer normal, i.e. tilted 45 degrees toward the edge, so it turns 270 degrees about
+the vertical for a 90-degree net rotation), with human-like non-uniform speed, rests at both
+ends, a slow lean variation, a force profile, and sensor noise at 1 kHz. Each
 method reproduces it under several scenarios; errors are measured against the *noise-free*
 demonstration at equal progress (the nearest point of the noise-free path), and as distance to
 that path.
@@ -20,8 +21,9 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from ..core import quaternion as quat
+from ..core.craftsman import chamfer_demonstration
 from ..core.demonstration import Demonstration
-from ..core.parts import CHAMFER_PART, ChamferPart
+from ..core.parts import CHAMFER_PART
 from ..core.rollout import closed_loop
 from ..core.skill import fit_skill
 
@@ -29,65 +31,6 @@ Array = NDArray[np.float64]
 
 METHODS_IN_HOUSE = ("geo", "quat", "riemannian", "classical")
 PEER = "movement_primitives"
-
-
-def make_chamfer_demo(
-    part: ChamferPart = CHAMFER_PART,
-    rate_hz: float = 1000.0,
-    mean_speed: float = 0.025,
-    rest_s: float = 0.5,
-    noise_p: float = 0.0002,
-    noise_deg: float = 0.3,
-    noise_f: float = 0.5,
-    seed: int = 7,
-) -> tuple[Demonstration, Demonstration]:
-    """A noisy human-like demonstration of the chamfer edge and its noise-free version.
-
-    Parameters
-    ----------
-    part : ChamferPart
-    rate_hz : float
-        Sampling rate, Hz.
-    mean_speed : float
-        Mean feed along the edge while moving, m/s.
-    rest_s : float
-        Rest at each end, s.
-    noise_p, noise_deg, noise_f : float
-        Sensor noise (standard deviation): m, degrees, N.
-
-    Returns
-    -------
-    noisy, clean : Demonstration
-    """
-    rng = np.random.default_rng(seed)
-    arc = part.radius * part.sweep
-    t_move = arc / mean_speed
-    dt = 1.0 / rate_hz
-    t = np.arange(0.0, t_move + 2 * rest_s + dt / 2, dt)
-    tau = np.clip((t - rest_s) / t_move, 0.0, 1.0)
-    # Human-like speed: smooth start and stop, and a wandering pace in between.
-    envelope = np.sin(np.pi * tau) ** 0.5
-    pace = 1.0 + 0.35 * np.sin(2 * np.pi * 1.3 * tau + 0.5) + 0.2 * np.sin(2 * np.pi * 3.1 * tau + 1.1)
-    rate = envelope * pace * ((tau > 0) & (tau < 1))
-    prog = np.cumsum(rate)
-    prog /= prog[-1]
-    phi = part.phi_start + part.sweep * prog
-    p = part.edge_point(phi)
-    # The craftsman's lean varies slowly along the edge (part of the path, not noise).
-    lean = 4.0 * np.sin(2.0 * np.pi * prog) + 2.0 * np.sin(5.0 * np.pi * prog)
-    q = part.design_orientation(phi)
-    q = quat.multiply(q, quat.from_axis_angle(np.array([1.0, 0.0, 0.0]), np.deg2rad(lean)))
-    q = quat.multiply(q, quat.from_axis_angle(np.array([0.0, 1.0, 0.0]), np.deg2rad(3.0 * np.sin(3 * np.pi * prog))))
-    q = quat.make_continuous(q)
-    ramp = np.clip(prog / 0.05, 0, 1) * np.clip((1 - prog) / 0.05, 0, 1)
-    fn = ramp * (15.0 + 4.0 * np.sin(2 * np.pi * 1.5 * prog) + 3.0 * (prog > 0.55))
-    clean = Demonstration.from_arrays(t, p, q, fn)
-    noise_rot = rng.normal(0.0, np.deg2rad(noise_deg), size=(len(t), 3))
-    q_noisy = quat.multiply(quat.exp(0.5 * noise_rot), q)
-    noisy = Demonstration.from_arrays(
-        t, p + rng.normal(0.0, noise_p, size=p.shape), q_noisy, fn + rng.normal(0.0, noise_f, size=fn.shape)
-    )
-    return noisy, clean
 
 
 @dataclass(frozen=True)
@@ -221,7 +164,7 @@ def run_chamfer(out_dir: str | Path, quick: bool = False, with_peer: bool = True
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    noisy, clean = make_chamfer_demo()
+    noisy, clean = chamfer_demonstration()
     sc = scenarios(clean)
     if quick:
         sc = {k: sc[k] for k in ("nominal", "hold")}

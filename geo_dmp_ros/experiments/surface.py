@@ -1,10 +1,12 @@
 """The free-form surface experiment (the paper's Section IV.B, Fig. 15-17), against a design model.
 
-For each built-in part of :mod:`geo_dmp_ros.core.parts` a simulated craftsman grinds a raster
-of passes (one-way, along +x, stepping over in y like a real raster; each line demonstrated
-``repeats`` times) with human-like imperfections: uneven speed with a ramp in and out, lateral
-wobble, tilt and yaw wobble of the tool, position noise, force noise and drift. The tool is
-held along the design normal with the feed direction as x (z_tool into the part).
+For each built-in part of :mod:`geo_dmp_ros.core.parts` the simulated craftsman
+(:func:`geo_dmp_ros.core.craftsman.raster_demonstrations`, style
+:data:`~geo_dmp_ros.core.craftsman.SURFACE_EXPERIMENT_STYLE`) grinds a raster of passes (one-way,
+along +x, stepping over in y like a real raster; each line demonstrated ``repeats`` times) with
+human-like imperfections: uneven speed with a ramp in and out, lateral wobble, tilt and yaw
+wobble of the tool, position noise, force noise and drift. The tool is held along the design
+normal with the feed direction as x (z_tool into the part).
 
 The demonstrations are encoded by each method, then passes between start and goal points that
 cross the demonstrated passes (the paper's a1-a7) are planned and compared with the design
@@ -30,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..core import quaternion as quat
+from ..core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstrations
 from ..core.demonstration import Demonstration
 from ..core.parts import FREEFORM_PARTS, SURFACE_EXPERIMENT_PARTS, FreeFormPart, get_freeform_part
 from ..core.surface_model import SurfaceModel, encode
@@ -50,108 +53,6 @@ METHODS: dict[str, dict[str, Any]] = {
                         "orientation_radius": 0.038, "orientation_thin": 0.038 / 6},
     "default": {"surface_method": "ridge", "force_method": "ridge", "orientation_method": "relative"},
 }
-
-
-@dataclass(frozen=True)
-class CraftsmanStyle:
-    """How the simulated craftsman demonstrates (SI units; degrees where named).
-
-    Attributes
-    ----------
-    pass_spacing : float
-        Step-over between raster lines, m.
-    repeats : int
-        Demonstrations of every line.
-    rate : float
-        Recording rate, Hz.
-    speed : tuple of float
-        Range of the mean feed speed of a pass, m/s.
-    speed_wobble : float
-        Relative amplitude of the slow speed variation.
-    lateral_wobble : tuple of float
-        Range of the peak sideways deviation from the line, m.
-    tilt_wobble_deg : tuple of float
-        Range of the peak tilt of the tool axis away from the normal, degrees.
-    yaw_wobble_deg : float
-        Peak turn about the tool axis, degrees.
-    position_noise : float
-        Standard deviation of the recorded position on each axis, m.
-    force_noise : float
-        Standard deviation of the force sensor, N.
-    force_drift : float
-        Peak slow variation of the applied force, N.
-    edge : float
-        Distance of the outermost lines from the part's edge in y, m.
-    margin : float
-        Distance of the pass ends from the part's edge in x, m.
-    """
-
-    pass_spacing: float = 0.02
-    repeats: int = 2
-    rate: float = 125.0
-    speed: tuple[float, float] = (0.025, 0.04)
-    speed_wobble: float = 0.3
-    lateral_wobble: tuple[float, float] = (0.002, 0.003)
-    tilt_wobble_deg: tuple[float, float] = (2.0, 3.0)
-    yaw_wobble_deg: float = 2.0
-    position_noise: float = 3e-4
-    force_noise: float = 0.5
-    force_drift: float = 0.5
-    edge: float = 0.02
-    margin: float = 0.005
-
-
-def _smooth_signal(rng: np.random.Generator, x: Array, periods: tuple[float, float], n: int = 3) -> Array:
-    """Sum of n sinusoids with random periods in ``periods`` (units of x) and phases."""
-    out = np.zeros_like(x)
-    for _ in range(n):
-        out += rng.uniform(0.5, 1.0) * np.sin(2 * np.pi * x / rng.uniform(*periods) + rng.uniform(0, 2 * np.pi))
-    return out
-
-
-def _peak_normalized(sig: Array, peak: float) -> Array:
-    m = float(np.max(np.abs(sig)))
-    return sig * (peak / m) if m > 0 else sig
-
-
-def craftsman_pass(part: FreeFormPart, rng: np.random.Generator, y_line: float, x0: float, x1: float,
-                   style: CraftsmanStyle = CraftsmanStyle()) -> Demonstration:
-    """One demonstrated pass along +x from x0 to x1 at world y = y_line (see the module docstring)."""
-    v0 = rng.uniform(*style.speed)
-    length = x1 - x0
-    # Speed as a function of the distance travelled: slow variation, a ramp in over the first
-    # 20 mm and out over the last 30 mm. Time follows as t(s) = int ds / v(s).
-    s_fine = np.linspace(0.0, length, max(int(length / 2e-4), 10) + 1)
-    mod = np.mean([np.sin(2 * np.pi * s_fine / rng.uniform(0.045, 0.12) + rng.uniform(0.0, 2 * np.pi))
-                   for _ in range(2)], axis=0)
-    ramp = np.minimum(1.0, np.minimum(0.15 + s_fine / 0.02, 0.15 + (length - s_fine) / 0.03))
-    v = v0 * (1.0 + style.speed_wobble * mod) * ramp
-    t_fine = np.concatenate([[0.0], np.cumsum(np.diff(s_fine) * 0.5 * (1.0 / v[1:] + 1.0 / v[:-1]))])
-    t_arr = np.arange(0.0, t_fine[-1], 1.0 / style.rate)
-    t_arr = np.append(t_arr, t_fine[-1]) if t_fine[-1] - t_arr[-1] > 1e-6 else t_arr
-    s_arr = np.interp(t_arr, t_fine, s_fine)
-    x = x0 + s_arr
-    y = y_line + _peak_normalized(_smooth_signal(rng, s_arr, (0.05, 0.2)), rng.uniform(*style.lateral_wobble))
-    p = part.point(x, y) + rng.normal(0.0, style.position_noise, (len(s_arr), 3))
-    wob = np.stack([_smooth_signal(rng, t_arr, (0.8, 3.0)) for _ in range(3)], axis=1)
-    tilt_peak = float(np.max(np.linalg.norm(wob[:, :2], axis=1)))
-    wob[:, :2] *= np.radians(rng.uniform(*style.tilt_wobble_deg)) / tilt_peak
-    wob[:, 2] = _peak_normalized(wob[:, 2], np.radians(style.yaw_wobble_deg))
-    q = quat.multiply(part.design_orientation(x, y), quat.exp(0.5 * wob))
-    f = (part.force(x, y) + rng.normal(0.0, style.force_noise, len(s_arr))
-         + _peak_normalized(_smooth_signal(rng, t_arr, (2.0, 5.0), 2), style.force_drift))
-    return Demonstration.from_arrays(t_arr, p, q, f)
-
-
-def craftsman_demonstrations(part: FreeFormPart, rng: np.random.Generator,
-                             style: CraftsmanStyle = CraftsmanStyle()) -> list[Demonstration]:
-    """The craftsman's raster over ``part``: lines every ``pass_spacing``, each ``repeats`` times."""
-    xc, yc, _ = part.center
-    hx, hy = part.half_size
-    lines = np.arange(-hy + style.edge, hy - style.edge + 1e-9, style.pass_spacing)
-    lines -= lines.mean()
-    return [craftsman_pass(part, rng, yc + yl, xc - hx + style.margin, xc + hx - style.margin, style)
-            for yl in lines for _ in range(style.repeats)]
 
 
 #: Start and goal of the planned passes in part-local (x, y), metres: across the demonstrated
@@ -299,7 +200,7 @@ def run_surface_experiment(out_dir: str | Path, seed: int = 1, parts: Sequence[s
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     names = list(parts) if parts else list(SURFACE_EXPERIMENT_PARTS)
-    style = CraftsmanStyle(repeats=1, rate=50.0) if quick else CraftsmanStyle()
+    style = SURFACE_EXPERIMENT_STYLE.replace(repeats=1, rate=50.0) if quick else SURFACE_EXPERIMENT_STYLE
     if methods is None:
         methods = {k: METHODS[k] for k in ("paper", "default")} if quick else METHODS
     payload: dict[str, Any] = {
@@ -311,7 +212,7 @@ def run_surface_experiment(out_dir: str | Path, seed: int = 1, parts: Sequence[s
     for name in names:
         part = get_freeform_part(name)
         rng = np.random.default_rng([seed, list(FREEFORM_PARTS).index(name)])
-        demos = craftsman_demonstrations(part, rng, style)
+        demos = raster_demonstrations(part, rng, style)
         result, models, refs = run_part(part, demos, methods)
         payload["parts"][name] = {"description": part.description, "demonstrations": len(demos),
                                   "samples": int(sum(len(d) for d in demos)), "methods": result}
@@ -380,11 +281,11 @@ def results_markdown(payload: dict[str, Any]) -> str:
 
 def bench_demonstrations(part: FreeFormPart, n_points: int, seed: int = 0) -> list[Demonstration]:
     """Craftsman passes over ``part`` totalling about ``n_points`` samples (for the benchmark):
-    the raster of :class:`CraftsmanStyle` with one demonstration per line, the recording rate
-    scaled to reach the count."""
-    base = CraftsmanStyle(repeats=1)
+    the raster of :data:`~geo_dmp_ros.core.craftsman.SURFACE_EXPERIMENT_STYLE` with one
+    demonstration per line, the recording rate scaled to reach the count."""
+    base = SURFACE_EXPERIMENT_STYLE.replace(repeats=1)
     rng = np.random.default_rng(seed)
-    probe = craftsman_demonstrations(part, np.random.default_rng(seed), CraftsmanStyle(repeats=1, rate=20.0))
+    probe = raster_demonstrations(part, np.random.default_rng(seed), base.replace(rate=20.0))
     per_hz = sum(len(d) for d in probe) / 20.0
     rate = max(n_points / per_hz, 2.0)
-    return craftsman_demonstrations(part, rng, CraftsmanStyle(repeats=1, rate=rate, speed=base.speed))
+    return raster_demonstrations(part, rng, base.replace(rate=rate))

@@ -1,7 +1,7 @@
 """demonstrator: the stand-in for the craftsman (simulation only).
 
 On ``~/demonstrate`` it drags the arm through one human-like pass of
-:mod:`geo_dmp_ros.sim.craftsman` (a raster line over a free-form part, or the chamfer edge of
+:mod:`geo_dmp_ros.core.craftsman` (a raster line over a free-form part, or the chamfer edge of
 the C) by streaming the desired tool pose and normal force to the impedance controller at
 ``rate`` (125 Hz) from a worker thread sleeping to absolute deadlines, fed back by the measured
 ``tool_pose`` and ``ft_sensor/wrench``: it moves in the air to the hover pose above the line's
@@ -33,7 +33,7 @@ Parameters (validated; changing one restarts the walk at ``pass_index``)
 - ``pattern`` (string, auto): raster | chamfer | auto (raster on free-form parts)
 - ``pass_index`` (int, 0), ``n_passes`` (int, 5), ``step_over`` (double m, 0 = spread over the
   part), ``direction`` (x | y), ``margin`` (double m, 0.02): the raster (see
-  :func:`geo_dmp_ros.sim.craftsman.raster_lines`)
+  :func:`geo_dmp_ros.core.craftsman.raster_lines`)
 - ``seed`` (int, 0): the craftsman's variation; ``speed`` (double factor 0.1-10, 1.0): on every
   speed of the pass (human feed 15-30 mm/s at 1)
 - ``rate`` (double Hz, 125), ``world_frame`` (world), ``tool_frame`` (tool_disc_tcp)
@@ -63,7 +63,9 @@ from rclpy.parameter import Parameter
 from rclpy.subscription import Subscription
 from std_srvs.srv import SetBool, Trigger
 
-from ..sim import craftsman as cm
+from ..core import craftsman as cm
+from ..core.demo_pass import DemoPass
+from ..sim.pass_player import PassPlayer
 from . import conversions as conv
 from .intake import IntakeGroup
 from .qos import LATEST, SENSOR
@@ -151,7 +153,7 @@ class Demonstrator(Node):
             raise ValueError(f"pass_index must be in [0, {self._lines(cfg) - 1}], got {cfg['pass_index']}")
         self._build(cfg, int(cfg["pass_index"]), 0)  # type: ignore[call-overload]
 
-    def _build(self, cfg: dict[str, object], index: int, round_: int) -> cm.DemoPass:
+    def _build(self, cfg: dict[str, object], index: int, round_: int) -> DemoPass:
         return cm.make_pass(
             str(cfg["part"]), str(cfg["pattern"]), index, int(cfg["n_passes"]),  # type: ignore[call-overload]
             step_over=float(cfg["step_over"]), direction=str(cfg["direction"]),  # type: ignore[arg-type]
@@ -174,7 +176,7 @@ class Demonstrator(Node):
         self._count = 0
         return SetParametersResult(successful=True)
 
-    def _make_pass(self, offset: int) -> cm.DemoPass:
+    def _make_pass(self, offset: int) -> DemoPass:
         """The pass ``offset`` demonstrations after the next one."""
         cfg = self._config
         k = int(cfg["pass_index"]) + self._count + offset  # type: ignore[call-overload]
@@ -256,11 +258,11 @@ class Demonstrator(Node):
             if prepare_only:
                 if move is None:
                     return True, f"already above the start of {demo.description}"
-                demo = cm.DemoPass(demo.part, demo.pattern, demo.index, (move,),
+                demo = DemoPass(demo.part, demo.pattern, demo.index, (move,),
                                    f"moved above the start of {demo.description}", demo.travel_height)
                 move = None
             self._reset_controller()
-            player = cm.PassPlayer(demo, move, contact_timeout=self.contact_timeout)
+            player = PassPlayer(demo, move, contact_timeout=self.contact_timeout)
             ok, msg = self._play(player)
             if prepare_only:
                 return ok, msg
@@ -295,7 +297,7 @@ class Demonstrator(Node):
         if not done.wait(2.0) or fut.result() is None or not fut.result().success:
             self.get_logger().warning(f"{self._enable.srv_name} did not confirm")
 
-    def _play(self, player: cm.PassPlayer) -> tuple[bool, str]:
+    def _play(self, player: PassPlayer) -> tuple[bool, str]:
         """Stream the player's commands at ``rate`` until it finishes (worker thread)."""
         result: dict[str, tuple[bool, str]] = {}
 

@@ -23,7 +23,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from ..robot.kinematics import DEFAULT_POSTURE, RobotModel
-    from ..sim.craftsman import make_pass
+    from ..core.craftsman import make_pass
 
     tool = args.tool or ("pen" if args.part == "chamfer" else "disc")
     try:
