@@ -37,7 +37,7 @@ def run_stepper_stream_bench(args: argparse.Namespace) -> int:
     """Run ``geo-dmp bench nodes`` with the command's (validated) arguments: print the table,
     write ``args.out``; returns the exit code. Raises :class:`~.output.BenchError` when
     nothing could be measured."""
-    from ..experiments.chamfer import make_chamfer_demo
+    from ..core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonstration
     from ..core.parts import CHAMFER_PART
     from ..io.csv_io import write_demo_csv
 
@@ -46,7 +46,9 @@ def run_stepper_stream_bench(args: argparse.Namespace) -> int:
 
     arc = CHAMFER_PART.radius * CHAMFER_PART.sweep
     move_s = args.duration + args.warmup + 15.0  # one pass outlasts the window
-    noisy, _ = make_chamfer_demo(mean_speed=arc / move_s, rest_s=0.5)
+    mean_speed = arc / move_s
+    style = CHAMFER_EXPERIMENT_STYLE.replace(feed_speed=(mean_speed, mean_speed), rest=0.5)
+    noisy, _ = chamfer_demonstration(style=style)
     env = ros_env(args.domain)
     period = 1.0 / args.rate
     cpu: dict[str, float] = {}
