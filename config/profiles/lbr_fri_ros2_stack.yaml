@@ -36,5 +36,8 @@
   ros__parameters:
     state_divider: 10                          # 1 kHz physics -> 100 Hz joint_states and wrench
     lockstep_steps: 10                         # one control cycle per 10 ms (lockstep)
-    command_ramp: 0.01                         # s: each command ramped in over one 100 Hz cycle
+    command_ramp: 0.0                          # s: commands applied whole (the driver's own command filter
+                                               # is not modelled; measured in lockstep, test_real_arm_profile:
+                                               # force error RMS 0.41 and 0.46 N applied whole, 0.51 N ramped
+                                               # over 10 ms, one run each)
     wrench_mode: estimated
