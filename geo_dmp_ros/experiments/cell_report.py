@@ -183,24 +183,39 @@ def _chamfer_errors(part: ChamferPart, p: Array, q: Array) -> tuple[Array, Array
     return dist * 1e3, err
 
 
+def commanded_force(s: Streams, t: Array) -> Array:
+    """The normal force commanded at times ``t`` (s, the streams' clock), N: the newest
+    ``grind/desired_wrench`` at or before each time, as the controller acts on it (a step stays
+    a step instead of a ramp between two set-points), 0 before the first."""
+    t = np.asarray(t, float)
+    if not len(s.t_des_wrench):
+        return np.zeros_like(t)
+    order = np.argsort(s.t_des_wrench, kind="stable")
+    i = np.searchsorted(s.t_des_wrench[order], t, side="right") - 1
+    return np.where(i >= 0, s.fn_des[order][np.maximum(i, 0)], 0.0)
+
+
 def contact_lost_s(s: Streams, contact_n: float = 3.0, settle_s: float = 0.5, lost_n: float = 1.0) -> float:
     """How long the tool lost contact while pressing: simulated seconds with the measured normal
-    force below ``lost_n`` N while a force was commanded (> 1 N), after each touch-down's first
-    ``settle_s`` s and between the first and the last reading above ``contact_n`` (so the
-    approach and the lift-off are not counted)."""
+    force below ``lost_n`` N in each pressing phase (a force commanded, > 1 N), from ``settle_s``
+    after its touch-down (the first reading above ``contact_n``) to its last reading above
+    ``contact_n`` (so the approach, the touch-down and the lift-off are not counted)."""
     t = s.t_wrench
     if len(t) < 2 or not len(s.t_des_wrench):
         return 0.0
-    cmd = np.interp(t, s.t_des_wrench, s.fn_des, left=0.0, right=0.0)
-    pressing = grinding_mask(t, s, -np.inf, settle_s) & (cmd > 1.0)
-    touched = np.flatnonzero(s.fn > contact_n)
-    if not len(touched):
-        return 0.0
-    inside = np.zeros(len(t), bool)
-    inside[touched[0]:touched[-1] + 1] = True
+    cmd = commanded_force(s, t)
     t_sim = s.sim_time(t)
     dt = np.diff(t_sim, append=t_sim[-1])
-    return float(np.sum(dt[pressing & inside & (s.fn < lost_n)]))
+    edges = np.diff(np.concatenate([[0], (cmd > 1.0).astype(int), [0]]))
+    lost = 0.0
+    for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):  # each pressing phase [a, b)
+        touched = a + np.flatnonzero(s.fn[a:b] > contact_n)
+        if not len(touched):
+            continue
+        span = (t_sim >= t_sim[touched[0]] + settle_s) & (t_sim <= t_sim[touched[-1]])
+        span[:a], span[b:] = False, False
+        lost += float(np.sum(dt[span & (s.fn < lost_n)]))
+    return lost
 
 
 def demonstration_errors(p: Array, q: Array, demo_p: Array, demo_q: Array) -> tuple[Array, Array]:
@@ -251,7 +266,7 @@ def grinding_mask(t: Array, s: Streams, contact_n: float, settle_s: float = 0.0)
     without the first ``settle_s`` seconds after the command rises (the force step's transient),
     counted in the simulation's time when the bag has its clock (the cell's dynamics run on it:
     on a loaded machine the same transient lasts longer in wall time)."""
-    cmd = np.interp(t, s.t_des_wrench, s.fn_des, left=0.0, right=0.0) if len(s.t_des_wrench) else np.zeros_like(t)
+    cmd = commanded_force(s, t)
     mask = (cmd > 1.0) & (np.interp(t, s.t_wrench, s.fn) > contact_n)
     if settle_s > 0 and len(s.t_des_wrench):
         rising = s.sim_time(s.t_des_wrench[1:][(s.fn_des[1:] > 1.0) & (s.fn_des[:-1] <= 1.0)])
@@ -339,7 +354,7 @@ def setpoint_path(s: Streams) -> tuple[Array, Array]:
     set-points), in header-stamp order (receive order when the stamps were not read)."""
     if len(s.t_des) == 0 or len(s.q_des) != len(s.t_des) or len(s.t_des_wrench) == 0:
         return np.zeros((0, 3)), np.zeros((0, 3))
-    cmd = np.interp(s.t_des, s.t_des_wrench, s.fn_des, left=0.0, right=0.0)
+    cmd = commanded_force(s, s.t_des)
     idx = np.flatnonzero(cmd > 1.0)
     key = s.t_des_stamp if len(s.t_des_stamp) == len(s.t_des) else s.t_des
     idx = idx[np.argsort(key[idx], kind="stable")]
@@ -386,7 +401,7 @@ def grind_metrics(bag: str | Path, part: str, contact_n: float = 3.0, settle_s: 
         pos_err, ori_err = _chamfer_errors(CHAMFER_PART, s.p[contact], s.q[contact])
     else:
         pos_err, ori_err = _freeform_errors(get_freeform_part(part), s.p[contact], s.q[contact])
-    cmd = np.interp(s.t_wrench, s.t_des_wrench, s.fn_des) if len(s.t_des_wrench) else np.zeros_like(s.fn)
+    cmd = commanded_force(s, s.t_wrench)
     ferr = (s.fn - cmd)[grinding_mask(s.t_wrench, s, contact_n, settle_s)]
     ferr_all = (s.fn - cmd)[grinding_mask(s.t_wrench, s, contact_n)]
 
