@@ -29,8 +29,7 @@ from geo_dmp_ros.core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonst
 from geo_dmp_ros.core.demonstration import Demonstration  # noqa: E402
 from geo_dmp_ros.io.csv_io import write_demo_csv  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
-from geo_dmp_ros.core.skill import fit_skill  # noqa: E402
-from geo_dmp_ros.nodes.dmp_stepper import STATUS_QOS, _check_row, _TimeSource  # noqa: E402
+from geo_dmp_ros.nodes.dmp_stepper import STATUS_QOS  # noqa: E402
 from geo_dmp_ros.nodes.reference_msgs import REFERENCE_FIELDS, REFERENCE_QOS, cloud_to_reference, reference_to_cloud  # noqa: E402
 
 STEPPER = "dmp_stepper"
@@ -116,20 +115,6 @@ def test_reference_cloud_refuses_bad_clouds(chamfer) -> None:
         cloud_to_reference(_cloud_with(ref, t=t))
     with pytest.raises(ValueError, match="unit quaternion"):
         cloud_to_reference(_cloud_with(ref, qw=2.0 * ref.q[:, 0]))
-
-
-def test_set_point_checks() -> None:
-    ok = (0.5, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0, 12.0)
-    last = (0.5, 0.0, 0.3)
-    jump2 = 0.01 ** 2
-    assert _check_row(ok, last, 60.0, 0.5, jump2) == (12.0, "")
-    assert _check_row(ok[:7] + (-0.2,), last, 60.0, 0.5, jump2) == (0.0, "")  # regression ripple: 0 N
-    assert "negative" in _check_row(ok[:7] + (-2.0,), last, 60.0, 0.5, jump2)[1]
-    assert "max_force" in _check_row(ok[:7] + (61.0,), last, 60.0, 0.5, jump2)[1]
-    assert "non-finite" in _check_row((float("nan"),) + ok[1:], last, 60.0, 0.5, jump2)[1]
-    assert "non-finite" in _check_row(ok[:7] + (float("inf"),), last, 60.0, 0.5, jump2)[1]
-    assert "unit quaternion" in _check_row(ok[:3] + (0.9, 0.0, 0.0, 0.0, 5.0), last, 60.0, 0.5, jump2)[1]
-    assert "jumps" in _check_row((0.52,) + ok[1:], last, 60.0, 0.5, jump2)[1]
 
 
 # -- the node as its own process ----------------------------------------------------------------
@@ -356,30 +341,6 @@ def test_a_refused_set_point_stops_the_stream_and_is_never_published(stepper) ->
     assert len(probe.poses) == n, "streaming went on after the fault"
     assert probe.call(f"{STEPPER}/start").success  # a fault ends the pass, not the node
     assert probe.call(f"{STEPPER}/stop").success
-
-
-@pytest.mark.parametrize("method", ["quat", "riemannian"])
-def test_time_based_baselines_run_on_their_own_state_unless_fed_back(chamfer, method) -> None:
-    """Without baseline_feedback the stream is the open-loop DMP whatever the measurement says
-    (every 4th period lands on a DMP step, those between are interpolated); with it, a held
-    measurement changes the set-points."""
-    demo = chamfer[0]
-    skill = fit_skill(demo, method)
-    sp = skill.start(dt=0.004)
-    open_loop = []
-    for _ in range(300):
-        sp = skill.step(sp.p, sp.q, 0.004)
-        open_loop.append(np.r_[sp.p, sp.q])
-    held_p, held_q = tuple(demo.p[0]), tuple(demo.q[0])
-    rows = {}
-    for feedback in (False, True):
-        src = _TimeSource(fit_skill(demo, method), 1.0, None, None, 0.001, 4, feedback)
-        rows[feedback] = np.array([src.advance(held_p, held_q, 1)[0][:7] for _ in range(1200)])
-    landed = rows[False][3::4]
-    signs = np.sign(np.sum(landed[:, 3:7] * np.array(open_loop)[:, 3:7], axis=1))
-    np.testing.assert_allclose(landed[:, :3], np.array(open_loop)[:, :3], atol=1e-12)
-    np.testing.assert_allclose(landed[:, 3:7] * signs[:, None], np.array(open_loop)[:, 3:7], atol=1e-12)
-    assert np.linalg.norm(rows[True][:, :3] - rows[False][:, :3], axis=1).max() > 1e-3
 
 
 def test_bench_stream_statistics() -> None:

@@ -33,9 +33,10 @@ Policy
     * Everything takes effect at the next ``~/start``: a reference (or bag, CSV, ``method``)
       received while a pass runs is *queued*, learned when the pass ends and used by the next
       start; the running pass is never swapped. ``~/start`` is refused while learning.
-    * Every set-point is checked before it is published: finite, unit quaternion, desired force
-      in [0, ``max_force``] (a regression ripple in [-``negative_force_tolerance``, 0) is
-      published as 0 N), and a position step from the previous set-point below ``max_jump``.
+    * Every set-point is checked before it is published
+      (:func:`~geo_dmp_ros.core.setpoint_stream.check_setpoint`): finite, unit quaternion,
+      desired force in [0, ``max_force``] (a regression ripple in [-``negative_force_tolerance``,
+      0) is published as 0 N), and a position step from the previous set-point below ``max_jump``.
       A violation stops the stream (status ``fault``); the bad value is never published.
     * The stream ends (pass complete, ``~/stop``, fault, shutdown) with the last valid pose and
       zero desired force, published for :data:`FINAL_PERIODS` periods (best-effort QoS: one
@@ -158,6 +159,7 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from ..core.demonstration import Demonstration
+from ..core.setpoint_stream import P3, Q4, GeoSource, Row, TimeSource, check_setpoint
 from ..core.skill import SynchronizedSkill, TimeIndexedSkill, fit_skill
 from . import cdr
 from . import conversions as conv
@@ -175,8 +177,6 @@ FINAL_PERIODS = 5
 #: The most time a late tick makes up, s: after a longer stall the pass resumes near where it
 #: was (its progress follows the path, and the arm was held), not where the clock would put it.
 MAX_CATCHUP_S = 0.05
-#: Allowed deviation of a set-point quaternion norm from 1.
-QUAT_NORM_TOL = 1e-6
 #: A measured orientation further than this from unit norm is ignored.
 MEASURED_NORM_TOL = 1e-2
 #: tool_pose: best effort (matches any publisher), only the newest sample is kept.
@@ -194,90 +194,6 @@ MAX_CYCLE_NS = 50_000_000
 STALL_CHECK_PERIODS = 50
 #: Path progress (m of the combined progress lambda) below which a geo pass counts as stalled.
 STALL_EPSILON_M = 1e-4
-
-Row = tuple[float, ...]
-P3 = tuple[float, float, float]
-Q4 = tuple[float, float, float, float]
-
-
-# -- sources of set-points (ROS-free adapters around the skills) --------------------------------
-
-class _GeoSource:
-    """The synchronized skill: any number of periods per step (progress follows wall time)."""
-
-    def __init__(self, skill: SynchronizedSkill, speed: float, p0: P3 | None, q0: Q4 | None, dt: float) -> None:
-        sp = skill.start(p0=p0, q0=q0, speed=speed)
-        self.first: Row = (*(float(v) for v in sp.p), *(float(v) for v in sp.q), float(sp.fn))
-        self.skill = skill
-        self.dt = dt
-        self.length = skill.length
-
-    def advance(self, p: P3, q: Q4, periods: int) -> tuple[Row, float, bool]:
-        skill = self.skill
-        row = skill.fast_step(p, q, periods * self.dt)
-        lam = skill.progress
-        return row, lam / self.length, lam >= self.length
-
-
-class _TimeSource:
-    """A time-indexed baseline stepped every ``sub`` periods, interpolated in between."""
-
-    def __init__(self, skill: TimeIndexedSkill, speed: float, p0: P3 | None, q0: Q4 | None, dt: float,
-                 sub: int, feedback: bool) -> None:
-        sp = skill.start(p0=p0, q0=q0, speed=speed, dt=dt * sub, feedback=feedback)
-        self.skill = skill
-        self.dt_sub = dt * sub
-        self.sub = sub
-        self.first = self.a = self.b = (*(float(v) for v in sp.p), *(float(v) for v in sp.q), float(sp.fn))
-        self.pa = self.pb = float(sp.progress)
-        self.done_b = bool(sp.done)
-        self.j = sub
-
-    def advance(self, p: P3, q: Q4, periods: int) -> tuple[Row, float, bool]:
-        self.j += periods
-        sub = self.sub
-        skill = self.skill
-        while self.j > sub:
-            if self.done_b:
-                self.j = sub
-                break
-            b = skill.fast_step(p, q, self.dt_sub)
-            self.a, self.pa = self.b, self.pb
-            a = self.a
-            if a[3] * b[3] + a[4] * b[4] + a[5] * b[5] + a[6] * b[6] < 0.0:  # same rotation, other sign
-                b = (b[0], b[1], b[2], -b[3], -b[4], -b[5], -b[6], b[7])
-            self.b, self.pb, self.done_b = b, skill.progress, skill.done
-            self.j -= sub
-        f = self.j / sub
-        g = 1.0 - f
-        a, b = self.a, self.b
-        qw, qx, qy, qz = (g * a[3] + f * b[3], g * a[4] + f * b[4], g * a[5] + f * b[5], g * a[6] + f * b[6])
-        nq = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-        row = (g * a[0] + f * b[0], g * a[1] + f * b[1], g * a[2] + f * b[2],
-               qw / nq, qx / nq, qy / nq, qz / nq, g * a[7] + f * b[7])
-        return row, g * self.pa + f * self.pb, self.done_b and self.j >= sub
-
-
-def _check_row(row: Row, last_p: P3, max_force: float, neg_tol: float, max_jump2: float) -> tuple[float, str]:
-    """(force to publish, "" if valid else the reason the set-point is refused)."""
-    px, py, pz, qw, qx, qy, qz, fn = row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7]
-    isf = math.isfinite
-    if not (isf(px) and isf(py) and isf(pz) and isf(qw) and isf(qx) and isf(qy) and isf(qz) and isf(fn)):
-        return fn, f"non-finite value in set-point {row[:8]}"
-    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    if abs(n - 1.0) > QUAT_NORM_TOL:
-        return fn, f"orientation is not a unit quaternion (norm {n:.9f})"
-    if fn < 0.0:
-        if fn < -neg_tol:
-            return fn, f"desired force {fn:.3f} N is negative (below -{neg_tol:g} N)"
-        fn = 0.0
-    elif fn > max_force:
-        return fn, f"desired force {fn:.3f} N is above max_force {max_force:g} N"
-    dx, dy, dz = px - last_p[0], py - last_p[1], pz - last_p[2]
-    d2 = dx * dx + dy * dy + dz * dz
-    if d2 >= max_jump2:
-        return fn, f"position jumps {math.sqrt(d2) * 1e3:.3f} mm from the previous set-point (max_jump {math.sqrt(max_jump2) * 1e3:g} mm)"
-    return fn, ""
 
 
 @dataclass
@@ -757,9 +673,9 @@ class DmpStepper(Node):
         dt = run.period_ns * 1e-9
         try:
             if isinstance(run.skill, SynchronizedSkill):
-                src: _GeoSource | _TimeSource = _GeoSource(run.skill, run.speed, p0, q0, dt)
+                src: GeoSource | TimeSource = GeoSource(run.skill, run.speed, p0, q0, dt)
             else:
-                src = _TimeSource(run.skill, run.speed, p0, q0, dt, run.sub, run.baseline_feedback)
+                src = TimeSource(run.skill, run.speed, p0, q0, dt, run.sub, run.baseline_feedback)
         except ValueError as exc:
             return "fault", f"the {run.method} skill cannot start: {exc}"
         if run.stop.is_set():
@@ -768,7 +684,7 @@ class DmpStepper(Node):
             return "idle", f"stopped by {run.stopped_by} before the first set-point"
         row = src.first
         max_jump2 = run.max_jump * run.max_jump
-        fn, bad = _check_row(row, (row[0], row[1], row[2]), run.max_force, run.neg_tol, max_jump2)
+        fn, bad = check_setpoint(row, (row[0], row[1], row[2]), run.max_force, run.neg_tol, max_jump2)
         if bad:
             return "fault", f"first set-point refused: {bad}; nothing published"
         if meas is None:
@@ -825,9 +741,9 @@ class DmpStepper(Node):
         # STALL_CHECK_PERIODS periods, has the progress advanced by more than stall_eps since
         # t_anchor? The controller's faults need nothing here: its callback sets ``stop``.
         check = STALL_CHECK_PERIODS
-        stall_ns = (int(run.stall_timeout * 1e9) if run.stall_timeout > 0.0 and isinstance(src, _GeoSource)
+        stall_ns = (int(run.stall_timeout * 1e9) if run.stall_timeout > 0.0 and isinstance(src, GeoSource)
                     else 1 << 62)
-        stall_eps = STALL_EPSILON_M / src.length if isinstance(src, _GeoSource) else 0.0
+        stall_eps = STALL_EPSILON_M / src.length if isinstance(src, GeoSource) else 0.0
         anchor = 0.0
         self._set_status("running", f"pass {run.number}: {run.method} pass from {run.source}: "
                                     f"speed {run.speed:g}, {1e9 / period_ns:g} Hz" + (", lockstep" if lockstep else ""))
@@ -866,7 +782,7 @@ class DmpStepper(Node):
                 nxt, progress, done = advance((row[0], row[1], row[2]), (row[3], row[4], row[5], row[6]), periods)
             else:
                 nxt, progress, done = advance(m[0], m[1], periods)
-            fn, bad = _check_row(nxt, (row[0], row[1], row[2]), max_force, neg_tol, max_jump2)
+            fn, bad = check_setpoint(nxt, (row[0], row[1], row[2]), max_force, neg_tol, max_jump2)
             if bad:
                 outcome = "fault: set-point refused: " + bad
                 break
