@@ -32,7 +32,11 @@ The cycle runs at ``rate`` in the driver's time: each time the ``joint_states`` 
 advanced by 1/rate (``tick_source`` joint_states; the simulated cell stamps with its simulated
 time), so the law's fixed period holds when the simulation runs slower than real time or a
 message is dropped; when joint_states stop, the cycle goes on at the wall-clock rate for the
-watchdogs and ``~/status``. ``tick_source`` timer paces it by the wall clock alone.
+watchdogs and ``~/status``. ``tick_source`` timer paces it by the wall clock alone. The stamp
+pacing is :func:`~geo_dmp_ros.robot.controller.cycle_due` (lockstep:
+:func:`~geo_dmp_ros.robot.controller.lockstep_cycle_due`); the F/T readings a cycle sees are
+windowed by :class:`~geo_dmp_ros.robot.ft_window.FtWindow` (the law's boxcar or peak, the 20 ms
+pressing mean).
 
 The cycle runs in its own thread ("control"), not in executor callbacks: the four input streams
 are read as raw CDR batches (:mod:`.intake`, :mod:`.cdr`), woken by joint_states, so no 1 kHz
@@ -60,7 +64,6 @@ import json
 import math
 import threading
 import time
-from collections import deque
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
@@ -79,8 +82,9 @@ from ..core import quaternion as quat
 from ..robot import control_law as law
 from ..robot import model as desc
 from ..robot import safety
-from ..robot.controller import GrindingController
+from ..robot.controller import GrindingController, cycle_due, lockstep_cycle_due
 from ..robot.force_estimate import EstimateCorrection, EstimateParams
+from ..robot.ft_window import FtWindow
 from ..robot.kinematics import RobotModel
 from . import cdr
 from . import conversions as conv
@@ -100,9 +104,6 @@ LOCKSTEP_PRESSING_WAIT = 3.0
 #: After a cycle the control thread sleeps this fraction of the period before it waits for the
 #: joint_states that make the next one due (one wake-up per driver message otherwise).
 REST_FRACTION = 0.7
-#: Whether the tool presses is judged on the mean normal force over this long (by the readings'
-#: stamps, whatever the driver's rate), s.
-PRESSING_WINDOW_NS = 20_000_000
 
 
 @dataclass(frozen=True)
@@ -291,19 +292,8 @@ class ImpedanceController(Node):
 
         self._q: np.ndarray | None = None
         self._qd: np.ndarray | None = None
-        self._wrench = np.zeros(6)
-        # The readings since the last cycle, averaged for the law (an anti-alias boxcar over the
-        # control period: one 1 kHz sample every 8 ms folded the tool's ~116 Hz contact ripple
-        # into a few hertz the force loop chased), and the cycle's strongest one, which the law
-        # gets instead when it is over max_force (the limit holds for every raw reading).
-        self._wrench_sum = np.zeros(6)
-        self._wrench_count = 0
-        self._wrench_peak = np.zeros(6)
-        # Normal force over the last 20 readings (20 ms at 1 kHz), for deciding whether the tool
-        # presses: a moving arm's F/T reading carries the tool's inertia, a few newtons of
-        # zero-mean ripple that is not contact (the law's limits use each raw reading).
-        self._fn_recent: deque[tuple[int, float]] = deque()  # (stamp ns, fn) over PRESSING_WINDOW_NS
-        self._fn_sum = 0.0  # their sum
+        # The F/T readings: the cycle's boxcar (or peak) for the law, the 20 ms pressing mean.
+        self._ft = FtWindow()
         self._pose_target: tuple[np.ndarray, np.ndarray] | None = None
         self._fn_target = 0.0
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None  # jump reference
@@ -462,21 +452,11 @@ class ImpedanceController(Node):
         self.supervisor.on_joint_state(t)
         if self.tick_source != "joint_states":
             return False
-        last = self._tick_stamp_ns
-        if self.lockstep:
-            # The cycles are on the simulated time's grid of 1/rate, where the driver waits.
-            period_ns = int(round(1e9 / self.rate))
-            off = stamp_ns % period_ns
-            if min(off, period_ns - off) < 250_000 and (last is None or stamp_ns != last):
-                self._tick_stamp_ns = stamp_ns
-                return True
-            return False
-        # Half a driver period early is on time (1 kHz stamps for a 125 Hz cycle); a stamp
-        # going back means the driver restarted.
-        if last is None or stamp_ns < last or stamp_ns - last >= 1e9 / self.rate - 5e5:
+        # Lockstep: the cycles are on the simulated time's grid of 1/rate, where the driver waits.
+        due = (lockstep_cycle_due if self.lockstep else cycle_due)(stamp_ns, self._tick_stamp_ns, self.rate)
+        if due:
             self._tick_stamp_ns = stamp_ns
-            return True
-        return False
+        return due
 
     def _wrench_in(self, stamp_ns: int, frame: str, wrench: Sequence[float], t: float) -> None:
         if self.lockstep and self._sim_seen == -math.inf:
@@ -491,20 +471,7 @@ class ImpedanceController(Node):
             w = self.profile.wrench_to_sensor(w)
         if self._estimate is not None:
             w = self._estimate.correct(w, stamp_ns * 1e-9, force_asked=self._fn_target > 0.0)
-        self._wrench = w
-        self._wrench_sum += w
-        self._wrench_count += 1
-        if -w[2] > -self._wrench_peak[2] or self._wrench_count == 1:
-            self._wrench_peak = w
-        recent = self._fn_recent
-        if recent and stamp_ns < recent[-1][0]:
-            recent.clear()  # the driver's clock went back (it restarted)
-            self._fn_sum = 0.0
-        fn = float(-w[2])
-        recent.append((stamp_ns, fn))
-        self._fn_sum += fn
-        while recent[0][0] < stamp_ns - PRESSING_WINDOW_NS:
-            self._fn_sum -= recent.popleft()[1]
+        self._ft.add(stamp_ns, w)
         self._stamp_ns["wrench"] = stamp_ns
         self.supervisor.on_wrench(stamp_ns * 1e-9 if self.lockstep else t)
 
@@ -732,29 +699,10 @@ class ImpedanceController(Node):
             self._last_pose = (p, quat.from_matrix(r))
 
     # -- cycle ------------------------------------------------------------------------------
-    def _pressing(self) -> bool:
-        """Whether the controller presses or wants to: a force wanted (ignored during a
-        retract until it is done), contact felt, or the law approaching / in contact."""
-        ctl = self.controller
-        st = ctl.state
-        # Contact felt: the 20 ms mean above the contact threshold (an arm accelerating in the air
-        # reads its tool's inertia, over a newton at the start of a fast move; a touch below the
-        # threshold with no force wanted is safe to hold).
-        if self._fn_recent and self._fn_sum / len(self._fn_recent) > ctl.params.contact_force:
-            return True
-        if ctl.in_fault:
-            return not ctl.retract_done
-        return self._fn_target > 0.0 or (st is not None and st.phase in (law.Phase.APPROACH, law.Phase.CONTACT))
-
     def _cycle_wrench(self) -> np.ndarray:
-        """The wrench the law sees this cycle: the mean of the readings since the last one
-        (the latest if none came), or the strongest reading if it presses over max_force."""
-        n = self._wrench_count
-        w = self._wrench_sum / n if n else self._wrench
-        if n and -self._wrench_peak[2] > self.controller.params.max_force:
-            w = self._wrench_peak
-        self._wrench_sum[:] = 0.0
-        self._wrench_count = 0
+        """The wrench the law sees this cycle (:meth:`FtWindow.cycle_wrench`), also shown on the
+        markers."""
+        w = self._ft.cycle_wrench(self.controller.params.max_force)
         self._shown_wrench = w
         return w
 
@@ -772,10 +720,11 @@ class ImpedanceController(Node):
         sup, ctl = self.supervisor, self.controller
         now = self._sup_now()
         self._last_tick = time.monotonic()
-        decision = sup.tick(now, self._pressing(), force_asked=self._fn_target > 0.0)
+        force_asked = self._fn_target > 0.0
+        decision = sup.tick(now, ctl.pressing(self._ft.pressing_mean(), force_asked), force_asked=force_asked)
         q = self._q
         stamp_ns = self._stamp_out_ns()
-        self._shown, self._shown_wrench = None, self._wrench
+        self._shown, self._shown_wrench = None, self._ft.latest
         if q is not None and sup.joints.age(now) <= sup.params.sensor_timeout:
             p, r = ctl.robot.fk_matrix(q)
             self._shown = (p, r, stamp_ns)

@@ -3,6 +3,11 @@
 :class:`GrindingController` does the kinematics the pure :func:`control_law.control_step`
 needs (FK of the measured joints, FK and Jacobian of the reference) and turns the F/T reading
 into the law's inputs. The impedance_controller node and the simulated tests both use it.
+
+When a cycle is due, paced by the driver's ``joint_states`` stamps (its clock, e.g. a
+simulation's), is decided by :func:`cycle_due` (free running) and :func:`lockstep_cycle_due`
+(lockstep, on the simulated time's grid); the F/T readings a cycle sees are windowed by
+:class:`~geo_dmp_ros.robot.ft_window.FtWindow`.
 """
 from __future__ import annotations
 
@@ -15,6 +20,58 @@ from . import model as desc
 from .kinematics import DEFAULT_POSTURE, RobotModel
 
 Array = NDArray[np.float64]
+
+#: Free running: a joint_states stamp this much short of a whole control period after the last
+#: cycle's is on time (half a 1 kHz driver period: 1 kHz stamps pace a 125 Hz cycle), ns.
+EARLY_TOLERANCE_NS = 500_000
+#: Lockstep: a joint_states stamp this close to the control period's grid is on it, ns.
+GRID_TOLERANCE_NS = 250_000
+
+
+def cycle_due(stamp_ns: int, last_ns: int | None, rate: float) -> bool:
+    """Whether a joint_states stamp makes a control cycle due (free running, stamp-paced).
+
+    A cycle is due when the stamps have advanced by a control period ``1/rate`` since the last
+    cycle's (less :data:`EARLY_TOLERANCE_NS`), so the law's fixed period holds in the driver's
+    time whatever the wall clock does and a dropped message does not slow the cycle.
+
+    Parameters
+    ----------
+    stamp_ns : int
+        The joint_states header stamp, ns.
+    last_ns : int or None
+        The stamp of the last cycle's joint_states, ns (None before the first cycle).
+    rate : float
+        Control rate, Hz.
+
+    Returns
+    -------
+    bool
+        True for the first stamp, a whole period on, or a stamp going back (the driver
+        restarted).
+    """
+    return last_ns is None or stamp_ns < last_ns or stamp_ns - last_ns >= 1e9 / rate - EARLY_TOLERANCE_NS
+
+
+def lockstep_cycle_due(stamp_ns: int, last_ns: int | None, rate: float) -> bool:
+    """Whether a joint_states stamp makes a control cycle due in lockstep.
+
+    The cycles are on the simulated time's grid of ``1/rate`` (rounded to whole ns), where the
+    driver waits for the command: a stamp within :data:`GRID_TOLERANCE_NS` of a grid point,
+    other than the last cycle's stamp, is due.
+
+    Parameters
+    ----------
+    stamp_ns, last_ns, rate
+        As for :func:`cycle_due`, the stamps in simulated time.
+
+    Returns
+    -------
+    bool
+    """
+    period_ns = int(round(1e9 / rate))
+    off = stamp_ns % period_ns
+    return min(off, period_ns - off) < GRID_TOLERANCE_NS and (last_ns is None or stamp_ns != last_ns)
 
 
 class GrindingController:
@@ -72,6 +129,35 @@ class GrindingController:
     def fault(self) -> str:
         """Why the law is in FAULT ('' otherwise)."""
         return self.state.fault if self.state is not None else ""
+
+    def pressing(self, fn_mean: float | None, force_asked: bool) -> bool:
+        """Whether the tool presses or is meant to (the watchdogs' "pressing", which decides
+        between a retract and a hold when the set-points stop).
+
+        Contact felt (the mean normal force of the last readings above ``contact_force``: an arm
+        accelerating in the air reads its tool's inertia, over a newton at the start of a fast
+        move, so a single reading is not used; a touch below the threshold with no force
+        wanted is safe to hold), a retract still under way, a force wanted (ignored during a
+        retract), or the law approaching or in contact.
+
+        Parameters
+        ----------
+        fn_mean : float or None
+            Mean measured normal force over the pressing window, N
+            (:meth:`~geo_dmp_ros.robot.ft_window.FtWindow.pressing_mean`; None: no readings).
+        force_asked : bool
+            Whether the latest desired normal force is above 0 N.
+
+        Returns
+        -------
+        bool
+        """
+        if fn_mean is not None and fn_mean > self.params.contact_force:
+            return True
+        if self.in_fault:
+            return not self.retract_done
+        st = self.state
+        return force_asked or (st is not None and st.phase in (law.Phase.APPROACH, law.Phase.CONTACT))
 
     def trip(self, reason: str) -> None:
         """Start a safe retract now (a watchdog's call); no effect before :meth:`reset`."""
