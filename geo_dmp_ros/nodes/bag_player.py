@@ -44,7 +44,6 @@ from typing import Any, Sequence
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.exceptions import ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -54,6 +53,7 @@ from ..io.bag_reader import BagInfo, TopicInfo, iter_raw, open_bag
 from .demo_recorder import message_class
 from .qos import keep_last
 from .runner import run_node
+from .signals import keep_waking, leave_spin_on
 
 
 def recorded_qos(topic: TopicInfo, depth: int, reliability: str) -> QoSProfile:
@@ -146,10 +146,8 @@ class BagPlayer(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.create_service(Trigger, "~/play", self._on_play)
-        self._wake = self.create_guard_condition(self._on_wake)
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._on_os_signal)
-        self.create_timer(0.1, lambda: None)  # bounds how long a signal waits for the executor
+        self._wake = leave_spin_on(self, signal.SIGINT, signal.SIGTERM)  # also left when done (exit_when_done)
+        keep_waking(self)  # bounds how long a signal waits for the executor
         self.get_logger().info(
             f"{self._info.path}: {sum(self._info.topics[t].count for t in self._selected)} messages on "
             + ", ".join(self._selected) + f", {self._info.duration:.2f} s"
@@ -283,15 +281,6 @@ class BagPlayer(Node):
         else:
             self.get_logger().warning(resp.message)
         return resp
-
-    def _on_os_signal(self, _signo: int, _frame: Any) -> None:
-        try:
-            self._wake.trigger()
-        except Exception:  # a second signal while shutting down: the node is already going
-            pass
-
-    def _on_wake(self) -> None:
-        raise ExternalShutdownException()
 
     def destroy_node(self) -> None:
         """Stop the playback thread, then destroy the node."""

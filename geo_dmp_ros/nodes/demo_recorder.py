@@ -62,7 +62,6 @@ from typing import Any, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, FloatingPointRange, IntegerRange
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
@@ -73,6 +72,7 @@ from .intake import IntakeGroup
 from .qos import keep_last
 from .realtime import promoted
 from .runner import run_node
+from .signals import leave_spin_on
 
 #: Types of the topic contract (DESIGN.md), used when a configured topic names no type.
 KNOWN_TYPES = {
@@ -215,9 +215,7 @@ class DemoRecorder(Node):
         self.create_timer(0.1, self._discover)
 
         # A signal only wakes the executor; the guard condition's callback then leaves spin().
-        self._wake = self.create_guard_condition(self._on_signal)
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, self._on_os_signal)
+        leave_spin_on(self, signal.SIGINT, signal.SIGTERM)
 
         self._stop_intake = threading.Event()
         self._have_data = threading.Event()
@@ -540,15 +538,6 @@ class DemoRecorder(Node):
             self.get_logger().info(message)
         else:
             self.get_logger().warning(message)
-
-    def _on_os_signal(self, _signo: int, _frame: Any) -> None:
-        try:
-            self._wake.trigger()
-        except Exception:  # a second signal while shutting down: the node is already going
-            pass
-
-    def _on_signal(self) -> None:
-        raise ExternalShutdownException()
 
     def destroy_node(self) -> None:
         """Stop the intake, close an open bag completely (metadata written), destroy the node."""

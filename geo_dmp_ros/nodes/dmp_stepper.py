@@ -167,6 +167,7 @@ from .qos import LATEST, SENSOR, STATUS_HISTORY, best_effort
 from .realtime import promoted
 from .reference_msgs import REFERENCE_QOS, cloud_to_reference
 from .runner import run_node
+from .signals import interrupt_on, keep_waking
 
 #: Methods this node runs (``classical`` is an offline baseline only).
 STEPPER_METHODS: tuple[str, ...] = ("geo", "quat", "riemannian")
@@ -435,8 +436,8 @@ class DmpStepper(Node):
         # still ends with its zero-force set-point (rclpy's own SIGINT handler would invalidate
         # the context first). A Python handler runs only when the executor's wait returns: the
         # timer bounds that wait.
-        signal.signal(signal.SIGINT, _interrupt)
-        self.create_timer(0.1, lambda: None)
+        interrupt_on(signal.SIGINT)
+        keep_waking(self)
         self._learner = threading.Thread(target=self._learn_loop, name="dmp_learner", daemon=True)
         self._learner.start()
         self.get_logger().info(f"dmp_stepper: method {self._method}, {self.get_parameter('rate_hz').value:g} Hz, "
@@ -936,10 +937,6 @@ class DmpStepper(Node):
         self._learner.join(timeout=5.0)
         self._feedback_node.destroy_node()
         super().destroy_node()
-
-
-def _interrupt(_signo: int, _frame: object) -> None:
-    raise KeyboardInterrupt
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -9,6 +9,8 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
 from rclpy.node import Node
 
+from .signals import interrupt_on
+
 
 def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None, threads: int = 1) -> int:
     """Create the node with ``factory`` and spin it until shutdown.
@@ -16,14 +18,11 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None, thr
     SIGTERM is turned into a normal shutdown so that ``destroy_node`` (and with it any
     ``on_shutdown`` cleanup such as closing a bag) runs, as on Ctrl-C.
     """
-    def _term(_signo: int, _frame: object) -> None:
-        raise KeyboardInterrupt
-
     # Installed before rclpy.init: rclpy's own SIGTERM handler then chains to it after waking
     # the executor. Installed after, it replaces rclpy's, and a node whose executor has nothing
     # to wake it (no timer, no incoming message: e.g. sim_bridge with no controller) never
     # runs it and ignores SIGTERM.
-    signal.signal(signal.SIGTERM, _term)
+    interrupt_on(signal.SIGTERM)
     rclpy.init(args=list(args) if args is not None else sys.argv)
     node = None
     executor = MultiThreadedExecutor(num_threads=threads) if threads > 1 else SingleThreadedExecutor()
