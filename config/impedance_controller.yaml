@@ -9,10 +9,28 @@
     tick_source: joint_states  # joint_states: a cycle each time their stamps advanced by 1/rate
                                # (keeps step with the driver's clock, e.g. a slowed simulation);
                                # timer: the wall clock (read-only)
+    legacy_io: false           # true: inputs as rclpy messages, one executor callback each (for comparison
+                               # in geo-dmp bench cell; read-only)
+    lockstep: false            # true: lockstep simulation, the cycle waits for its inputs, watchdogs on
+                               # simulated time (read-only)
+    lockstep_wait: 0.3         # lockstep: wall s a cycle waits for its set-point [0.05, 30] (read-only)
+    thread_priority: 45        # SCHED_FIFO priority of the control thread where permitted [0, 99]
+                               # (0 = normal scheduling; read-only)
     world_frame: world         # frame_id required on grind/desired_pose (read-only)
     tool_frame: ""             # frame_id accepted on grind/desired_wrench besides "tool";
                                # "" = the mounted tool's TCP frame (tool_disc_tcp / tool_pen_tcp)
     sensor_frame: ft_sensor    # frame_id required on the wrench (read-only; a driver profile sets it)
+    # -- the driver (read-only; a driver profile, config/profiles/NAME.yaml, given after this
+    # file sets them: see docs/real_arm.md; the defaults are this package's own topics)
+    driver_profile: default    # name of the driver profile
+    joint_states_topic: joint_states
+    wrench_topic: ft_sensor/wrench
+    command_topic: joint_commands
+    command_type: joint_state  # joint_state (sensor_msgs/JointState) | float64_multi_array
+                               # (std_msgs/Float64MultiArray, 7 positions in driver_joint_names order)
+    driver_joint_names: [""]   # the driver's 7 joint names in chain order ([""] = the model's)
+    sensor_frame_is: ""        # the robot model's frame that sensor_frame is ("" = the same name)
+    wrench_sign: 1.0           # 1: the wrench the environment exerts on the tool; -1: the opposite
     force_estimate: false      # true: the wrench is estimated from joint torques (docs/real_arm.md):
                                # bias captured before contact, the driver's dead zone undone (read-only)
     estimate_threshold: [2.0, 2.0, 2.0, 0.5, 0.5, 0.5]  # force_estimate: the driver's dead zone, N and N m

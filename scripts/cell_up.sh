@@ -4,7 +4,8 @@
 # trajectory_generator and dmp_stepper, started later with scripts/start_node.sh), plus any
 # --with NODE, each a background process with its log in RUN_DIR/logs/<node>.log and its PID
 # in RUN_DIR/pids/<node>.pid, on a ROS_DOMAIN_ID of its own (written to RUN_DIR/env.sh),
-# discovery on this machine. Returns once the nodes are up.
+# discovery on this machine. Returns once the nodes are up. Each node gets config/<node>.yaml
+# (its parameters' defaults, listed), then the options below.
 # The nodes run at niceness --nice (default -10, where permitted): the simulation and the
 # controllers are real-time loops, and a busy machine otherwise starves them.
 # --lockstep: simulated time advances only when the controller's command for the cycle has
@@ -24,7 +25,7 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
-usage() { sed -n '2,19p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
+usage() { sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 
 [ $# -ge 1 ] && [[ $1 != -* ]] || usage
 run_dir=$1; shift
@@ -92,10 +93,11 @@ start sim_bridge sim_bridge --ros-args --params-file "$config/sim_bridge.yaml" "
   -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0" "${bridge_ls[@]}"
 start impedance_controller impedance_controller --ros-args \
   --params-file "$config/impedance_controller.yaml" "${profile_args[@]}" -p "tool:=$tool" "${sim_time[@]}"
-start demo_recorder demo_recorder --ros-args "${recorder_args[@]}"
-start demonstrator demonstrator --ros-args -p "part:=$part" -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}" \
-  "${sim_time[@]}"
-start grind_sequencer grind_sequencer --ros-args -p "tool_frame:=tool_${tool}_tcp" "${sim_time[@]}"
+start demo_recorder demo_recorder --ros-args --params-file "$config/demo_recorder.yaml" "${recorder_args[@]}"
+start demonstrator demonstrator --ros-args --params-file "$config/demonstrator.yaml" -p "part:=$part" \
+  -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}" "${sim_time[@]}"
+start grind_sequencer grind_sequencer --ros-args --params-file "$config/grind_sequencer.yaml" \
+  -p "tool_frame:=tool_${tool}_tcp" "${sim_time[@]}"
 for node in "${extra[@]}"; do
   args=(--ros-args)
   [ ! -f "$config/$node.yaml" ] || args+=(--params-file "$config/$node.yaml")

@@ -11,7 +11,7 @@ pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ["sim_bridge", "impedance_controller", "dmp_stepper", "trajectory_generator", "surface_encoder",
-         "demo_recorder", "bag_player", "demonstrator"]
+         "demo_recorder", "bag_player", "demonstrator", "grind_sequencer"]
 
 
 @pytest.mark.skipif(shutil.which("colcon", path=str(Path(sys.executable).parent)) is None, reason="colcon not in the venv")
@@ -32,6 +32,8 @@ def test_colcon_build_gives_ros2_run_layout(tmp_path):
     for exe in NODES + ["geo-dmp"]:
         path = prefix / "lib" / "geo_dmp_ros" / exe
         assert path.is_file() and os.access(path, os.X_OK), exe
+    for node in NODES:  # each node's parameters file, where config_paths finds it
+        assert (prefix / "share" / "geo_dmp_ros" / "config" / f"{node}.yaml").is_file(), node
     site = next((prefix / "lib").glob("python3*/site-packages"))
     env["PYTHONPATH"] = f"{site}:{env.get('PYTHONPATH', '')}"
     res = subprocess.run([str(prefix / "lib" / "geo_dmp_ros" / "geo-dmp"), "--help"], env=env,
