@@ -47,19 +47,26 @@ class Probe:
         self.node = Node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self._clients: dict[str, Any] = {}
 
-    def call(self, service: str, timeout: float = 15.0) -> Trigger.Response:
-        client = self.node.create_client(Trigger, service)
-        try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f"service {service} did not appear in {timeout} s")
+    def call(self, service: str, timeout: float = 15.0, resend: bool = False) -> Trigger.Response:
+        """Call the Trigger ``service``. One client per service for the probe's life: a new
+        client's response reader must be discovered by the server before it answers (else
+        Fast DDS drops the response: "failed to send response (timeout)"), a race each new
+        client runs again. ``resend``: an idempotent call not answered within ``timeout`` is
+        sent once more (the first call of a fresh pair can lose that race)."""
+        client = self._clients.get(service)
+        if client is None:
+            client = self._clients[service] = self.node.create_client(Trigger, service)
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"service {service} did not appear in {timeout} s")
+        for _attempt in range(2 if resend else 1):
             future = client.call_async(Trigger.Request())
             self.executor.spin_until_future_complete(future, timeout_sec=timeout)
-            if not future.done():
-                raise TimeoutError(f"service {service} did not answer in {timeout} s")
-            return future.result()
-        finally:
-            self.node.destroy_client(client)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+        raise TimeoutError(f"service {service} did not answer in {timeout} s")
 
     def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
         return spin_until(self.executor, cond, timeout, step=0.02)

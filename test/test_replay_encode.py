@@ -51,7 +51,8 @@ def replay(tmp: Path, bag: Path) -> None:
 
 def test_capture_refuses_out_of_order_calls_and_empty_captures(encoder):
     probe = encoder["probe"]
-    res = probe.call("/surface_encoder/capture_stop", timeout=20)
+    # The probe's first call to the fresh encoder: a refusal, safe to send twice (see Probe.call).
+    res = probe.call("/surface_encoder/capture_stop", timeout=20, resend=True)
     assert not res.success and "no capture is running" in res.message
     assert probe.call("/surface_encoder/capture_start").success
     res = probe.call("/surface_encoder/capture_start")
