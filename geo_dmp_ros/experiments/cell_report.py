@@ -209,12 +209,12 @@ def contact_lost_s(s: Streams, contact_n: float = 3.0, settle_s: float = 0.5, lo
     edges = np.diff(np.concatenate([[0], (cmd > 1.0).astype(int), [0]]))
     lost = 0.0
     for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):  # each pressing phase [a, b)
-        touched = a + np.flatnonzero(s.fn[a:b] > contact_n)
+        ts, fn = t_sim[a:b], s.fn[a:b]
+        touched = np.flatnonzero(fn > contact_n)
         if not len(touched):
             continue
-        span = (t_sim >= t_sim[touched[0]] + settle_s) & (t_sim <= t_sim[touched[-1]])
-        span[:a], span[b:] = False, False
-        lost += float(np.sum(dt[span & (s.fn < lost_n)]))
+        span = (ts >= ts[touched[0]] + settle_s) & (ts <= ts[touched[-1]])
+        lost += float(np.sum(dt[a:b][span & (fn < lost_n)]))
     return lost
 
 
@@ -253,8 +253,9 @@ def read_demonstration(bag: str | Path, contact_n: float = 3.0) -> tuple[Array, 
     the bag has it, else the measured ``tool_pose``."""
     from ..io.bag_demo import read_demo_bag
 
-    have = {t.strip("/") for t in open_bag(bag).topics}
-    demo = read_demo_bag(Path(bag), pose_topic="sim/tool_pose" if "sim/tool_pose" in have else "tool_pose")
+    info = open_bag(bag)
+    have = {t.strip("/") for t in info.topics}
+    demo = read_demo_bag(info, pose_topic="sim/tool_pose" if "sim/tool_pose" in have else "tool_pose")
     pressing = demo.fn > contact_n
     if not pressing.any():
         raise ValueError(f"{bag}: the demonstration never pressed with more than {contact_n:g} N")
