@@ -155,7 +155,7 @@ def test_out_of_range_parameters_are_refused(cell) -> None:
 
 def _retracted(probe: CellProbe, p0: np.ndarray, z: np.ndarray, what: str) -> None:
     assert probe.wait_until(lambda: probe.state().get("state") == "fault", 15.0), probe.state()
-    assert what in probe.state()["fault"], probe.state()
+    assert what in probe.state()["reason"], probe.state()
     assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 15.0), probe.fn_recent()
     # lifted off along -z_tool (the simulation may run slower than real time under load)
     assert probe.wait_until(lambda: float((p0 - probe.tool()[0]) @ z) > 0.007, 15.0), probe.tool()[0]
@@ -195,7 +195,7 @@ def test_setpoint_stream_stop_while_pressing_retracts_and_reset_restores(cell) -
     t0 = time.monotonic()
     probe.stream(None)  # the stepper dies
     assert probe.wait_until(lambda: probe.state().get("state") == "fault", 15.0), probe.state()
-    assert "set-point stream lost" in probe.state()["fault"]
+    assert "set-point stream lost" in probe.state()["reason"]
     t_fault = next(t for t, s in probe.status[n_status:] if s["state"] == "fault")
     assert t_fault - t0 < 5.0  # the 1 s watchdog, with room for a loaded machine
     assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 15.0)

@@ -158,8 +158,8 @@ def test_sigkill_of_any_node_during_a_grind_leaves_the_cell_safe_and_restartable
         # takes the pre-load off. Either way the tool must stop pressing (seen once in CI).
         assert probe.wait_until(lambda: probe.state().get("state") in ("fault", "sensor_fault"), 10.0), probe.state()
         st = probe.state()
-        assert ("set-point stream lost" in st["fault"] if st["state"] == "fault"
-                else "while pressing" in st["fault"]), st
+        assert ("set-point stream lost" in st["reason"] if st["state"] == "fault"
+                else "while pressing" in st["reason"]), st
         assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 10.0), probe.fn_recent(0.05)
         out, err = g.communicate(timeout=60)
         assert g.returncode != 0 and "the stepper went silent" in err, (out, err)

@@ -224,13 +224,14 @@ def generator(model_file, tmp_path_factory):
     from std_msgs.msg import String
 
     from bag_ros_helpers import Probe, read_log, start_node, stop_process
+    from geo_dmp_ros.nodes.status import parse_status
 
     log = tmp_path_factory.mktemp("coverage_gen") / "gen.log"
     proc = start_node("trajectory_generator", GEN_DOMAIN, {"model_path": str(model_file), "feed": 0.05}, log)
     probe = Probe(GEN_DOMAIN)
     latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     status: list[str] = []
-    probe.node.create_subscription(String, "/trajectory_generator/status", lambda m: status.append(m.data), latched)
+    probe.node.create_subscription(String, "/trajectory_generator/status", lambda m: status.append(parse_status(m.data).text), latched)
     try:
         assert probe.spin_until(lambda: any("model loaded" in s for s in status), 30), read_log(log)
         yield probe, status, proc
@@ -287,8 +288,8 @@ def test_plan_coverage_service_answers_start_goal_pairs(generator, model) -> Non
     np.testing.assert_allclose(pts[0::2], [p.start for p in core.passes], atol=1e-6)
     np.testing.assert_allclose(pts[1::2], [p.goal for p in core.passes], atol=1e-6)
     assert answer_s < 15.0
-    assert probe.spin_until(lambda: any(s.startswith("planned coverage") for s in status), 5), status
-    said = [s for s in status if s.startswith("planned coverage")][-1]
+    assert probe.spin_until(lambda: any(s.startswith("planned: coverage") for s in status), 5), status
+    said = [s for s in status if s.startswith("planned: coverage")][-1]
     assert f"{len(core.passes)} passes" in said and "% of" in said and "footprint 30.0 mm" in said
     # The same pairs latched on grind/coverage, for a client that did not ask.
     got: list = []

@@ -29,7 +29,7 @@ from geo_dmp_ros.core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonst
 from geo_dmp_ros.core.demonstration import Demonstration  # noqa: E402
 from geo_dmp_ros.io.csv_io import write_demo_csv  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
-from geo_dmp_ros.nodes.dmp_stepper import STATUS_QOS  # noqa: E402
+from geo_dmp_ros.nodes.status import STATUS_QOS, Status, parse_status  # noqa: E402
 from geo_dmp_ros.nodes.reference_msgs import REFERENCE_FIELDS, REFERENCE_QOS, cloud_to_reference, reference_to_cloud  # noqa: E402
 
 STEPPER = "dmp_stepper"
@@ -137,11 +137,16 @@ class StepperProbe(LightProbe):
         self.last_msg: PoseStamped | None = None
         self.pub_tool = n.create_publisher(PoseStamped, "tool_pose", qos_profile_sensor_data)
         self.pub_ref = n.create_publisher(PointCloud2, "grind/reference", REFERENCE_QOS)
-        n.create_subscription(String, f"{STEPPER}/status", lambda m: self.status.append(m.data), STATUS_QOS)
+        self.parsed: list[Status] = []  # the same, as parsed
+        n.create_subscription(String, f"{STEPPER}/status", self._on_status, STATUS_QOS)
         n.create_subscription(PoseStamped, "grind/desired_pose", self._on_pose, DEEP)
         n.create_subscription(WrenchStamped, "grind/desired_wrench",
                               lambda m: self.forces.append(conv.desired_normal_force(m.wrench)), DEEP)
         n.create_subscription(Float64, "grind/progress", lambda m: self.progress.append((time.monotonic(), m.data)), 50)
+
+    def _on_status(self, msg: String) -> None:
+        self.parsed.append(parse_status(msg.data))
+        self.status.append(self.parsed[-1].text)
 
     def _on_pose(self, msg: PoseStamped) -> None:
         p, _ = conv.pose_from_msg(msg.pose)
@@ -237,6 +242,16 @@ def test_learns_from_reference_streams_and_completes(stepper, chamfer) -> None:
     probe.wait_status("done:", timeout=30.0, since=mark)
     probe.spin_until(lambda: False, 0.3)  # the final set-points and progress
     assert proc.poll() is None
+    # The pass's own statuses carry its number; how it ended carries its counts.
+    number = int(first.message.split()[2].rstrip(":"))
+    mine = [st for st in probe.parsed if st.get("pass") == number]
+    assert [st.state for st in mine] == ["running", "done"], [st.text for st in mine]
+    done = mine[-1]
+    assert done.reason.startswith(f"pass {number}: geo pass complete")
+    # The probe's best-effort queue may miss a few; it also gets the final zero-force set-points.
+    assert done.get("setpoints") > 1000 and abs(done.get("setpoints") - len(probe.poses)) < 0.05 * len(probe.poses)
+    assert done.get("progress") == pytest.approx(1.0, abs=1e-3)
+    assert done.get("seconds") > 0.5 and done.get("missed_periods") >= 0 and done.get("max_late_us") >= 0
 
     times = [t for t, _ in probe.poses]
     positions = np.array([p for _, p in probe.poses])

@@ -22,6 +22,7 @@ from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.nodes.controller_status import CONTROLLER_STATUS_QOS
 from geo_dmp_ros.nodes.grind_motion import plan_request
 from geo_dmp_ros.nodes.grind_sequencer import HISTORY
+from geo_dmp_ros.nodes.status import parse_status
 
 pytestmark = pytest.mark.cell
 
@@ -55,7 +56,7 @@ class SequencerProbe(Probe):
         self.controller: list[dict] = []
         self.progress: list[float] = []
         self.z: list[float] = []
-        n.create_subscription(String, f"{SEQ}/status", lambda m: self.status.append(m.data), HISTORY)
+        n.create_subscription(String, f"{SEQ}/status", lambda m: self.status.append(parse_status(m.data).text), HISTORY)
         n.create_subscription(String, f"{SEQ}/outcome", lambda m: self.outcomes.append(json.loads(m.data)), HISTORY)
         n.create_subscription(Float64, f"{SEQ}/progress", lambda m: self.progress.append(m.data), 10)
         n.create_subscription(String, "/impedance_controller/status",

@@ -203,6 +203,7 @@ def test_latched_views_are_in_every_bag(model, tmp_path: Path) -> None:
     from geo_dmp_ros.io.bag_writer import default_typestore
     from geo_dmp_ros.io.surface_model_file import save_surface_model
     from geo_dmp_ros.robot.kinematics import RobotModel
+    from geo_dmp_ros.nodes.status import parse_status
     from geo_dmp_ros.robot.model import FT_FRAME
 
     save_surface_model(tmp_path / "model.npz", model)
@@ -217,7 +218,7 @@ def test_latched_views_are_in_every_bag(model, tmp_path: Path) -> None:
     probe = Probe(DOMAIN)
     latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     status: list[str] = []
-    probe.node.create_subscription(String, "/surface_encoder/status", lambda m: status.append(m.data), latched)
+    probe.node.create_subscription(String, "/surface_encoder/status", lambda m: status.append(parse_status(m.data).text), latched)
     q = np.array([0.0, 0.6, 0.0, -1.3, 0.0, 1.2, 0.0])
     force_sensor = np.array([1.0, -2.0, -8.0])  # environment on tool: 8 N pressing, a little sideways
     feed = subprocess.Popen([sys.executable, "-c", FEED, *(repr(float(x)) for x in (*q, *force_sensor))],
@@ -225,7 +226,7 @@ def test_latched_views_are_in_every_bag(model, tmp_path: Path) -> None:
     rec = None
     all_logs = lambda: "\n".join(f"--- {n}\n{read_log(p)[-3000:]}" for n, p in logs.items())  # noqa: E731
     try:
-        assert probe.spin_until(lambda: any(s.startswith("model published") for s in status), 30), all_logs()
+        assert probe.spin_until(lambda: any(s.startswith("published:") for s in status), 30), all_logs()
         client = probe.node.create_client(GetPlan, "/trajectory_generator/plan_grind")
         assert client.wait_for_service(timeout_sec=20)
         req = GetPlan.Request()

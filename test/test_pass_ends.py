@@ -30,8 +30,7 @@ from bag_ros_helpers import LightProbe, read_log, ros_env, start_node, stop_proc
 from geo_dmp_ros.core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonstration  # noqa: E402
 from geo_dmp_ros.io.csv_io import write_demo_csv  # noqa: E402
 from geo_dmp_ros.nodes import conversions as conv  # noqa: E402
-from geo_dmp_ros.nodes.controller_status import CONTROLLER_STATUS_QOS  # noqa: E402
-from geo_dmp_ros.nodes.dmp_stepper import STATUS_QOS  # noqa: E402
+from geo_dmp_ros.nodes.status import STATUS_QOS, parse_status  # noqa: E402
 
 pytestmark = pytest.mark.cell
 
@@ -40,9 +39,9 @@ CONTROLLER_STATUS = "/impedance_controller/status"
 DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: A noise-free 60 mm/s chamfer pass (7 s at speed 1, pressing up to 22 N).
 DEMO = chamfer_demonstration(style=CHAMFER_EXPERIMENT_STYLE.replace(feed_speed=(0.06, 0.06), rest=0.4).noise_free())[0]
-NO_CONTACT = {"state": "fault", "fault": "no contact within 30 mm", "phase": "FAULT", "enabled": True,
+NO_CONTACT = {"state": "fault", "reason": "no contact within 30 mm", "phase": "FAULT", "enabled": True,
               "retract_done": False, "rejected": []}
-RUNNING = {"state": "running", "fault": "", "phase": "FREE", "enabled": True, "retract_done": False, "rejected": []}
+RUNNING = {"state": "running", "reason": "", "phase": "FREE", "enabled": True, "retract_done": False, "rejected": []}
 
 #: The grind client in a process of its own (its own rclpy default context): start the pass,
 #: wait, print the outcome and when it came (time.monotonic is system-wide).
@@ -76,9 +75,9 @@ class PassProbe(LightProbe):
         self.hold: PoseStamped | None = None
         self.last_msg: PoseStamped | None = None
         self.last_pose_t = 0.0  # time.monotonic() of the last set-point received
-        self.pub_ctl = n.create_publisher(String, CONTROLLER_STATUS, CONTROLLER_STATUS_QOS)
+        self.pub_ctl = n.create_publisher(String, CONTROLLER_STATUS, STATUS_QOS)  # as the controller publishes
         self.pub_tool = n.create_publisher(PoseStamped, "tool_pose", qos_profile_sensor_data)
-        n.create_subscription(String, f"{STEPPER}/status", lambda m: self.status.append(m.data), STATUS_QOS)
+        n.create_subscription(String, f"{STEPPER}/status", lambda m: self.status.append(parse_status(m.data).text), STATUS_QOS)
         n.create_subscription(PoseStamped, "grind/desired_pose", self._on_pose, DEEP)
         n.create_subscription(WrenchStamped, "grind/desired_wrench",
                               lambda m: self.forces.append(conv.desired_normal_force(m.wrench)), DEEP)
@@ -311,7 +310,7 @@ def test_the_client_ends_its_wait_on_a_controller_fault_when_the_stepper_hangs(s
         proc.send_signal(signal.SIGSTOP)  # our own process, by PID
         stopped = True
         probe.spin_until(lambda: False, 0.3)
-        probe.controller({**NO_CONTACT, "fault": "set-point stream lost while pressing"})
+        probe.controller({**NO_CONTACT, "reason": "set-point stream lost while pressing"})
         res = _client_result(client)
     finally:
         if stopped:

@@ -16,6 +16,7 @@ from geo_dmp_ros.core.parts import get_freeform_part
 from geo_dmp_ros.core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstrations
 from geo_dmp_ros.io.bag_demo import write_demo_bag
 from geo_dmp_ros.nodes.reference_msgs import cloud_to_reference
+from geo_dmp_ros.nodes.status import STATUS_QOS, parse_status
 
 pytestmark = pytest.mark.cell
 
@@ -38,7 +39,7 @@ def cell(tmp_path_factory):
     probe = Probe(DOMAIN)
     status: list[str] = []
     refs: list[PointCloud2] = []
-    probe.node.create_subscription(String, "/trajectory_generator/status", lambda m: status.append(m.data), LATCHED)
+    probe.node.create_subscription(String, "/trajectory_generator/status", lambda m: status.append(parse_status(m.data).text), STATUS_QOS)
     probe.node.create_subscription(PointCloud2, "grind/reference", refs.append, LATCHED)
     try:
         yield {"tmp": tmp, "part": part, "probe": probe, "status": status, "refs": refs, "procs": procs}
@@ -67,7 +68,7 @@ def test_encode_then_plan_a_grind_across_the_passes(cell):
     res = probe.call("/surface_encoder/encode", timeout=120)
     assert res.success, res.message + read_log(cell["tmp"] / "enc.log")
     assert (cell["tmp"] / "model.npz").is_file()
-    assert probe.spin_until(lambda: "model received" in cell["status"], 20), cell["status"]
+    assert probe.spin_until(lambda: "ready: model received" in cell["status"], 20), cell["status"]
     start, goal = part.point(0.55, -0.08), part.point(0.65, 0.08)
     path = plan(probe, start, goal)
     assert len(path.poses) > 50

@@ -40,7 +40,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import re
 import shutil
 import signal
 import subprocess
@@ -49,7 +48,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
@@ -57,6 +56,9 @@ from ..config_paths import SOURCE_TREE, config_dir
 from .measure import cpu_seconds, steal_seconds, stream_stats
 from .output import BenchError, print_rows, write_json
 from .processes import BIN, ros_env, start_process, stop_processes
+
+if TYPE_CHECKING:
+    from ..nodes.status import Status
 
 #: The demonstration the stepper learns (a bag of the source tree; bags are not installed).
 DEMO_BAG = SOURCE_TREE / "bags" / "chamfer" / "edge"
@@ -199,12 +201,11 @@ def _sample(children: dict[str, Child]) -> dict[str, Any]:
     return out
 
 
-def _final_counts(status: str) -> tuple[int | None, float | None, int | None]:
-    """(set-points, seconds, missed periods) from the stepper's final status."""
-    sp = re.search(r"(\d+) set-points in ([0-9.]+) s", status)
-    missed = re.search(r"(\d+) missed periods", status)
-    return (int(sp.group(1)) if sp else None, float(sp.group(2)) if sp else None,
-            int(missed.group(1)) if missed else None)
+def _final_counts(status: Status | None) -> tuple[int | None, float | None, int | None]:
+    """(set-points, seconds, missed periods) from the stepper's final status (its counts)."""
+    if status is None:
+        return None, None, None
+    return status.get("setpoints"), status.get("seconds"), status.get("missed_periods")
 
 
 def _window(t: np.ndarray, w0: int, w1: int) -> np.ndarray:
@@ -230,7 +231,7 @@ def _analyse(res: RunResult, edges: dict[str, dict[str, Any]], rec: Any, sub_fil
     d["cpu_bench_cores"] = (e["bench"] - b["bench"]) / wall
     m["host_steal_ms"] = 1e3 * (e["steal"] - b["steal"])
 
-    n_sp, pass_s, missed = _final_counts(rec.final_status)
+    n_sp, pass_s, missed = _final_counts(rec.final)
     m["setpoints"], m["pass_s"], m["missed_periods"] = n_sp, pass_s, missed
     d["stepper_final_status"] = rec.final_status
     d["stepper_start"] = rec.start_message
@@ -373,7 +374,7 @@ def run_once(spec: RunSpec, q0: str, method: str, speed: float, nice: list[str],
                 res.completed = False
                 res.failure = f"measuring the run failed: {type(exc).__name__}: {exc} (logs in {logs})"
     if rec is not None:
-        res.details.setdefault("stepper_statuses", rec.statuses[-6:])
+        res.details.setdefault("stepper_statuses", [s.text for s in rec.statuses[-6:]])
     return res
 
 

@@ -207,7 +207,7 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
             if grinder.press() and probe.state().get("state") == "running":
                 return True
             info["setup_retries"].append({"row": label, "state": probe.state()})
-            log(f"  {label}: pressing set-up failed (fn {probe.fn_recent():.1f} N, {probe.state().get('fault')}); retry")
+            log(f"  {label}: pressing set-up failed (fn {probe.fn_recent():.1f} N, {probe.state().get('reason')}); retry")
         return False
 
     def retract_row(name: str, inject: Callable[[], float], lost: str) -> None:
@@ -225,7 +225,7 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
         survived = bridge.alive() and ctl.alive() and st is not None and safe is not None
         rows.append(FaultResult(name, survived, lost, None if detect is None else detect * 1e3,
                                 None if safe is None else safe * 1e3,
-                                {"fault": st[1]["fault"] if st else "", "lifted_mm": lifted * 1e3,
+                                {"fault": st[1]["reason"] if st else "", "lifted_mm": lifted * 1e3,
                                  "fn_after": probe.fn_recent()}))
         log(f"  {name}: detected {_ms(detect)} ms, safe {_ms(safe)} ms, lifted {lifted * 1e3:.1f} mm")
 

@@ -21,6 +21,7 @@ from std_srvs.srv import Trigger
 
 from ..nodes.controller_status import CONTROLLER_STATUS_QOS, controller_fault
 from ..nodes.qos import latched
+from ..nodes.status import Status, status_collector
 from .cell_subscriber import SUBSCRIBED, SUBSCRIBER_NODE
 
 #: How long (s) the stepper has to end the pass itself once the controller reported a fault.
@@ -35,9 +36,10 @@ class PassRecord:
     bag: str = ""
     start_call_ns: int = 0
     start_message: str = ""
-    final_status: str = ""
+    final_status: str = ""  # how the stepper said the pass ended ("state: reason")
+    final: Status | None = None  # the same, with its counts
     recorder_stop: str = ""
-    statuses: list[str] = field(default_factory=list)
+    statuses: list[Status] = field(default_factory=list)
     hover_s: float = 0.0
 
 
@@ -61,10 +63,10 @@ class PassDriver:
         self.node = rclpy.create_node("cell_bench")
         self.alive = alive
         self.stepper, self.recorder, self.controller = stepper, recorder, controller
-        self.statuses: list[str] = []
+        self.statuses: list[Status] = []
         self.controller_fault = ""  # the controller's latest fault ("state: reason"), "" while none
         self._fault_since = 0.0
-        self.node.create_subscription(String, f"/{stepper}/status", lambda m: self.statuses.append(m.data), _LATCHED)
+        self.node.create_subscription(String, f"/{stepper}/status", status_collector(self.statuses), _LATCHED)
         self.node.create_subscription(String, f"/{controller}/status", self._on_controller, CONTROLLER_STATUS_QOS)
 
     def _on_controller(self, msg: String) -> None:
@@ -116,9 +118,9 @@ class PassDriver:
         subscribed to their topics; returns the stepper's "learned" status."""
         def learned() -> bool:
             for s in self.statuses:
-                if s.startswith("refused:") and "failed" in s:
-                    raise PassFailed(f"{self.stepper} could not learn: {s}")
-            return any(s.startswith("idle:") and "learned" in s for s in self.statuses)
+                if s.state == "refused" and "failed" in s.reason:
+                    raise PassFailed(f"{self.stepper} could not learn: {s.text}")
+            return any(s.state == "idle" and "learned" in s.reason for s in self.statuses)
 
         self._spin_until(learned, timeout, f"{self.stepper} learned no skill")
         rec = ["/" + t.strip("/") for t in recorded]
@@ -127,7 +129,7 @@ class PassDriver:
         sub = ["/" + t for t in SUBSCRIBED if t != "sim/real_time_factor"]
         self._spin_until(lambda: self._subscribed(sub, SUBSCRIBER_NODE), 30.0,
                          f"{SUBSCRIBER_NODE} did not subscribe to all of {', '.join(sub)}", step=0.1)
-        return next(s for s in reversed(self.statuses) if s.startswith("idle:"))
+        return next(s.text for s in reversed(self.statuses) if s.state == "idle")
 
     def hover(self, first: PoseStamped, tool_frame: str, lockstep: bool) -> None:
         """Bring the tool just above ``first`` (a node of its own, destroyed afterwards, so
@@ -174,7 +176,7 @@ class PassDriver:
             if not resp.success:
                 raise PassFailed(f"{self.stepper}/start refused: {resp.message}")
             number = re.match(r"started pass (\d+)", resp.message)
-            mine = f"pass {number.group(1)}:" if number else "pass "
+            mine = int(number.group(1)) if number else None
             began = [False]
 
             def ended() -> bool:
@@ -182,17 +184,16 @@ class PassDriver:
                 while seen < len(self.statuses):
                     s = self.statuses[seen]
                     seen += 1
-                    state, _, rest = s.partition(": ")
-                    if not rest.startswith(mine):
+                    if s.get("pass") is None or (mine is not None and s.get("pass") != mine):
                         continue
-                    if state == "running" and not began[0]:
+                    if s.state == "running" and not began[0]:
                         began[0] = True
                         on_edge("begin")
-                    elif state in ("done", "fault", "idle"):
+                    elif s.state in ("done", "fault", "idle"):
                         if not began[0]:
-                            raise PassFailed(f"the pass ended before it ran: {s}")
+                            raise PassFailed(f"the pass ended before it ran: {s.text}")
                         on_edge("end")
-                        rec.final_status = s
+                        rec.final_status, rec.final = s.text, s
                         return True
                 # A stepper that does not watch the controller would wait for a retracted arm
                 # (phase stopping) until the timeout: give it FAULT_GRACE s to end the pass.
@@ -213,7 +214,7 @@ class PassDriver:
                 rec.recorder_stop = self.call(f"/{self.recorder}/stop").message
             except PassFailed as exc:
                 rec.recorder_stop = f"stop failed: {exc}"
-        if not rec.final_status.startswith("done:"):
+        if rec.final is None or rec.final.state != "done":
             raise PassFailed(f"the pass did not complete: {rec.final_status}")
 
     def close(self) -> None:

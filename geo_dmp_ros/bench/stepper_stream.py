@@ -87,10 +87,9 @@ def run_stepper_stream_bench(args: argparse.Namespace) -> int:
     stamp = stream_stats(sorted(rec.stamp_ns), period)
     cpu_pct = {"dmp_stepper": 100.0 * (cpu["stepper_end"] - cpu["stepper_begin"]) / wall,
                "bench_subscriber": 100.0 * (cpu["bench_end"] - cpu["bench_begin"]) / wall}
-    missed = None
-    for word, nxt in zip(rec.stop_message.split(), rec.stop_message.split()[1:]):
-        if nxt == "missed" and word.isdigit():
-            missed = int(word)
+    # The stepper's own count: its final status for the stopped pass.
+    missed = next((s.get("missed_periods") for s in reversed(rec.statuses) if s.get("missed_periods") is not None),
+                  None)
     rate_target = RATE_TARGET_HZ * args.rate / 1000.0
     baseline = sleep_loop_baseline(args.baseline, args.rate, args.subscriber_priority) if args.baseline > 0 else None
     checks = {
@@ -104,7 +103,7 @@ def run_stepper_stream_bench(args: argparse.Namespace) -> int:
         "config": {"duration_s": args.duration, "warmup_s": args.warmup, "method": args.method,
                    "rate_hz": args.rate, "echo_every": args.echo_every, "domain": args.domain,
                    "stepper_priority": args.stepper_priority, "subscriber_priority": args.subscriber_priority},
-        "monitor_notes": [s for s in rec.statuses if s.startswith("monitor:")],
+        "monitor_notes": [s.text for s in rec.statuses if s.state == "monitor"],
         "window_s": wall,
         "received": recv,
         "stamped": stamp,

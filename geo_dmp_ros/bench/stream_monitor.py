@@ -22,10 +22,10 @@ from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from ..nodes.conversions import stamp_to_ns
-from ..nodes.dmp_stepper import STATUS_QOS
 from ..nodes.qos import SENSOR, best_effort
 from ..nodes.realtime import promote_threads, restore_threads
 from ..nodes.spinning import spin_for, spin_until
+from ..nodes.status import STATUS_QOS, Status, status_collector
 
 #: Deep best-effort queue: a briefly descheduled monitor still receives what was sent.
 MONITOR_QOS = best_effort(200)
@@ -44,8 +44,8 @@ class StreamRecord:
         (start, end) of the window, monotonic seconds.
     start_message, stop_message : str
         The stepper's ``~/start`` and ``~/stop`` answers.
-    statuses : list of str
-        Every ``~/status`` received.
+    statuses : list of Status
+        Every ``~/status`` received (and the monitor's own notes, state ``monitor``).
     """
 
     recv_ns: list[int] = field(default_factory=list)
@@ -53,7 +53,7 @@ class StreamRecord:
     window_s: tuple[float, float] = (0.0, 0.0)
     start_message: str = ""
     stop_message: str = ""
-    statuses: list[str] = field(default_factory=list)
+    statuses: list[Status] = field(default_factory=list)
 
 
 def make_light_executor(context: Context) -> Executor:
@@ -82,8 +82,7 @@ class StreamMonitor:
         self._echo_every = max(0, int(echo_every))
         self._pub = self.node.create_publisher(PoseStamped, "tool_pose", SENSOR)
         self.node.create_subscription(PoseStamped, "grind/desired_pose", self._on_pose, MONITOR_QOS)
-        self.node.create_subscription(String, f"{stepper}/status", lambda m: self.record.statuses.append(m.data),
-                                      STATUS_QOS)
+        self.node.create_subscription(String, f"{stepper}/status", status_collector(self.record.statuses), STATUS_QOS)
         self.first_pose_ns = 0
 
     def _on_pose(self, msg: PoseStamped) -> None:
@@ -126,13 +125,14 @@ class StreamMonitor:
         show the stream rather than the monitor's own scheduling on a busy machine;
         :attr:`StreamRecord.statuses` notes when that is refused.
         """
-        learned = self.spin_until(lambda: any(s.startswith("idle:") and "learned" in s for s in self.record.statuses),
+        learned = self.spin_until(lambda: any(s.state == "idle" and "learned" in s.reason for s in self.record.statuses),
                                   ready_timeout)
         if not learned:
-            raise TimeoutError(f"{self.stepper} learned no skill within {ready_timeout} s: {self.record.statuses[-3:]}")
+            said = [s.text for s in self.record.statuses[-3:]]
+            raise TimeoutError(f"{self.stepper} learned no skill within {ready_timeout} s: {said}")
         promotion = promote_threads(priority)
         if promotion.refused:
-            self.record.statuses.append(f"monitor: {promotion.refused}")
+            self.record.statuses.append(Status("monitor", promotion.refused))
         try:
             return self._measure(duration, warmup, on_window)
         finally:

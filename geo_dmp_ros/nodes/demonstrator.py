@@ -25,8 +25,12 @@ Services (std_srvs/Trigger)
   contact lost, tool far from the desired pose).
 - ``~/prepare``: only move (in the air) to the hover pose above the next pass's start, so a
   recording started afterwards holds the approach, the pass and the lift alone.
-- ``~/status``: a JSON message: state (idle or the segment being played), next pass, count of
-  demonstrations, last result.
+- ``~/status``: the node's status as on the topic below, asked for.
+
+Publishes ``~/status`` (the one status convention, :mod:`.status`; JSON on change, reliable,
+transient local, depth 10): ``state`` (``idle`` or the segment being played), ``reason`` (the
+last demonstration's result, or the pass being played), ``part``, ``demonstrations`` (count),
+``next`` (the next pass; not while one plays) and ``last`` (the last result).
 
 Parameters (validated; changing one restarts the walk at ``pass_index``)
 - ``part`` (string, gentle): gentle | curved | ridge | coated | chamfer, as the sim_bridge's
@@ -48,7 +52,6 @@ Parameters (validated; changing one restarts the walk at ``pass_index``)
 """
 from __future__ import annotations
 
-import json
 import threading
 import time
 from typing import Any, Sequence
@@ -71,6 +74,7 @@ from .intake import IntakeGroup
 from .qos import LATEST, SENSOR
 from .realtime import checked_priority, promoted
 from .runner import run_node
+from .status import Status, StatusPublisher
 
 #: Parameters that choose the passes (a change restarts the walk through the lines).
 PASS_PARAMETERS = ("part", "pattern", "pass_index", "n_passes", "step_over", "direction", "margin",
@@ -134,10 +138,12 @@ class Demonstrator(Node):
         self.create_service(Trigger, "~/demonstrate", self._on_demonstrate, callback_group=services)
         self.create_service(Trigger, "~/prepare", self._on_prepare, callback_group=services)
         self.create_service(Trigger, "~/status", self._on_status, callback_group=services)
+        self._status_pub = StatusPublisher(self)
         self._enable = (self.create_client(SetBool, enable_service, callback_group=services)
                         if enable_service else None)
         first = self._make_pass(0)
         self.get_logger().info(f"demonstrator: part {self._config['part']}, next: {first.description}")
+        self._publish_status()
 
     # -- parameters ---------------------------------------------------------------------------
     def _read_config(self, override: dict[str, object]) -> dict[str, object]:
@@ -229,14 +235,21 @@ class Demonstrator(Node):
         resp.success, resp.message = self._run(prepare_only=True)
         return resp
 
-    def _on_status(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+    def _status(self) -> Status:
         try:
             nxt = self._make_pass(0).description
         except ValueError as exc:
             nxt = f"none ({exc})"
+        return Status(self._state, self._last, {"part": self._config["part"], "next": nxt,
+                                                "demonstrations": self._count, "last": self._last})
+
+    def _publish_status(self) -> None:
+        st = self._status()
+        self._status_pub.publish(st.state, st.reason, **st.fields)
+
+    def _on_status(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         resp.success = True
-        resp.message = json.dumps({"state": self._state, "part": self._config["part"], "next": nxt,
-                                   "demonstrations": self._count, "last": self._last})
+        resp.message = self._status().to_json()
         return resp
 
     def _run(self, prepare_only: bool) -> tuple[bool, str]:
@@ -276,6 +289,7 @@ class Demonstrator(Node):
         finally:
             self._state = "idle"
             self._busy.release()
+            self._publish_status()
 
     def _wait_feedback(self) -> tuple[float | None, np.ndarray | None, np.ndarray | None]:
         deadline = time.monotonic() + self.feedback_timeout
@@ -330,7 +344,11 @@ class Demonstrator(Node):
                     now = time.monotonic()
                     stamp = self.get_clock().now().to_msg()
                 cmd = player.step(now, fn, p)
-                self._state = player.segment or "idle"
+                segment = player.segment or "idle"
+                if segment != self._state:  # a few times a pass: the stream's period allows it
+                    self._state = segment
+                    self._status_pub.publish(segment, f"playing {player.demo_pass.description}",
+                                             part=self._config["part"], demonstrations=self._count, last=self._last)
                 conv.pose_stamped(cmd.p, cmd.q, self.world_frame, stamp, pose_msg)
                 wrench_msg.header.stamp, wrench_msg.header.frame_id = stamp, self.tool_frame
                 conv.desired_wrench(cmd.fn, wrench_msg.wrench)

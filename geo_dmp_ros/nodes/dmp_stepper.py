@@ -93,15 +93,17 @@ Topics (relative names)
     - pub ``grind/desired_wrench`` (geometry_msgs/WrenchStamped in ``tool_frame``, sensor-data
       QoS; force.z = desired normal force, N, positive = press; the rest zero)
     - pub ``grind/progress`` (std_msgs/Float64, fraction of the pass in [0, 1], ~``progress_rate_hz``)
-    - sub ``controller_status_topic`` (default ``/impedance_controller/status``; std_msgs/String,
-      the controller's JSON status with ``state`` and ``fault``; reliable + transient local,
-      depth 1: its latest state)
-    - pub ``~/status`` (std_msgs/String, reliable + transient local, depth 10), on every change:
-      ``"<state>: <reason>"`` with state one of ``idle``, ``learning``, ``running``, ``done``,
-      ``refused`` (a request or parameter refused; the state before it is kept), ``fault``.
-      A pass's ``running`` and how it ended (``done``, ``fault``, ``idle`` when stopped) say
-      ``pass N:`` first, N as in the ``~/start`` answer ("started pass N: ..."), so a client
-      can tell its pass from the latched history.
+    - sub ``controller_status_topic`` (default ``/impedance_controller/status``: the
+      controller's ``~/status``, read for its current state: a fault ends a running pass)
+    - pub ``~/status`` (the one status convention, :mod:`.status`: JSON, reliable + transient
+      local, depth 10, on every change) with ``state`` one of ``idle``, ``learning``,
+      ``running``, ``done``, ``refused`` (a request or parameter refused; the state before it
+      is kept), ``fault``, and ``reason``. A pass's ``running`` and how it ended (``done``,
+      ``fault``, ``idle`` when stopped) carry the field ``pass`` (N as in the ``~/start``
+      answer, "started pass N: ...", and the reason starts with ``pass N:``), so a client can
+      tell its pass from the latched history; how it ended also carries the pass's counts:
+      ``setpoints``, ``seconds`` (of streaming), ``missed_periods``, ``max_late_us`` and
+      ``progress``.
 
 Services (std_srvs/Trigger)
     - ``~/start``: refused (success false, reason) with no skill, while learning, while a
@@ -165,11 +167,12 @@ from . import cdr
 from . import conversions as conv
 from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
 from .intake import SubscriptionWaiter
-from .qos import LATEST, SENSOR, STATUS_HISTORY, best_effort
+from .qos import LATEST, SENSOR, best_effort
 from .realtime import promoted
 from .reference_msgs import REFERENCE_QOS, cloud_to_reference
 from .runner import run_node
 from .signals import interrupt_on, keep_waking
+from .status import StatusPublisher
 
 #: Methods this node runs (``classical`` is an offline baseline only).
 STEPPER_METHODS: tuple[str, ...] = ("geo", "quat", "riemannian")
@@ -185,8 +188,6 @@ FEEDBACK_QOS = LATEST
 #: Lockstep: every tool_pose is kept until taken, in order (each is one control cycle).
 LOCKSTEP_FEEDBACK_QOS = best_effort(50)
 
-#: ``~/status``: reliable, transient local, the last 10 (a late subscriber sees the recent story).
-STATUS_QOS = STATUS_HISTORY
 #: Lockstep: the control period assumed until two tool_pose stamps tell it (the controller's
 #: 125 Hz), and the longest gap between two tool_pose stamps taken as one period, ns.
 DEFAULT_CYCLE_NS = 8_000_000
@@ -236,8 +237,15 @@ class _Run:
     published: int = 0
     missed: int = 0
     max_late_ns: int = 0
+    seconds: float = 0.0  # of streaming, from the first set-point to the end
     outcome: str = ""
     number: int = 0  # the pass's number since the node started (in ~/status and the ~/start answer)
+
+
+def _counts(run: _Run) -> dict[str, float | int]:
+    """The counts a pass's final ``~/status`` carries."""
+    return {"setpoints": run.published, "seconds": round(run.seconds, 3), "missed_periods": run.missed,
+            "max_late_us": round(run.max_late_ns / 1e3), "progress": round(run.progress, 4)}
 
 
 def _range(lo: float, hi: float, text: str) -> ParameterDescriptor:
@@ -309,7 +317,7 @@ class DmpStepper(Node):
         self._executor_tid = 0
         self._controller_fault = ""  # the controller's latest fault, "" while it reports none (executor thread)
 
-        self.pub_status = self.create_publisher(String, "~/status", STATUS_QOS)
+        self.pub_status = StatusPublisher(self)
         self.pub_pose = self.create_publisher(PoseStamped, "grind/desired_pose", SENSOR)
         self.pub_wrench = self.create_publisher(WrenchStamped, "grind/desired_wrench", SENSOR)
         self.pub_progress = self.create_publisher(Float64, "grind/progress", 10)
@@ -361,13 +369,14 @@ class DmpStepper(Node):
 
     # -- status ---------------------------------------------------------------------------------
 
-    def _set_status(self, state: str, reason: str) -> None:
-        """Publish ``"<state>: <reason>"`` and log it (never called from the 1 kHz loop body)."""
+    def _set_status(self, state: str, reason: str, **fields: object) -> None:
+        """Publish ``state``, ``reason`` and ``fields`` on ``~/status`` and log them (never called
+        from the 1 kHz loop body)."""
         if state != "refused":
             self._state = state
         text = f"{state}: {reason}"
         try:
-            self.pub_status.publish(String(data=text))
+            self.pub_status.publish(state, reason, **fields)
         except Exception:  # noqa: BLE001 - the context is gone (Ctrl-C): the log still has it
             pass
         if state in ("refused", "fault"):
@@ -643,7 +652,7 @@ class DmpStepper(Node):
         gc.unfreeze()
         with self._cv:
             self._streaming = False
-            self._set_status(state, f"pass {run.number}: {reason}")
+            self._set_status(state, f"pass {run.number}: {reason}", **{"pass": run.number}, **_counts(run))
             self._cv.notify_all()
 
     def _stream_body(self, run: _Run) -> tuple[str, str]:
@@ -747,7 +756,8 @@ class DmpStepper(Node):
         stall_eps = STALL_EPSILON_M / src.length if isinstance(src, GeoSource) else 0.0
         anchor = 0.0
         self._set_status("running", f"pass {run.number}: {run.method} pass from {run.source}: "
-                                    f"speed {run.speed:g}, {1e9 / period_ns:g} Hz" + (", lockstep" if lockstep else ""))
+                                    f"speed {run.speed:g}, {1e9 / period_ns:g} Hz" + (", lockstep" if lockstep else ""),
+                         **{"pass": run.number})
         gc.collect()
         gc.freeze()  # the long-lived objects leave the collector's view: short gen-2 pauses
         t0 = mono()
@@ -816,6 +826,8 @@ class DmpStepper(Node):
                 run.missed += skip
                 periods = 1 + min(skip, catchup)
         elapsed = (mono() - t0) * 1e-9
+        run.seconds = elapsed
+        run.progress = progress
         gc.unfreeze()
         run.max_late_ns = late_max
         # The end of every stream: the last valid pose with zero desired force, a few times.

@@ -28,8 +28,9 @@ from std_srvs.srv import Trigger
 from ..core import quaternion as quat
 from .conversions import pose_from_msg, pose_stamped, stamp_from_ns, stamp_to_ns, wrench_stamped
 from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
-from .qos import SENSOR, STATUS_HISTORY
+from .qos import SENSOR
 from .realtime import promote_threads, restore_threads
+from .status import STATUS_QOS, Status, status_collector
 
 #: Is the caller asking to stop? (polled by every waiting loop; None: never).
 Cancel = Callable[[], bool] | None
@@ -276,7 +277,7 @@ def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_t
     force) and the answer is (False, "cancelled: <the stop's answer>", progress)."""
     progress = [0.0]
     heard = [time.monotonic()]
-    status: list[str] = []
+    status: list[Status] = []
     ctl_fault: list[str] = []  # the controller's latest fault ("state: reason"), empty while none
 
     def on_progress(m: Float64) -> None:
@@ -288,8 +289,7 @@ def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_t
             ctl_fault[:] = [f"{fault[0]}: {fault[1]}"] if fault[0] else []
 
     node.create_subscription(Float64, "grind/progress", on_progress, SENSOR)
-    node.create_subscription(String, f"{stepper}/status", lambda m: status.append(m.data),
-                             STATUS_HISTORY)
+    node.create_subscription(String, f"{stepper}/status", status_collector(status), STATUS_QOS)
     if controller:
         node.create_subscription(String, f"{controller}/status", on_controller, CONTROLLER_STATUS_QOS)
     client = node.create_client(Trigger, f"{stepper}/start")
@@ -306,7 +306,7 @@ def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_t
     heard[0] = time.monotonic()
     # Only this pass's status counts (the latched history of earlier passes comes in too).
     number = re.match(r"started pass (\d+)", res.message)
-    mine = f"pass {number.group(1)}:" if number else None
+    mine = int(number.group(1)) if number else None
     ctl_since: float | None = None  # when this client first saw the controller's fault
     while progress[0] < 1.0 - 1e-9:
         if cancel():
@@ -320,10 +320,10 @@ def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_t
                            f"(killed or hung?)"), progress[0]
         rclpy.spin_once(node, timeout_sec=0.1)
         # A pass that ends any other way (fault, stop) ends the wait too, with its reason.
-        ended = [m for m in status if m.startswith(("fault", "done", "idle")) and mine is not None
-                 and m.split(": ", 1)[-1].startswith(mine)]
+        ended = [s for s in status if s.state in ("fault", "done", "idle") and mine is not None
+                 and s.get("pass") == mine]
         if ended:
-            return not ended[-1].startswith("fault"), ended[-1], progress[0]
+            return ended[-1].state != "fault", ended[-1].text, progress[0]
         # The controller faulted (retract, sensors): the stepper should end the pass and say so
         # (above); without its word within fault_grace, say what is known.
         if not ctl_fault:
@@ -376,7 +376,7 @@ def set_parameter(node: Node, target: str, name: str, value: float | str, timeou
         raise ValueError(f"{target} refused {name} = {value}: {why}")
 
 
-def wait_learned(node: Node, status: list[str], since: int, samples: int, timeout: float, cancel: Cancel = None,
+def wait_learned(node: Node, status: list[Status], since: int, samples: int, timeout: float, cancel: Cancel = None,
                  spin: bool = True) -> str:
     """Wait until the stepper's status (messages after index ``since``) says it learned the
     reference of ``samples`` samples just planned: "" then, else why not. ``spin``: spin
@@ -385,10 +385,10 @@ def wait_learned(node: Node, status: list[str], since: int, samples: int, timeou
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         for m in status[since:]:
-            if tag in m and m.startswith("idle"):
+            if tag in m.reason and m.state == "idle":
                 return ""
-            if tag in m and m.startswith("refused"):
-                return f"the stepper could not learn the pass: {m}"
+            if tag in m.reason and m.state == "refused":
+                return f"the stepper could not learn the pass: {m.text}"
         if cancel is not None and cancel():
             return CANCELLED
         if spin:

@@ -26,9 +26,9 @@ Services
     stepper's ``~/stop`` (its stream ends with zero force); then the tool is lifted off.
     Refused when nothing runs.
 Publishes
-    ``~/status`` (std_msgs/String, reliable, transient local, depth 10): ``state: text``, as
-    the stepper's; states: idle, refused, accepted, approaching, grinding, lifting, done,
-    failed, cancelled.
+    ``~/status`` (the one status convention, :mod:`.status`: JSON ``state`` and ``reason``,
+    reliable, transient local, depth 10); states: idle, refused, accepted, approaching,
+    grinding, lifting, done, failed, cancelled. A job's statuses carry its ``job`` (the id).
     ``~/progress`` (std_msgs/Float64, 5 Hz while a grind runs): the passes done plus the
     running pass's progress, over the passes planned (0 .. 1).
     ``~/outcome`` (std_msgs/String, reliable, transient local, depth 10): a JSON object after
@@ -65,11 +65,12 @@ from std_srvs.srv import Trigger
 
 from .conversions import stamp_to_ns
 from .grind_motion import CANCELLED, call_service, hover_above, lift_off, plan_request, start_and_wait, wait_learned
-from .qos import SENSOR, STATUS_HISTORY
+from .qos import SENSOR
 from .runner import run_node
+from .status import STATUS_QOS, Status, StatusPublisher, status_collector
 
-#: ``~/status`` and ``~/outcome``: a late subscriber gets the recent history.
-HISTORY = STATUS_HISTORY
+#: ``~/outcome`` (as ``~/status``): a late subscriber gets the recent history.
+HISTORY = STATUS_QOS
 
 
 @dataclass
@@ -135,14 +136,14 @@ class GrindSequencer(Node):
         self._lock = threading.Lock()
         self._job: Job | None = None
         self._jobs = 0
-        self._stepper_status: list[str] = []
-        self._status_pub = self.create_publisher(String, "~/status", HISTORY)
+        self._stepper_status: list[Status] = []
+        self._status_pub = StatusPublisher(self)
         self._outcome_pub = self.create_publisher(String, "~/outcome", HISTORY)
         self._progress_pub = self.create_publisher(Float64, "~/progress", 10)
         gp = self.get_parameter
         # Kept on this node (spun all the time): the history is never mistaken for news.
         self.create_subscription(String, f"{gp('stepper').value}/status",
-                                 lambda m: self._stepper_status.append(m.data), HISTORY)
+                                 status_collector(self._stepper_status), STATUS_QOS)
         self.create_subscription(Float64, "grind/progress", self._on_pass_progress, SENSOR)
         self.create_service(GetPlan, "~/grind", self._on_grind)
         self.create_service(GetPlan, "~/cover", self._on_cover)
@@ -156,8 +157,8 @@ class GrindSequencer(Node):
         self._status("idle", "waiting for ~/grind or ~/cover")
 
     # -- what it says --------------------------------------------------------------------------
-    def _status(self, state: str, text: str) -> None:
-        self._status_pub.publish(String(data=f"{state}: {text}"))
+    def _status(self, state: str, text: str, job: int | None = None) -> None:
+        self._status_pub.publish(state, text, **({} if job is None else {"job": job}))
         # rclpy ties a severity to each call site: one call per level.
         if state in ("refused", "failed"):
             self.get_logger().warning(f"{state}: {text}")
@@ -186,7 +187,7 @@ class GrindSequencer(Node):
         self._jobs += 1
         job = Job(self._jobs, kind, stamp_to_ns(resp.plan.header.stamp), resp.plan.header.frame_id, [])
         job.state, job.message = "refused", reason
-        self._status("refused", f"{kind} {job.id}: {reason}")
+        self._status("refused", f"{kind} {job.id}: {reason}", job.id)
         self._publish_outcome(job, final=True)
         return resp
 
@@ -222,7 +223,7 @@ class GrindSequencer(Node):
         job.plan_summary = self._generator_said() if kind == "cover" else f"{len(poses)} samples"
         self._job = job
         resp.plan.poses = poses
-        self._status("accepted", f"{kind} {job.id}: {job.message}")
+        self._status("accepted", f"{kind} {job.id}: {job.message}", job.id)
         self._publish_outcome(job, final=False)
         threading.Thread(target=self._run, args=(job, poses), name=f"{kind}-{job.id}", daemon=True).start()
         return resp
@@ -236,9 +237,9 @@ class GrindSequencer(Node):
     def _generator_said(self) -> str:
         """The generator's latest word on its ``~/status`` ("" if none within 1 s): why it
         refused, or a coverage's summary."""
-        said: list[str] = []
+        said: list[Status] = []
         gen = self.get_parameter("generator").value
-        sub = self._motion.create_subscription(String, f"{gen}/status", lambda m: said.append(m.data), HISTORY)
+        sub = self._motion.create_subscription(String, f"{gen}/status", status_collector(said), STATUS_QOS)
         try:
             end = time.monotonic() + 1.0
             while time.monotonic() < end and not said:
@@ -248,7 +249,7 @@ class GrindSequencer(Node):
                 rclpy.spin_once(self._motion, timeout_sec=0.02)
         finally:
             self._motion.destroy_subscription(sub)
-        return said[-1] if said else ""
+        return said[-1].text if said else ""
 
     def _on_grind(self, req: GetPlan.Request, resp: GetPlan.Response) -> GetPlan.Response:
         return self._accept("grind", req, resp)
@@ -263,7 +264,7 @@ class GrindSequencer(Node):
             return resp
         job.cancel.set()
         resp.success, resp.message = True, f"cancelling {job.kind} {job.id} ({job.state})"
-        self._status("cancelled", f"{job.kind} {job.id}: cancel requested while {job.state}")
+        self._status("cancelled", f"{job.kind} {job.id}: cancel requested while {job.state}", job.id)
         return resp
 
     # -- the sequence (its own thread) ---------------------------------------------------------
@@ -273,7 +274,7 @@ class GrindSequencer(Node):
         except Exception as exc:  # noqa: BLE001 - reported; the node takes the next request
             job.state, job.message = "failed", f"the sequence failed: {type(exc).__name__}: {exc}"
         finally:
-            self._status(job.state, f"{job.kind} {job.id}: {job.message}")
+            self._status(job.state, f"{job.kind} {job.id}: {job.message}", job.id)
             self._publish_outcome(job, final=True)
             with self._lock:
                 self._job = None
@@ -299,7 +300,7 @@ class GrindSequencer(Node):
             if not why:
                 job.state = "approaching"
                 self._status("approaching", f"{job.kind} {job.id}: pass {rec.index + 1}/{len(job.passes)}: "
-                                            f"transit and touch-down above {rec.start}")
+                                            f"transit and touch-down above {rec.start}", job.id)
                 why = hover_above(self._motion, poses[0], tool_frame, lift=lift, controller=controller,
                                   lockstep=lockstep, cancel=cancelled)
             if not why:
@@ -308,7 +309,7 @@ class GrindSequencer(Node):
             ok, message, progress = False, why, 0.0
             if not why:
                 job.state = "grinding"
-                self._status("grinding", f"{job.kind} {job.id}: pass {rec.index + 1}/{len(job.passes)}")
+                self._status("grinding", f"{job.kind} {job.id}: pass {rec.index + 1}/{len(job.passes)}", job.id)
                 ok, message, progress = start_and_wait(self._motion, stepper, True, timeout, pass_timeout,
                                                        controller=controller, cancel=cancelled)
             rec.completed, rec.message, rec.final_progress = ok, message, progress

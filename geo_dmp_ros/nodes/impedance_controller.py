@@ -9,9 +9,10 @@ Topics (relative names)
 - pub ``joint_commands`` (sensor_msgs/JointState, position = set-point), ``tool_pose``
   (geometry_msgs/PoseStamped: FK of the measured joints, ``world``; only while joint_states
   are fresh), ``diagnostics`` (diagnostic_msgs/DiagnosticArray every ``diagnostics_period``:
-  state, fault, phase, watchdog events and rejection counters), ``~/status`` (std_msgs/String,
-  JSON, on change, reliable + transient local: ``state``, ``fault``, ``phase``, ``enabled``,
-  ``rejected`` = the topic.reason keys seen so far), ``grind/tool_markers``
+  state, fault, phase, watchdog events and rejection counters), ``~/status`` (the one status
+  convention, :mod:`.status`: JSON on change, reliable + transient local, depth 10: ``state``,
+  ``reason`` = the latched fault or "", ``phase``, ``enabled``, ``retract_done``, ``rejected`` =
+  the topic.reason keys seen so far), ``grind/tool_markers``
   (visualization_msgs/MarkerArray in ``world_frame``, reliable, volatile: ns ``tool`` a CYLINDER
   of the mounted tool from the F/T sensor to the TCP along the tool axis, ns ``force`` an ARROW
   from the TCP along the measured force in the world, 5 mm/N, deleted below 0.5 N; every
@@ -60,7 +61,6 @@ High-rate streams use sensor-data QoS.
 """
 from __future__ import annotations
 
-import json
 import math
 import threading
 import time
@@ -74,7 +74,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import SetBool, Trigger
 from visualization_msgs.msg import MarkerArray
 
@@ -88,13 +88,13 @@ from ..robot.ft_window import FtWindow
 from ..robot.kinematics import RobotModel
 from . import cdr
 from . import conversions as conv
-from .controller_status import CONTROLLER_STATUS_QOS
 from .driver_params import declare_profile_parameters, profile_from_parameters
 from .intake import IntakeGroup, RawIntake, SubscriptionWaiter
 from .markers import TOOL_DIAMETER, ToolMarkers
 from .qos import SENSOR, best_effort, keep_last
 from .realtime import promoted
 from .runner import run_node
+from .status import StatusPublisher
 
 #: Lockstep: joint_states silent this long (wall clock, s) means the driver is gone, not waiting
 #: for this controller's command: the watchdogs then count wall time.
@@ -315,7 +315,7 @@ class ImpedanceController(Node):
         self._float_cmd = Float64MultiArray()
         self.pub_pose = self.create_publisher(PoseStamped, "tool_pose", qos)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.pub_status = self.create_publisher(String, "~/status", CONTROLLER_STATUS_QOS)
+        self.pub_status = StatusPublisher(self)
         self.pub_markers = self.create_publisher(
             MarkerArray, "grind/tool_markers",
             keep_last(5, reliable=True))
@@ -802,30 +802,30 @@ class ImpedanceController(Node):
     def _status(self) -> dict[str, Any]:
         sup, ctl = self.supervisor, self.controller
         info = ctl.last_info
-        return {"state": sup.mode.value, "fault": sup.fault,
+        return {"state": sup.mode.value, "reason": sup.fault,
                 "phase": info.phase.name if info is not None else "",
                 "enabled": sup.enabled, "retract_done": ctl.retract_done if ctl.in_fault else False,
                 "rejected": self.rejections.reasons()}
 
     def _publish_status(self, force: bool = False) -> None:
         status = self._status()
-        key = (status["state"], status["fault"], status["phase"], status["enabled"], status["retract_done"],
+        key = (status["state"], status["reason"], status["phase"], status["enabled"], status["retract_done"],
                tuple(status["rejected"]))
         if key == self._status_key and not force:
             return
         if status["state"] != (self._status_key[0] if self._status_key else None):
-            text = f"state {status['state']}" + (f": {status['fault']}" if status["fault"] else "")
+            text = f"state {status['state']}" + (f": {status['reason']}" if status["reason"] else "")
             if status["state"] in ("running", "holding"):
                 self.get_logger().info(text)
             else:
                 self.get_logger().warning(text)
         self._status_key = key
-        self.pub_status.publish(String(data=json.dumps(status)))
+        self.pub_status.publish(**status)
 
     def _publish_diagnostics(self) -> None:
         sup = self.supervisor
         st = self._status()
-        values = {"state": st["state"], "fault": st["fault"], "phase": st["phase"], "enabled": str(st["enabled"]),
+        values = {"state": st["state"], "fault": st["reason"], "phase": st["phase"], "enabled": str(st["enabled"]),
                   "rejected_total": str(self.rejections.total), "last_rejection": self.rejections.last,
                   "joint_states_age_ms": f"{min(sup.joints.age(self._sup_now()), 1e9) * 1e3:.0f}",
                   "ft_sensor_wrench_age_ms": f"{min(sup.wrench.age(self._sup_now()), 1e9) * 1e3:.0f}",
@@ -833,7 +833,7 @@ class ImpedanceController(Node):
         values.update({f"events.{k}": str(n) for k, n in sup.events.items()})
         values.update({f"rejected.{k}": str(n) for k, n in self.rejections.flat().items()})
         status = DiagnosticStatus(level=_LEVEL[sup.mode], name=f"{self.get_name()}: safety",
-                                  message=st["state"] + (f": {st['fault']}" if st["fault"] else ""),
+                                  message=st["state"] + (f": {st['reason']}" if st["reason"] else ""),
                                   hardware_id="iiwa14",
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
         msg = DiagnosticArray(status=[status])

@@ -13,6 +13,10 @@ Services (std_srvs/Trigger)
     recorded bags, feeds the encoder with no bag file in between.
     ``~/capture_clear``: forget the captured passes.
 Publishes (reliable, transient local)
+    ``~/status`` (the one status convention, :mod:`.status`): ``state`` ``published`` (a model
+    is published; the reason says where from), ``capturing``, ``captured`` (passes held for
+    ``~/encode``), ``idle`` (captured passes forgotten), ``refused`` (a service call refused,
+    why), ``error`` (the model file at start does not load), and ``reason``.
     ``surface/model`` (std_msgs/UInt8MultiArray): the model file's bytes (the versioned .npz of
     ``io/surface_model_file.py``), so a trajectory generator on another machine needs no shared
     file system.
@@ -38,7 +42,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import String, UInt8MultiArray
+from std_msgs.msg import UInt8MultiArray
 from std_srvs.srv import Trigger
 from visualization_msgs.msg import Marker
 
@@ -49,6 +53,7 @@ from .demo_capture import DemoCapture
 from .markers import surface_marker
 from .qos import LATCHED
 from .runner import run_node
+from .status import StatusPublisher
 from .surface_msgs import cloud_from_fields, model_from_bytes, model_to_bytes
 
 
@@ -90,7 +95,7 @@ class SurfaceEncoder(Node):
         self._model_pub = self.create_publisher(UInt8MultiArray, "surface/model", LATCHED)
         self._cloud_pub = self.create_publisher(PointCloud2, "surface/cloud", LATCHED)
         self._marker_pub = self.create_publisher(Marker, "surface/marker", LATCHED)
-        self._status_pub = self.create_publisher(String, "~/status", LATCHED)
+        self._status_pub = StatusPublisher(self)
         self.create_service(Trigger, "~/encode", self._on_encode)
         self._capture = DemoCapture(self, self.get_parameter("capture_pose_topic").value,
                                     self.get_parameter("capture_wrench_topic").value,
@@ -104,12 +109,12 @@ class SurfaceEncoder(Node):
             try:
                 self._publish(path.read_bytes(), f"loaded {path}")
             except ValueError as exc:
-                self._status(f"error: {exc}")
+                self._status("error", str(exc))
 
-    def _status(self, text: str) -> None:
-        self._status_pub.publish(String(data=text))
+    def _status(self, state: str, reason: str) -> None:
+        text = self._status_pub.publish(state, reason).text
         # rclpy ties a severity to each call site: one call per level.
-        if text.startswith("error"):
+        if state in ("error", "refused"):
             self.get_logger().error(text)
         else:
             self.get_logger().info(text)
@@ -125,7 +130,7 @@ class SurfaceEncoder(Node):
         else:
             self._marker_pub.publish(surface_marker(mesh, self.get_parameter("frame_id").value,
                                                     self.get_clock().now().to_msg()))
-        self._status(f"model published ({what})")
+        self._status("published", what)
 
     def _cloud(self, model) -> PointCloud2:
         lo, hi = model.support.uv.min(axis=0), model.support.uv.max(axis=0)
@@ -138,14 +143,15 @@ class SurfaceEncoder(Node):
         return cloud_from_fields({"x": p[:, 0], "y": p[:, 1], "z": p[:, 2], "fn": f},
                                  self.get_parameter("frame_id").value, stamp)
 
-    def _answer(self, resp: Trigger.Response, ok: bool, text: str) -> Trigger.Response:
+    def _answer(self, resp: Trigger.Response, ok: bool, text: str, state: str = "refused") -> Trigger.Response:
+        """Answer the call with ``text``; on ``~/status`` as ``state`` (``refused`` when not ``ok``)."""
         resp.success, resp.message = ok, text
-        self._status(text if ok else f"error: {text}")
+        self._status(state if ok else "refused", text)
         return resp
 
     def _on_capture_start(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         try:
-            return self._answer(resp, True, self._capture.start())
+            return self._answer(resp, True, self._capture.start(), "capturing")
         except RuntimeError as exc:
             return self._answer(resp, False, f"capture_start refused: {exc}")
 
@@ -155,11 +161,12 @@ class SurfaceEncoder(Node):
         except (RuntimeError, ValueError) as exc:
             return self._answer(resp, False, f"capture_stop: {exc}; {len(self._captured)} captured passes kept")
         self._captured.extend(passes)
-        return self._answer(resp, True, f"captured {summary}; {len(self._captured)} captured passes held for ~/encode")
+        return self._answer(resp, True, f"captured {summary}; {len(self._captured)} captured passes held for ~/encode",
+                            "captured")
 
     def _on_capture_clear(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         n, self._captured = len(self._captured), []
-        return self._answer(resp, True, f"{n} captured passes forgotten")
+        return self._answer(resp, True, f"{n} captured passes forgotten", "idle")
 
     def _on_encode(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         t0 = time.perf_counter()

@@ -19,8 +19,11 @@ Services
 Publishes (reliable, transient local)
     ``grind/reference`` (sensor_msgs/PointCloud2, fields t, x, y, z, qw, qx, qy, qz, fn: see
     ``reference_msgs``), ``grind/reference_path`` (nav_msgs/Path, for viewers), ``grind/coverage``
-    (nav_msgs/Path, the latest coverage's start/goal pairs as answered), ``~/status`` (a
-    coverage's summary: passes, length, coverage fraction, trimmed passes, refused lines).
+    (nav_msgs/Path, the latest coverage's start/goal pairs as answered), ``~/status`` (the one
+    status convention, :mod:`.status`): ``state`` ``ready`` (a model to plan on), ``planned``,
+    ``refused`` (why, in ``reason``), ``error`` (a model that did not load; the previous one is
+    kept); plans carry ``kind`` (grind or coverage) and ``samples`` or ``passes``; a coverage's
+    reason is its summary (passes, length, coverage fraction, trimmed passes, refused lines).
 Parameters
     ``feed`` (m/s, (0, 0.5]), ``step`` (m, (0, 0.01]), ``frame_id`` (world), ``model_path``;
     for coverage ``tool`` (disc or pen: the default footprint, ``core.coverage.TOOL_FOOTPRINT_WIDTH``),
@@ -44,7 +47,7 @@ from nav_msgs.srv import GetPlan
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import String, UInt8MultiArray
+from std_msgs.msg import UInt8MultiArray
 
 from ..core.coverage import footprint_of, plan_coverage
 from ..core.surface_planner import constant_force_of, plan_pass
@@ -52,6 +55,7 @@ from .conversions import pose_stamped
 from .qos import LATCHED
 from .reference_msgs import reference_to_cloud
 from .runner import run_node
+from .status import StatusPublisher
 from .surface_msgs import model_from_bytes
 
 
@@ -83,7 +87,7 @@ class TrajectoryGenerator(Node):
         self._ref_pub = self.create_publisher(PointCloud2, "grind/reference", LATCHED)
         self._path_pub = self.create_publisher(PathMsg, "grind/reference_path", LATCHED)
         self._coverage_pub = self.create_publisher(PathMsg, "grind/coverage", LATCHED)
-        self._status_pub = self.create_publisher(String, "~/status", LATCHED)
+        self._status_pub = StatusPublisher(self)
         self.create_subscription(UInt8MultiArray, "surface/model", self._on_model, LATCHED)
         self.create_service(GetPlan, "~/plan_grind", self._on_plan)
         self.create_service(GetPlan, "~/plan_coverage", self._on_coverage)
@@ -91,14 +95,14 @@ class TrajectoryGenerator(Node):
         if path:
             try:
                 self._model = model_from_bytes(Path(path).read_bytes(), path)
-                self._status(f"model loaded from {path}")
+                self._status("ready", f"model loaded from {path}")
             except (OSError, ValueError) as exc:
-                self._status(f"error: model_path: {exc}")
+                self._status("error", f"model_path: {exc}")
 
-    def _status(self, text: str) -> None:
-        self._status_pub.publish(String(data=text))
+    def _status(self, state: str, reason: str, **fields: object) -> None:
+        text = self._status_pub.publish(state, reason, **fields).text
         # rclpy ties a severity to each call site: one call per level.
-        if text.startswith(("error", "refused")):
+        if state in ("error", "refused"):
             self.get_logger().warning(text)
         else:
             self.get_logger().info(text)
@@ -108,9 +112,9 @@ class TrajectoryGenerator(Node):
             self._model = model_from_bytes(msg.data)
         except ValueError as exc:
             # Keep the previous model: a bad message must not take planning down.
-            self._status(f"error: {exc} (keeping the previous model)")
+            self._status("error", f"{exc} (keeping the previous model)")
             return
-        self._status("model received")
+        self._status("ready", "model received")
 
     def _request(self, req: GetPlan.Request, resp: GetPlan.Response) -> tuple[str, np.ndarray, np.ndarray]:
         """(frame, start, goal) of a GetPlan request, with the answer's header set; ValueError if
@@ -130,13 +134,14 @@ class TrajectoryGenerator(Node):
             ref = plan_pass(self._model, start, goal, step=gp("step"), feed=gp("feed"),
                             constant_force=constant_force_of(self._model, str(gp("force_mode"))))
         except ValueError as exc:
-            self._status(f"refused: {exc}")
+            self._status("refused", str(exc), kind="grind")
             return resp
         stamp = resp.plan.header.stamp
         resp.plan.poses = [pose_stamped(p, q, frame, stamp) for p, q in zip(ref.p, ref.q)]
         self._ref_pub.publish(reference_to_cloud(ref, stamp, frame))
         self._path_pub.publish(resp.plan)
-        self._status(f"planned {len(ref)} samples, {ref.path_length() * 1000:.1f} mm, {ref.duration:.1f} s")
+        self._status("planned", f"{len(ref)} samples, {ref.path_length() * 1000:.1f} mm, {ref.duration:.1f} s",
+                     kind="grind", samples=len(ref))
         return resp
 
     def _on_coverage(self, req: GetPlan.Request, resp: GetPlan.Response) -> GetPlan.Response:
@@ -159,7 +164,7 @@ class TrajectoryGenerator(Node):
                                 min_length=float(gp("min_pass_length")),
                                 constant_force=constant_force_of(self._model, str(gp("force_mode"))))
         except ValueError as exc:
-            self._status(f"refused: coverage: {exc}")
+            self._status("refused", f"coverage: {exc}", kind="coverage")
             return resp
         stamp = resp.plan.header.stamp
         for cp in cov.passes:
@@ -168,10 +173,11 @@ class TrajectoryGenerator(Node):
         self._coverage_pub.publish(resp.plan)
         total = sum(cp.length for cp in cov.passes)
         refused = "; ".join(f"line {k}: {why}" for k, why in cov.refused) or "none"
-        self._status(f"planned coverage: {len(cov.passes)} passes, {total:.3f} m, "
+        self._status("planned", f"coverage: {len(cov.passes)} passes, {total:.3f} m, "
                      f"{sum(cp.plan.duration for cp in cov.passes):.1f} s at step-over {1000 * step_over:.1f} mm "
                      f"(footprint {1000 * footprint:.1f} mm), covering {100 * cov.fraction:.1f} % of "
-                     f"{1e4 * cov.area:.0f} cm^2; trimmed passes {cov.trimmed or 'none'}; refused lines: {refused}")
+                     f"{1e4 * cov.area:.0f} cm^2; trimmed passes {cov.trimmed or 'none'}; refused lines: {refused}",
+                     kind="coverage", passes=len(cov.passes))
         return resp
 
     def _param(self, name: str):
