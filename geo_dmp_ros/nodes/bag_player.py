@@ -51,6 +51,7 @@ from std_srvs.srv import Trigger
 
 from ..io.bag_reader import BagInfo, TopicInfo, iter_raw, open_bag
 from .demo_recorder import message_class
+from .parameters import Pending
 from .qos import keep_last
 from .runner import run_node
 from .signals import keep_waking, leave_spin_on
@@ -143,7 +144,9 @@ class BagPlayer(Node):
         self._make_publishers()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._pending_bag: Pending[tuple[BagInfo, list[str]]] = Pending()  # opened on set, swapped in after
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self.create_service(Trigger, "~/play", self._on_play)
         self._wake = leave_spin_on(self, signal.SIGINT, signal.SIGTERM)  # also left when done (exit_when_done)
@@ -180,24 +183,51 @@ class BagPlayer(Node):
                     message_class(ti.msgtype), name, recorded_qos(ti, depth, self._reliability)
                 )
 
+    def _bag_key(self, changes: dict[str, Any]) -> tuple[str, tuple[str, ...]]:
+        """(bag, topics) with the values ``changes`` gives and the stored ones otherwise."""
+        path = str(changes.get("bag", self.get_parameter("bag").value))
+        topics = list(changes.get("topics", self._topic_filter()) or [])
+        return path, tuple(topics)
+
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a change of ``bag`` or ``topics`` (on-set): refused while playing, or if the
+        bag does not open or lacks a topic. The opened bag waits in ``_pending_bag`` for
+        :meth:`_on_parameters_set`, which swaps it in."""
         changes = {p.name: p.value for p in params}
         if "bag" not in changes and "topics" not in changes:
             return SetParametersResult(successful=True)
         if self.playing:
             return SetParametersResult(successful=False, reason="playing: wait for the end before changing the bag")
-        path = str(changes.get("bag", self.get_parameter("bag").value))
-        topics = list(changes.get("topics", self._topic_filter()) or [])
+        key = self._bag_key(changes)
         try:
-            info, selected = self._load(path, topics)
+            self._pending_bag.put(key, self._load(key[0], list(key[1])))
         except (OSError, ValueError) as exc:
             self.get_logger().error(f"bag refused, keeping {self._info.path}: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params: list[Parameter]) -> None:
+        """Swap in the bag of a stored change (post-set) and make its publishers, under
+        ``_lock``: :meth:`play` takes the bag and topics under the same lock, so a playback gets
+        the old pair or the new one, never half of each. A playback that started since the on-set
+        callback (which refuses while playing) keeps the bag it took; the new one plays at the
+        next ``~/play``."""
+        changed = {p.name: p.value for p in params}
+        if "bag" not in changed and "topics" not in changed:
+            return
+        key = self._bag_key(changed)
+        loaded = self._pending_bag.take(key)
+        if loaded is None:  # not the bag the on-set callback opened: another set came between
+            try:
+                loaded = self._load(key[0], list(key[1]))
+            except (OSError, ValueError) as exc:
+                self.get_logger().error(f"bag {key[0]} stored but not opened, keeping {self._info.path}: {exc}")
+                return
+        info, selected = loaded
         with self._lock:
             self._info, self._selected = info, selected
             self._make_publishers()
         self.get_logger().info(f"next ~/play plays {info.path}")
-        return SetParametersResult(successful=True)
 
     # -- playback -----------------------------------------------------------------------------
 

@@ -28,7 +28,8 @@ Services (std_srvs/Trigger)
 - ``~/status``: a JSON message: state (idle or the segment being played), next pass, count of
   demonstrations, last result.
 
-Parameters (validated; changing one restarts the walk at ``pass_index``)
+Parameters (validated when set, refused while a demonstration runs; changing one restarts the
+walk at ``pass_index``)
 - ``part`` (string, gentle): gentle | curved | ridge | coated | chamfer, as the sim_bridge's
 - ``pattern`` (string, auto): raster | chamfer | auto (raster on free-form parts)
 - ``pass_index`` (int, 0), ``n_passes`` (int, 5), ``step_over`` (double m, 0 = spread over the
@@ -108,7 +109,10 @@ class Demonstrator(Node):
             raise ValueError("contact_timeout and feedback_timeout must be > 0 s")
         self._config = self._read_config({})
         self._check_config(self._config)  # bad parameters stop the node at start-up
+        self._pending_config: dict[str, object] | None = None  # stored while a demonstration ran
+        self._config_lock = threading.Lock()  # orders a change's post-set against ~/demonstrate's start and end
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self._lock = threading.Lock()
         self._pose: tuple[np.ndarray, np.ndarray, float] | None = None  # p, q, monotonic time
@@ -161,6 +165,8 @@ class Demonstrator(Node):
             speed=float(cfg["speed"]))  # type: ignore[arg-type]
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a change (on-set): pass parameters only, none while a demonstration runs,
+        and the passes they choose must build. Nothing is applied here (:meth:`_on_parameters_set`)."""
         fixed = [prm.name for prm in params if prm.name not in PASS_PARAMETERS]
         if fixed:
             return SetParametersResult(successful=False, reason=f"{fixed} can only be set at start-up")
@@ -172,9 +178,42 @@ class Demonstrator(Node):
             self._check_config(cfg)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply a stored change (post-set): the new passes, the walk restarted at ``pass_index``.
+
+        The services run on a reentrant group beside the parameter services, so a demonstration
+        may have started since the on-set callback found none. It took its pass from the old
+        configuration and counts itself when it ends; swapping the configuration under it would
+        count it against the new walk (and mix the new ``speed`` into its move). So, under
+        ``_config_lock``, which a demonstration also holds while it takes ``_busy`` and while it
+        ends: with no demonstration running the change is applied at once (one that starts now
+        waits for it and plays the new passes); otherwise it is left in ``_pending_config`` and
+        the demonstration applies it as it ends (:meth:`_finish`).
+        """
+        if not {prm.name for prm in params} & set(PASS_PARAMETERS):
+            return
+        cfg = self._read_config({})
+        with self._config_lock:
+            if self._busy.locked():
+                self._pending_config = cfg
+            else:
+                self._apply_config(cfg)
+
+    def _apply_config(self, cfg: dict[str, object]) -> None:
+        """Take ``cfg`` and restart the walk at its ``pass_index`` (``_config_lock`` held)."""
         self._config = cfg
         self._count = 0
-        return SetParametersResult(successful=True)
+        self._pending_config = None
+
+    def _finish(self) -> None:
+        """End a demonstration (``_busy`` held): apply a change stored while it ran, let the next in."""
+        with self._config_lock:
+            self._state = "idle"
+            if self._pending_config is not None:
+                self._apply_config(self._pending_config)
+            self._busy.release()
 
     def _make_pass(self, offset: int) -> DemoPass:
         """The pass ``offset`` demonstrations after the next one."""
@@ -240,8 +279,9 @@ class Demonstrator(Node):
         return resp
 
     def _run(self, prepare_only: bool) -> tuple[bool, str]:
-        if not self._busy.acquire(blocking=False):
-            return False, f"busy ({self._state})"
+        with self._config_lock:  # not while a parameter change is being applied (_on_parameters_set)
+            if not self._busy.acquire(blocking=False):
+                return False, f"busy ({self._state})"
         try:
             try:
                 demo = self._make_pass(0)
@@ -274,8 +314,7 @@ class Demonstrator(Node):
                 self.get_logger().error(f"demonstration failed: {msg}")
             return ok, msg
         finally:
-            self._state = "idle"
-            self._busy.release()
+            self._finish()
 
     def _wait_feedback(self) -> tuple[float | None, np.ndarray | None, np.ndarray | None]:
         deadline = time.monotonic() + self.feedback_timeout

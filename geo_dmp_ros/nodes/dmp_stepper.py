@@ -165,6 +165,7 @@ from . import cdr
 from . import conversions as conv
 from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
 from .intake import SubscriptionWaiter
+from .parameters import Pending
 from .qos import LATEST, SENSOR, STATUS_HISTORY, best_effort
 from .realtime import promoted
 from .reference_msgs import REFERENCE_QOS, cloud_to_reference
@@ -330,7 +331,9 @@ class DmpStepper(Node):
             self._job = _Job(demo, self._method, source)
         else:
             self._set_status("idle", "no skill yet: publish grind/reference or set demo_bag / demo_csv")
+        self._pending_file: Pending[tuple[Demonstration, str]] = Pending()  # loaded on set, queued after
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
 
         self.create_subscription(PointCloud2, "grind/reference", self._on_reference, REFERENCE_QOS)
         ctl_topic = str(self.get_parameter("controller_status_topic").value)
@@ -381,12 +384,16 @@ class DmpStepper(Node):
 
     # -- sources --------------------------------------------------------------------------------
 
-    def _load_file(self, bag: str, csv: str) -> tuple[Demonstration, str]:
+    def _load_file(self, bag: str, csv: str, pose_topic: str | None = None,
+                   wrench_topic: str | None = None) -> tuple[Demonstration, str]:
+        """The demonstration in ``bag`` (its topics: the given ones, else the parameters') or
+        ``csv``, and where it came from."""
         if bag:
             from ..io.bag_demo import read_demo_bag
 
-            demo = read_demo_bag(Path(bag).expanduser(), pose_topic=str(self.get_parameter("bag_pose_topic").value),
-                                 wrench_topic=str(self.get_parameter("bag_wrench_topic").value))
+            demo = read_demo_bag(Path(bag).expanduser(),
+                                 pose_topic=pose_topic or str(self.get_parameter("bag_pose_topic").value),
+                                 wrench_topic=wrench_topic or str(self.get_parameter("bag_wrench_topic").value))
             return demo, f"bag {bag}"
         from ..io.csv_io import read_demo_csv
 
@@ -414,28 +421,64 @@ class DmpStepper(Node):
             return
         self._queue(demo, self._method, f"grind/reference ({len(demo)} samples)")
 
+    def _file_key(self, changes: dict[str, object]) -> tuple[str, str, str, str] | None:
+        """What a change loads, (bag, csv, pose topic, wrench topic) with the values ``changes``
+        gives and the stored ones otherwise; ``None`` when it loads no file (neither demo_bag
+        nor demo_csv set to a path)."""
+        def value(name: str) -> str:
+            return str(changes[name] if name in changes else self.get_parameter(name).value)
+
+        bag, csv = value("demo_bag"), value("demo_csv")
+        if not (("demo_bag" in changes and bag) or ("demo_csv" in changes and csv)):
+            return None
+        return bag, csv, value("bag_pose_topic"), value("bag_wrench_topic")
+
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a change (on-set): the method, and that a new demo_bag / demo_csv loads. Only
+        the refusal's status is published; the loaded file waits in ``_pending_file`` for
+        :meth:`_on_parameters_set`, which applies the change."""
         changes = {p.name: p.value for p in params}
         method = str(changes.get("method", self._method))
         if method not in STEPPER_METHODS:
             reason = f"parameter method {method!r} refused: choose one of {', '.join(STEPPER_METHODS)}; keeping {self._method}"
             self._refuse(reason)
             return SetParametersResult(successful=False, reason=reason)
-        bag = str(changes.get("demo_bag", self.get_parameter("demo_bag").value))
-        csv = str(changes.get("demo_csv", self.get_parameter("demo_csv").value))
-        new_file = ("demo_bag" in changes and bag) or ("demo_csv" in changes and csv)
-        loaded: tuple[Demonstration, str] | None = None
-        if new_file:
+        key = self._file_key(changes)
+        if key is not None:
+            bag, csv = key[0], key[1]
             if bag and csv:
                 reason = "set at most one of demo_bag and demo_csv (clear the other with '')"
                 self._refuse(reason)
                 return SetParametersResult(successful=False, reason=reason)
             try:
-                loaded = self._load_file(bag, csv)
+                self._pending_file.put(key, self._load_file(*key))
             except (OSError, ValueError) as exc:
                 reason = f"demonstration refused, keeping the current skill: {exc}"
                 self._refuse(reason)
                 return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply a stored change (post-set): take the new method, queue the new demonstration
+        (or the current one again under a new method).
+
+        A pass that started since the on-set callback is no hazard: :meth:`_queue` (under
+        ``_cv``) only queues, the learner waits for the pass to end, and the running pass keeps
+        its skill. Everything else the stepper reads at the next ``~/start``.
+        """
+        changed = {p.name: p.value for p in params}
+        if not changed.keys() & {"method", "demo_bag", "demo_csv"}:
+            return
+        method = str(self.get_parameter("method").value)
+        key = self._file_key(changed)
+        loaded: tuple[Demonstration, str] | None = None
+        if key is not None:
+            loaded = self._pending_file.take(key)
+            if loaded is None:  # not the file the on-set callback loaded: another set came between
+                try:
+                    loaded = self._load_file(*key)
+                except (OSError, ValueError) as exc:
+                    self._refuse(f"demonstration refused, keeping the current skill: {exc}")
         changed_method = method != self._method
         self._method = method
         if loaded is not None:
@@ -445,7 +488,6 @@ class DmpStepper(Node):
                 self._queue(self._demo[0], method, self._demo[1])
             else:
                 self._set_status(self._state, f"method {method}; no skill yet")
-        return SetParametersResult(successful=True)
 
     def _take_measured(self) -> tuple[P3, Q4] | None:
         """The newest valid ``tool_pose`` (or the previous one if none arrived since); called by

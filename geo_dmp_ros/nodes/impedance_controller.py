@@ -363,6 +363,7 @@ class ImpedanceController(Node):
             self._thread.start()
         self.create_timer(float(v["diagnostics_period"]), self._publish_diagnostics)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_post_set_parameters_callback(self._on_parameters_set)
         self._publish_status(force=True)
         self.get_logger().info(
             f"impedance_controller: tool {tool}, {self.rate:.0f} Hz, enabled {self.supervisor.enabled}, "
@@ -375,30 +376,57 @@ class ImpedanceController(Node):
     def _values(self) -> dict[str, Any]:
         return {p.name: self.get_parameter(p.name).value for p in PARAMETERS}
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        v = self._values()
-        ours = [prm for prm in params if prm.name in _BY_NAME]  # others (use_sim_time) are rclpy's
-        if not ours:
-            return SetParametersResult(successful=True)
-        for prm in ours:
-            v[prm.name] = prm.value
+    @staticmethod
+    def _built(v: dict[str, Any]) -> tuple[law.LawParams, safety.SafetyParams, int]:
+        """The law's and the supervisor's parameters and the marker period for the values ``v``;
+        ValueError or TypeError with the reason if they do not go together."""
         for name in ("workspace_min", "workspace_max"):
             arr = v[name]
             if arr is None or len(arr) != 3:
-                return SetParametersResult(successful=False, reason=f"{name} must be 3 values (m)")
+                raise ValueError(f"{name} must be 3 values (m)")
+        return _law_params(v), _safety_params(v), _marker_every(v)
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate a change (on-set): the stored values with the requested ones must build the
+        law's and the supervisor's parameters. Nothing is applied here (:meth:`_on_parameters_set`)."""
+        ours = [prm for prm in params if prm.name in _BY_NAME]  # others (use_sim_time) are rclpy's
+        if not ours:
+            return SetParametersResult(successful=True)
+        v = self._values()
+        for prm in ours:
+            v[prm.name] = prm.value
         try:
-            law_params, safety_params = _law_params(v), _safety_params(v)
-            marker_every = _marker_every(v)
+            self._built(v)
         except (ValueError, TypeError) as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _on_parameters_set(self, params: list[Parameter]) -> None:
+        """Apply a stored change (post-set): rebuild the law's and the supervisor's parameters
+        from the stored values and swap them in under ``_lock``, so a control cycle runs wholly
+        on the old ones or wholly on the new.
+
+        The cycles that run between the on-set callback and this one still use the old values,
+        as they would have while the request was on its way. The values are rebuilt, not kept
+        from the on-set callback, so what is applied is what is stored; they were validated
+        there, and fail here only if two changes were set at once from two threads, each valid
+        with the old values but not together: then the old parameters stay, with an error.
+        """
+        ours = [prm for prm in params if prm.name in _BY_NAME]
+        if not ours:
+            return
+        try:
+            law_params, safety_params, marker_every = self._built(self._values())
+        except (ValueError, TypeError) as exc:
+            self.get_logger().error(f"parameters {', '.join(p.name for p in ours)} stored but not applied: {exc}")
+            return
         with self._lock:
             self.controller.params = law_params
             self.supervisor.params = safety_params
             self._marker_every = marker_every
-        self.supervisor.pose.arm_gap = self.supervisor.force.arm_gap = safety_params.setpoint_timeout
-        self._speed.window = safety_params.speed_window
+            self.supervisor.pose.arm_gap = self.supervisor.force.arm_gap = safety_params.setpoint_timeout
+            self._speed.window = safety_params.speed_window
         self.get_logger().info("parameters set: " + ", ".join(f"{p.name}={p.value}" for p in ours))
-        return SetParametersResult(successful=True)
 
     # -- clocks -----------------------------------------------------------------------------
     def _now(self) -> float:
