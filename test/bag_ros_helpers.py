@@ -1,7 +1,7 @@
 """Shared pieces of the recorder and player tests: nodes as separate processes, an rclpy probe.
 
-Each test passes its own ROS_DOMAIN_ID (30-49 belong to the bag/recorder tests); discovery is
-kept on this machine; every process a test starts is ended by PID. The processes are
+Each test passes its own ROS_DOMAIN_ID (from the ``ros_domain`` fixtures, conftest.py); discovery
+is kept on this machine; every process a test starts is ended by PID. The processes are
 :mod:`geo_dmp_ros.bench.processes`' (``ros_env``, ``start_node``, ``stop_process`` are exported
 from here for the tests).
 """

@@ -1,7 +1,20 @@
-"""Shared fixtures: short demonstrations so the skill tests stay fast."""
+"""Shared fixtures: short demonstrations so the skill tests stay fast; ROS_DOMAIN_IDs.
+
+A test that starts ROS 2 processes takes its ROS_DOMAIN_ID from a fixture, never a constant:
+
+- ``ros_domain``: an id for the test (function scope);
+- ``module_ros_domain``: an id for a module-scoped fixture (a cell shared by a module's tests);
+- ``new_ros_domain``: a factory, ``new_ros_domain()`` gives another id on each call, all held
+  until the test ends (a test that runs two cells side by side);
+- ``ros_domains``: the session's :class:`ros_domains.DomainPool` (``with ros_domains.hold() as d:``).
+
+Each id is held with a lock file in /tmp/geo_dmp_ros_domains (ros_domains.py) until the fixture
+is torn down, so no other test and no other run of the suite on this machine has it meanwhile.
+"""
 import pytest
 
 from geo_dmp_ros.core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonstration
+from ros_domains import DomainPool
 
 #: The chamfer experiment's craftsman, faster and with shorter rests: a short demonstration.
 SHORT_CHAMFER = CHAMFER_EXPERIMENT_STYLE.replace(feed_speed=(0.06, 0.06), rest=0.4)
@@ -17,3 +30,43 @@ def chamfer_short():
 def chamfer_clean_short():
     """The same without sensor noise."""
     return chamfer_demonstration(style=SHORT_CHAMFER.noise_free())[0]
+
+
+@pytest.fixture(scope="session")
+def ros_domains():
+    """The pool the ROS_DOMAIN_IDs of this run come from."""
+    pool = DomainPool()
+    try:
+        yield pool
+    finally:
+        pool.release_all()
+
+
+@pytest.fixture()
+def ros_domain(ros_domains: DomainPool):
+    """A ROS_DOMAIN_ID held for this test."""
+    with ros_domains.hold() as domain:
+        yield domain
+
+
+@pytest.fixture(scope="module")
+def module_ros_domain(ros_domains: DomainPool):
+    """A ROS_DOMAIN_ID held for this module's tests (for module-scoped fixtures that start nodes)."""
+    with ros_domains.hold() as domain:
+        yield domain
+
+
+@pytest.fixture()
+def new_ros_domain(ros_domains: DomainPool):
+    """``new_ros_domain()``: one more ROS_DOMAIN_ID on each call, all held until the test ends."""
+    taken: list[int] = []
+
+    def new() -> int:
+        taken.append(ros_domains.acquire())
+        return taken[-1]
+
+    try:
+        yield new
+    finally:
+        for domain in taken:
+            ros_domains.release(domain)

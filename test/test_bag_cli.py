@@ -76,11 +76,11 @@ def test_recover_and_errors(tmp_path: Path) -> None:
 
 
 @pytest.mark.cell
-def test_bench_recorder_smoke(tmp_path: Path) -> None:
+def test_bench_recorder_smoke(tmp_path: Path, ros_domain: int) -> None:
     """A 2 s run of `geo-dmp bench recorder` (the 60 s / 600 s runs are measurements, not tests)."""
     report = tmp_path / "r.json"
-    r = subprocess.run([GEO_DMP, "bench", "recorder", "--duration", "2", "--domain", "40", "--reliability", "reliable",
-                        "--work", str(tmp_path / "work"), "--out", str(report)],
+    r = subprocess.run([GEO_DMP, "bench", "recorder", "--duration", "2", "--domain", str(ros_domain),
+                        "--reliability", "reliable", "--work", str(tmp_path / "work"), "--out", str(report)],
                        capture_output=True, text=True, timeout=180)
     # Exit 1 means drops were measured: that is a result (it depends on the machine's load,
     # see the recorder tests for the drop-free assertion), not a broken bench.

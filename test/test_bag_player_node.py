@@ -1,4 +1,5 @@
-"""bag_player as its own process: replays into a probe and into demo_recorder. Domain ids 36-41.
+"""bag_player as its own process: replays into a probe and into demo_recorder, each test on its
+own ROS_DOMAIN_ID (``ros_domain``).
 
 Counts and order are asserted, not timing.
 """
@@ -107,11 +108,12 @@ def _wait_publishers(probe: Probe, sink: Sink, n: int, timeout: float = 20.0) ->
 
 
 @pytest.mark.cell
-def test_replays_counts_and_order(tmp_path: Path) -> None:
+def test_replays_counts_and_order(tmp_path: Path, ros_domain: int) -> None:
     bag = _make_bag(tmp_path / "rec")
     log = tmp_path / "player.log"
-    proc = start_node("bag_player", 36, {"bag": str(bag), "start_paused": True, "reliability": "reliable"}, log)
-    probe = Probe(36)
+    proc = start_node("bag_player", ros_domain, {"bag": str(bag), "start_paused": True, "reliability": "reliable"},
+                      log)
+    probe = Probe(ros_domain)
     try:
         sink = Sink(probe)
         _wait_publishers(probe, sink, 1)
@@ -137,16 +139,16 @@ def test_replays_counts_and_order(tmp_path: Path) -> None:
 
 
 @pytest.mark.cell
-def test_topic_filter_loop_and_refused_bag_change(tmp_path: Path) -> None:
+def test_topic_filter_loop_and_refused_bag_change(tmp_path: Path, ros_domain: int) -> None:
     bag = _make_bag(tmp_path / "small", n_wrench=50, n_joint=50, n_pose=7)
     broken = tmp_path / "killed"
     broken.mkdir()
     (broken / "killed_0.mcap").write_bytes((bag / "small_0.mcap").read_bytes()[:600])
     log = tmp_path / "player.log"
-    proc = start_node("bag_player", 37, {"bag": str(bag), "topics": ["ft_sensor/wrench"], "loop": True,
-                                         "start_paused": True, "reliability": "reliable", "rate": 2.0,
-                                         "restamp": True}, log)
-    probe = Probe(37)
+    proc = start_node("bag_player", ros_domain, {"bag": str(bag), "topics": ["ft_sensor/wrench"], "loop": True,
+                                                 "start_paused": True, "reliability": "reliable", "rate": 2.0,
+                                                 "restamp": True}, log)
+    probe = Probe(ros_domain)
     try:
         sink = Sink(probe)
         assert probe.spin_until(lambda: sink.subs[0].get_publisher_count() >= 1, 20.0)
@@ -178,13 +180,14 @@ def test_topic_filter_loop_and_refused_bag_change(tmp_path: Path) -> None:
 
 
 @pytest.mark.cell
-def test_replay_into_recorder_gives_same_bag(tmp_path: Path) -> None:
+def test_replay_into_recorder_gives_same_bag(tmp_path: Path, ros_domain: int) -> None:
     src = _make_bag(tmp_path / "orig")
     plog, rlog = tmp_path / "player.log", tmp_path / "rec.log"
-    rec = start_node("demo_recorder", 38, {"output_dir": str(tmp_path / "out"), "reliability": "reliable"}, rlog)
-    player = start_node("bag_player", 38, {"bag": str(src), "start_paused": True, "reliability": "reliable",
-                                           "exit_when_done": True}, plog)
-    probe = Probe(38)
+    rec = start_node("demo_recorder", ros_domain, {"output_dir": str(tmp_path / "out"), "reliability": "reliable"},
+                     rlog)
+    player = start_node("bag_player", ros_domain, {"bag": str(src), "start_paused": True, "reliability": "reliable",
+                                                   "exit_when_done": True}, plog)
+    probe = Probe(ros_domain)
     try:
         topics = ["/ft_sensor/wrench", "/joint_states", "/tool_pose"]
         assert probe.spin_until(
@@ -213,13 +216,13 @@ def test_replay_into_recorder_gives_same_bag(tmp_path: Path) -> None:
 
 
 @pytest.mark.cell
-def test_unreadable_bag_is_one_clear_error(tmp_path: Path) -> None:
+def test_unreadable_bag_is_one_clear_error(tmp_path: Path, ros_domain: int) -> None:
     killed = tmp_path / "killed"
     killed.mkdir()
     (killed / "killed_0.mcap").write_bytes(b"\x89MCAP0\r\n" + bytes(100))
     for name, bag, want in (("missing", tmp_path / "nope", "no such bag"), ("killed", killed, "geo-dmp bag recover")):
         log = tmp_path / f"{name}.log"
-        proc = start_node("bag_player", 39, {"bag": str(bag)}, log)
+        proc = start_node("bag_player", ros_domain, {"bag": str(bag)}, log)
         try:
             code = wait_exit(proc, 20.0)
         finally:
@@ -229,14 +232,14 @@ def test_unreadable_bag_is_one_clear_error(tmp_path: Path) -> None:
 
 
 @pytest.mark.cell
-def test_wait_for_subscribers_holds_playback_until_the_subscriber_is_matched(tmp_path: Path) -> None:
+def test_wait_for_subscribers_holds_playback_until_the_subscriber_is_matched(tmp_path: Path, ros_domain: int) -> None:
     """Not paused, and nobody listening yet: the player waits for the subscriptions, so a
     subscriber that appears 1.5 s later still gets every message from the first."""
     bag = _make_bag(tmp_path / "rec", n_wrench=100, n_joint=100, n_pose=13)
     log = tmp_path / "player.log"
-    proc = start_node("bag_player", 40, {"bag": str(bag), "reliability": "reliable", "wait_for_subscribers": 1,
-                                         "exit_when_done": True}, log)
-    probe = Probe(40)
+    proc = start_node("bag_player", ros_domain, {"bag": str(bag), "reliability": "reliable", "wait_for_subscribers": 1,
+                                                 "exit_when_done": True}, log)
+    probe = Probe(ros_domain)
     try:
         probe.spin_until(lambda: False, 1.5)
         assert proc.poll() is None, read_log(log)  # still waiting, not played and gone

@@ -1,6 +1,6 @@
 """``geo-dmp bench cell`` as a user runs it: one chamfer pass of the ``new`` variant in a cell of
-its own (ROS_DOMAIN_ID 64). A smoke test: every metric is there and finite, the pass completed,
-the recorder's completeness was computed, every process the bench started is gone. No
+its own (on the test's ``ros_domain``). A smoke test: every metric is there and finite, the pass
+completed, the recorder's completeness was computed, every process the bench started is gone. No
 load-dependent threshold (those are the bench's targets, read from its table). The cell runs in
 lockstep (--lockstep), so that the pass completes however busy the machine is: in real time,
 beside a CPU hog, this VM's 60-150 ms stalls tripped the controller's set-point watchdog."""
@@ -21,7 +21,6 @@ pytestmark = pytest.mark.cell
 
 ROOT = Path(__file__).resolve().parents[1]
 GEO_DMP = str(Path(sys.executable).parent / "geo-dmp")
-DOMAIN = 64
 
 
 def _running(pid: int, name: str) -> bool:
@@ -33,20 +32,20 @@ def _running(pid: int, name: str) -> bool:
 
 
 @pytest.mark.skipif(not (ROOT / "bags" / "chamfer" / "edge").is_dir(), reason="bags/chamfer/edge not shipped")
-def test_bench_cell_smoke(tmp_path: Path) -> None:
+def test_bench_cell_smoke(tmp_path: Path, ros_domain: int) -> None:
     out = tmp_path / "bench_cell.json"
     work = tmp_path / "work"
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     # Half the demonstration's pace: at full pace the reproduced chamfer pass re-lands after the
     # demonstration's force dip (~40 % of the path) and the controller faults (no contact within
     # 30 mm), even on a quiet machine; at half pace it gets through.
-    r = subprocess.run([GEO_DMP, "bench", "cell", "--variants", "new", "--domains", str(DOMAIN), "--speed", "0.5",
+    r = subprocess.run([GEO_DMP, "bench", "cell", "--variants", "new", "--domains", str(ros_domain), "--speed", "0.5",
                         "--lockstep", "--out", str(out), "--work", str(work)],
                        capture_output=True, text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert "passes completed" in r.stdout and "CPU the four nodes (cores)" in r.stdout
     res = json.loads(out.read_text())
-    assert res["config"]["variants"] == ["new"] and res["config"]["domains"] == [DOMAIN]
+    assert res["config"]["variants"] == ["new"] and res["config"]["domains"] == [ros_domain]
     assert res["config"]["lockstep"] is True
     summary = res["summary"]["new"]
     assert summary["runs"] == summary["completed"] == 1

@@ -1,6 +1,6 @@
-"""Faults across the running cell: sim_bridge and impedance_controller as processes on their
-own ROS_DOMAIN_ID (90), a probe node injecting bad messages, stopping streams, setting bad
-parameters over SetParameters, and killing nodes with SIGKILL.
+"""Faults across the running cell: sim_bridge and impedance_controller as processes on a
+ROS_DOMAIN_ID of their own (``module_ros_domain``), a probe node injecting bad messages, stopping
+streams, setting bad parameters over SetParameters, and killing nodes with SIGKILL.
 
 Behaviour is asserted with generous time bounds (the precise "within 100 ms" figures come from
 ``geo-dmp bench faults``). The controller runs with ``setpoint_timeout:=1.0`` and
@@ -14,7 +14,6 @@ retried after such a stall.
 from __future__ import annotations
 
 import itertools
-import os
 import signal
 import time
 
@@ -30,19 +29,16 @@ from geo_dmp_ros.robot.kinematics import RobotModel  # noqa: E402
 
 pytestmark = pytest.mark.cell
 
-# This module's ROS_DOMAIN_ID (the fault tests own 90-101); another run of the suite at the same
-# time (a second checkout, a developer's run) picks another with GEO_DMP_FAULT_TEST_DOMAIN.
-DOMAIN = int(os.environ.get("GEO_DMP_FAULT_TEST_DOMAIN", "90"))
 CONTROLLER_ARGS = ["-p", "setpoint_timeout:=1.0", "-p", "sensor_recovery:=5.0"]
 ROBOT = RobotModel("disc")
 MAX_STEP = 1.5 * ROBOT.qd_max * 0.008 + 1e-6  # the controller's last gate per cycle
 
 
 @pytest.fixture(scope="module")
-def cell():
-    bridge = bridge_process(DOMAIN).start()
-    ctl = controller_process(DOMAIN, CONTROLLER_ARGS).start()
-    probe = CellProbe(DOMAIN, "cell_faults_probe")
+def cell(module_ros_domain: int):
+    bridge = bridge_process(module_ros_domain).start()
+    ctl = controller_process(module_ros_domain, CONTROLLER_ARGS).start()
+    probe = CellProbe(module_ros_domain, "cell_faults_probe")
     diags: list[DiagnosticArray] = []
     probe.node.create_subscription(DiagnosticArray, "diagnostics", diags.append, 10)
     try:

@@ -33,7 +33,6 @@ from geo_dmp_ros.bench.cell_probe import CellProbe
 pytestmark = pytest.mark.cell
 
 ROOT = Path(__file__).resolve().parents[1]
-DOMAIN = 87
 BAGS = ROOT / "bags" / "curved_raster"
 TOPICS = "ft_sensor/wrench,tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands"
 NODES = ("sim_bridge", "impedance_controller", "demo_recorder", "surface_encoder", "trajectory_generator",
@@ -42,13 +41,13 @@ SERVICES = {"surface_encoder": "/surface_encoder/encode", "trajectory_generator"
             "dmp_stepper": "/dmp_stepper/start"}
 
 
-def _env() -> dict[str, str]:
-    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(DOMAIN),
+def _env(domain: int) -> dict[str, str]:
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(domain),
                 ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
 
 
-def sh(*args, timeout: float = 180) -> subprocess.CompletedProcess:
-    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=_env())
+def sh(domain: int, *args, timeout: float = 180) -> subprocess.CompletedProcess:
+    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=_env(domain))
 
 
 def _pid(run: Path, node: str) -> int:
@@ -73,35 +72,35 @@ def _kill(run: Path, node: str) -> None:
     (run / "pids" / f"{node}.pid").unlink()
 
 
-def _start(run: Path, node: str, *params: str) -> None:
+def _start(domain: int, run: Path, node: str, *params: str) -> None:
     args = [ROOT / "scripts/start_node.sh", run, node]
     for p in params:
         args += ["-p", p]
-    r = sh(*args)
+    r = sh(domain, *args)
     assert r.returncode == 0, r.stderr
-    w = sh(sys.executable, "-m", "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",
+    w = sh(domain, sys.executable, "-m", "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",
            SERVICES[node], timeout=120)
     assert w.returncode == 0, w.stderr + (run / "logs" / f"{node}.log").read_text()[-2000:]
 
 
-def _encode(run: Path) -> None:
-    enc = sh(sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/surface_encoder/encode", "--timeout", "300",
-             timeout=320)
+def _encode(domain: int) -> None:
+    enc = sh(domain, sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/surface_encoder/encode",
+             "--timeout", "300", timeout=320)
     assert enc.returncode == 0, enc.stderr
 
 
-def _start_encoder(run: Path) -> None:
-    _start(run, "surface_encoder", f"demo_dir:={BAGS}", f"model_path:={run}/model.npz")
+def _start_encoder(domain: int, run: Path) -> None:
+    _start(domain, run, "surface_encoder", f"demo_dir:={BAGS}", f"model_path:={run}/model.npz")
 
 
-def _grind(start, goal, *, record_in: Path | None = None) -> subprocess.Popen:
+def _grind(domain: int, start, goal, *, record_in: Path | None = None) -> subprocess.Popen:
     """A grind in the background: ``geo-dmp grind``, or scripts/grind.sh recording it."""
     if record_in is not None:
         cmd = [ROOT / "scripts/grind.sh", record_in, *start, *goal]
     else:
         cmd = ["geo-dmp", "grind", "--start", *start, "--goal", *goal]
     return subprocess.Popen([str(c) for c in cmd], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=_env())
+                            env=_env(domain))
 
 
 def _wait_pressing(probe: CellProbe, grind: subprocess.Popen) -> None:
@@ -117,23 +116,23 @@ def _others_alive(run: Path, killed: tuple[str, ...]) -> None:
 
 
 @pytest.mark.skipif(not BAGS.is_dir(), reason="bags/curved_raster not shipped")
-def test_sigkill_of_any_node_during_a_grind_leaves_the_cell_safe_and_restartable(tmp_path):
+def test_sigkill_of_any_node_during_a_grind_leaves_the_cell_safe_and_restartable(tmp_path, ros_domain):
     run = tmp_path / "cell"
-    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", DOMAIN,
+    up = sh(ros_domain, ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", ros_domain,
             "--record-topics", TOPICS, "--lockstep", timeout=240)
     probe = None
     try:
         assert up.returncode == 0, up.stderr
-        _start_encoder(run)
-        _start(run, "trajectory_generator")
-        _start(run, "dmp_stepper", "tool_frame:=tool_disc_tcp")
-        _encode(run)
-        probe = CellProbe(DOMAIN, "restart_probe")
+        _start_encoder(ros_domain, run)
+        _start(ros_domain, run, "trajectory_generator")
+        _start(ros_domain, run, "dmp_stepper", "tool_frame:=tool_disc_tcp")
+        _encode(ros_domain)
+        probe = CellProbe(ros_domain, "restart_probe")
         part = get_freeform_part("curved")
         a, b = part.point(0.63, -0.05), part.point(0.63, 0.05)
 
         # 1. The generator and the encoder, mid-grind: the pass does not need them.
-        g = _grind(a, b)
+        g = _grind(ros_domain, a, b)
         _wait_pressing(probe, g)
         n_status = len(probe.status)
         _kill(run, "trajectory_generator")
@@ -143,12 +142,12 @@ def test_sigkill_of_any_node_during_a_grind_leaves_the_cell_safe_and_restartable
         states = {s["state"] for _, s in probe.status[n_status:]}
         assert "fault" not in states, probe.status[n_status:]
         _others_alive(run, ("trajectory_generator", "surface_encoder"))
-        _start_encoder(run)
-        _start(run, "trajectory_generator")
-        _encode(run)
+        _start_encoder(ros_domain, run)
+        _start(ros_domain, run, "trajectory_generator")
+        _encode(ros_domain)
 
         # 2. The stepper, mid-grind: the controller's set-point watchdog retracts the tool.
-        g = _grind(b, a)
+        g = _grind(ros_domain, b, a)
         _wait_pressing(probe, g)
         n_status = len(probe.status)
         _kill(run, "dmp_stepper")
@@ -164,18 +163,18 @@ def test_sigkill_of_any_node_during_a_grind_leaves_the_cell_safe_and_restartable
         out, err = g.communicate(timeout=60)
         assert g.returncode != 0 and "the stepper went silent" in err, (out, err)
         _others_alive(run, ("dmp_stepper",))
-        _start(run, "dmp_stepper", "tool_frame:=tool_disc_tcp")
+        _start(ros_domain, run, "dmp_stepper", "tool_frame:=tool_disc_tcp")
         assert probe.reset_fault().success
 
         # 3. The recorder, while it records the grind: the pass ends; the killed bag recovers.
-        g = _grind(a, b, record_in=run)
+        g = _grind(ros_domain, a, b, record_in=run)
         _wait_pressing(probe, g)
         _kill(run, "demo_recorder")
         out, err = g.communicate(timeout=180)
         assert g.returncode == 0, err
         _others_alive(run, ("demo_recorder",))
         bag = Path(out.strip().splitlines()[-1])
-        rec = sh("geo-dmp", "bag", "recover", bag, timeout=120)
+        rec = sh(ros_domain, "geo-dmp", "bag", "recover", bag, timeout=120)
         assert rec.returncode == 0, rec.stderr
         recovered = open_bag(bag.parent / f"{bag.name}_recovered")
         assert {"ft_sensor/wrench", "grind/desired_pose"} <= {t.strip("/") for t in recovered.topics}, recovered.topics
@@ -183,7 +182,7 @@ def test_sigkill_of_any_node_during_a_grind_leaves_the_cell_safe_and_restartable
     finally:
         if probe is not None:
             probe.close()
-        down = sh(ROOT / "scripts/cell_down.sh", run, timeout=60)
+        down = sh(ros_domain, ROOT / "scripts/cell_down.sh", run, timeout=60)
         print(down.stdout, down.stderr)
     assert down.returncode == 0, down.stderr
     assert not list((run / "pids").glob("*.pid"))

@@ -27,11 +27,10 @@ pytestmark = pytest.mark.cell
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-DOMAIN = 21  # this test's own ROS_DOMAIN_ID (robot-cell tests use 20-23)
 
 
-def _spawn(exe: str, *ros_args: str) -> subprocess.Popen:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+def _spawn(domain: int, exe: str, *ros_args: str) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     return subprocess.Popen([str(BIN / exe), "--ros-args", *ros_args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
@@ -48,14 +47,14 @@ def _stop(proc: subprocess.Popen) -> str:
 
 
 @pytest.fixture()
-def cell_processes():
+def cell_processes(ros_domain: int):
     xy = (0.6, 0.05)
-    bridge = _spawn("sim_bridge", "--params-file", str(ROOT / "config/sim_bridge.yaml"),
+    bridge = _spawn(ros_domain, "sim_bridge", "--params-file", str(ROOT / "config/sim_bridge.yaml"),
                     "-p", "part:=gentle", "-p", f"start_where:=[{xy[0]}, {xy[1]}]", "-p", "start_clearance:=0.01")
     # A generous set-point watchdog (1 s, the most the controller takes): this probe publishes
     # from its own loop in the test process, which this VM's host stalled for over 0.5 s (the
     # watchdogs are tested in test_controller_faults.py and test_cell_faults.py).
-    ctl = _spawn("impedance_controller", "--params-file", str(ROOT / "config/impedance_controller.yaml"),
+    ctl = _spawn(ros_domain, "impedance_controller", "--params-file", str(ROOT / "config/impedance_controller.yaml"),
                  "-p", "setpoint_timeout:=1.0")
     procs = [bridge, ctl]
     try:
@@ -65,7 +64,7 @@ def cell_processes():
         print("\n--- sim_bridge ---\n" + logs[0][-3000:] + "\n--- impedance_controller ---\n" + logs[1][-3000:])
 
 
-def test_arm_reaches_the_desired_pose_and_force(cell_processes) -> None:
+def test_arm_reaches_the_desired_pose_and_force(cell_processes, ros_domain: int) -> None:
     (x, y), procs = cell_processes
     part = FREEFORM_PARTS["gentle"]
     p_des = part.point(x, y)
@@ -75,7 +74,7 @@ def test_arm_reaches_the_desired_pose_and_force(cell_processes) -> None:
     # A probe that keeps up with the 1 kHz wrench on a loaded machine (the EventsExecutor, at
     # SCHED_FIFO): with rclpy's SingleThreadedExecutor, 1.3k callbacks a second starved this
     # process, its set-points fell 528 ms behind and the controller, pressing, retracted.
-    probe = LightProbe(DOMAIN, "cell_probe")
+    probe = LightProbe(ros_domain, "cell_probe")
     node, executor = probe.node, probe.executor
     got: dict[str, list] = {"fn": [], "pose": [], "cmd": []}
     node.create_subscription(WrenchStamped, "ft_sensor/wrench",

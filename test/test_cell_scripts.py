@@ -3,8 +3,8 @@
 One multi-process run on a free-form part (in lockstep): the cell comes up, one demonstrated pass is recorded
 to a bag, the cell goes down; the bag reads with ``read_demo_bag``, the tool pressed during the
 pass and stayed on the design surface, and none of the started processes is left running.
-Also: Ctrl-C while the cell comes up brings it down, and bad arguments are refused. Domain ids
-70-79 (this file uses 74 and 75).
+Also: Ctrl-C while the cell comes up brings it down, and bad arguments are refused. Each test
+that starts nodes does so on its own ROS_DOMAIN_ID (``ros_domain``).
 """
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ def _logs(run_dir: Path) -> str:
 
 
 @pytest.mark.cell
-def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path) -> None:
+def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path, ros_domain: int) -> None:
     run = tmp_path / "run"
     part = FREEFORM_PARTS["gentle"]
     # A shorter line (margin 6 cm, 170 mm): about 8 s of grinding. The desired force is
@@ -71,13 +71,14 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path) -> N
     # in real time this VM's CPU, 45 % of it taken by the hypervisor under load, froze the
     # demonstrator or the bridge for 60-150 ms and the pressing controller retracted (CI,
     # 2026-12-16; 1 run in 4 beside a CPU hog).
-    up = _script("cell_up.sh", str(run), "--part", "gentle", "--domain", "74", "--demo-param", "margin:=0.06",
-                 "--record-topics", "ft_sensor/wrench,tool_pose,grind/desired_wrench", "--lockstep")
+    up = _script("cell_up.sh", str(run), "--part", "gentle", "--domain", str(ros_domain),
+                 "--demo-param", "margin:=0.06", "--record-topics", "ft_sensor/wrench,tool_pose,grind/desired_wrench",
+                 "--lockstep")
     pids = _pids(run)
     try:
         assert up.returncode == 0, up.stderr + _logs(run)
         assert set(pids) == set(NODES)
-        assert (run / "env.sh").read_text().count("ROS_DOMAIN_ID=74") == 1
+        assert (run / "env.sh").read_text().count(f"ROS_DOMAIN_ID={ros_domain}\n") == 1
         assert "GEO_DMP_LOCKSTEP=1" in (run / "env.sh").read_text()
         assert all(_running(pid) for pid in pids.values())
 
@@ -87,7 +88,8 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path) -> N
         assert len(bags) == 1 and Path(bags[0]).parent == run / "bags"
         assert "line" in rec.stderr and "whole pass" in rec.stderr  # the pass durations
         status = subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/demonstrator/status"],
-                                capture_output=True, text=True, timeout=60, env=dict(os.environ, ROS_DOMAIN_ID="74"))
+                                capture_output=True, text=True, timeout=60,
+                                env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain)))
         assert status.returncode == 0, status.stderr
         state = json.loads(status.stdout)
         assert state["state"] == "idle" and state["demonstrations"] == 1
@@ -120,13 +122,14 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path) -> N
 
 
 @pytest.mark.cell
-def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path) -> None:
+def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path, ros_domain: int) -> None:
     run = tmp_path / "run"
     # Its own session, so the "terminal" Ctrl-C can go to its whole foreground group. The nodes
     # at normal niceness, and the bridge held stopped from its start until the Ctrl-C, so the
     # cell is still coming up when it comes: at niceness -10 five importing nodes starved this
     # process for seconds and the cell was up (cell_up exited 0) before the Ctrl-C was sent.
-    proc = subprocess.Popen(["bash", str(SCRIPTS / "cell_up.sh"), str(run), "--domain", "75", "--nice", "0"],
+    proc = subprocess.Popen(["bash", str(SCRIPTS / "cell_up.sh"), str(run), "--domain", str(ros_domain),
+                             "--nice", "0"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             start_new_session=True)
     bridge = None
@@ -159,9 +162,9 @@ def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path) -> None:
 
 
 @pytest.mark.cell
-def test_the_demonstrator_refuses_bad_parameters_at_start_up() -> None:
+def test_the_demonstrator_refuses_bad_parameters_at_start_up(ros_domain: int) -> None:
     exe = Path(sys.executable).parent / "demonstrator"
-    env = dict(os.environ, ROS_DOMAIN_ID="75")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
     for args, says in ((["-p", "part:=teapot"], "unknown part"), (["-p", "speed:=0.0"], "speed"),
                        (["-p", "part:=chamfer", "-p", "pattern:=raster"], "free-form part")):
         out = subprocess.run([str(exe), "--ros-args", *args], capture_output=True, text=True, timeout=60, env=env)
@@ -170,14 +173,14 @@ def test_the_demonstrator_refuses_bad_parameters_at_start_up() -> None:
 
 
 @pytest.mark.cell
-def test_the_demonstrator_validates_parameter_changes_and_needs_feedback() -> None:
+def test_the_demonstrator_validates_parameter_changes_and_needs_feedback(ros_domain: int) -> None:
     import rclpy
     from rclpy.parameter import Parameter
     from std_srvs.srv import Trigger
 
     from geo_dmp_ros.nodes.demonstrator import Demonstrator
 
-    rclpy.init(args=None, domain_id=75)
+    rclpy.init(args=None, domain_id=ros_domain)
     node = None
     try:
         node = Demonstrator()

@@ -1,6 +1,6 @@
 """Coverage of the demonstrated area: the core tiling (geo_dmp_ros.core.coverage), the
-trajectory generator's ``~/plan_coverage`` (a separate process, ROS_DOMAIN_ID 92), ``geo-dmp
-coverage`` and ``geo-dmp grind --coverage`` in the lockstep cell (ROS_DOMAIN_ID 93)."""
+trajectory generator's ``~/plan_coverage`` (a separate process), ``geo-dmp coverage`` and
+``geo-dmp grind --coverage`` in the lockstep cell, each on a ROS_DOMAIN_ID from the fixtures."""
 from __future__ import annotations
 
 import dataclasses
@@ -215,19 +215,17 @@ def test_cli_refuses_bad_requests_in_one_line(model_file, tmp_path, capsys, args
 
 # ---------------------------------------------------------------------- the generator's service
 
-GEN_DOMAIN = 92
-
 
 @pytest.fixture(scope="module")
-def generator(model_file, tmp_path_factory):
+def generator(model_file, tmp_path_factory, module_ros_domain):
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
     from bag_ros_helpers import Probe, read_log, start_node, stop_process
 
     log = tmp_path_factory.mktemp("coverage_gen") / "gen.log"
-    proc = start_node("trajectory_generator", GEN_DOMAIN, {"model_path": str(model_file), "feed": 0.05}, log)
-    probe = Probe(GEN_DOMAIN)
+    proc = start_node("trajectory_generator", module_ros_domain, {"model_path": str(model_file), "feed": 0.05}, log)
+    probe = Probe(module_ros_domain)
     latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     status: list[str] = []
     probe.node.create_subscription(String, "/trajectory_generator/status", lambda m: status.append(m.data), latched)
@@ -328,7 +326,6 @@ def test_plan_coverage_refusals_say_why(generator, start, goal, tolerance, reaso
 
 # ----------------------------------------------------------------------------------- in the cell
 
-CELL_DOMAIN = 93
 BAGS = ROOT / "bags" / "curved_raster"
 
 
@@ -339,11 +336,11 @@ def _sh(*args, timeout=180, env=None):
 
 @pytest.mark.cell
 @pytest.mark.skipif(not BAGS.is_dir(), reason="bags/curved_raster not shipped")
-def test_grind_coverage_runs_two_passes_in_the_cell(tmp_path) -> None:
+def test_grind_coverage_runs_two_passes_in_the_cell(tmp_path, ros_domain) -> None:
     from geo_dmp_ros.io.bag_demo import read_demo_passes
 
     run = tmp_path / "cell"
-    up = _sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", CELL_DOMAIN,
+    up = _sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", ros_domain,
              "--record-topics", "ft_sensor/wrench,tool_pose", "--lockstep", timeout=240)
     try:
         assert up.returncode == 0, up.stderr
@@ -354,7 +351,7 @@ def test_grind_coverage_runs_two_passes_in_the_cell(tmp_path) -> None:
             for p in params:
                 args += ["-p", p]
             assert _sh(*args).returncode == 0
-        env = dict(os.environ, ROS_DOMAIN_ID=str(CELL_DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                    GEO_DMP_LOCKSTEP="1")
         py = [sys.executable, "-m"]
         assert _sh(*py, "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",

@@ -1,9 +1,8 @@
 """dmp_stepper: the grind/reference carrier (pure) and the node as its own process.
 
-Each multi-process test runs on its own ROS_DOMAIN_ID (50-69 belong to the stepper: 50-54 here,
-69 for ``geo-dmp bench nodes``), discovery on this machine; the stepper is
-``.venv/bin/dmp_stepper`` started with Popen and ended by PID; an rclpy probe in this process
-talks to it. Rates are asserted loosely (> 500 set-points/s), never timing precision.
+Each multi-process test runs on its own ROS_DOMAIN_ID (the ``ros_domain`` fixture), discovery
+on this machine; the stepper is ``.venv/bin/dmp_stepper`` started with Popen and ended by PID;
+an rclpy probe in this process talks to it. Rates are asserted loosely (> 500 set-points/s), never timing precision.
 """
 from __future__ import annotations
 
@@ -180,15 +179,15 @@ class StepperProbe(LightProbe):
 
 
 @pytest.fixture()
-def stepper(tmp_path: Path, request):
+def stepper(tmp_path: Path, request, ros_domain: int):
     """Start ``dmp_stepper`` on the test's domain with its parameters; yields (process, probe)."""
-    domain, params = request.param
+    params = request.param
     log = tmp_path / "dmp_stepper.log"
     resolved = {k: (v(tmp_path) if callable(v) else v) for k, v in params.items()}
-    proc = start_node(STEPPER, domain, resolved, log)
+    proc = start_node(STEPPER, ros_domain, resolved, log)
     probe = None
     try:
-        probe = StepperProbe(domain)
+        probe = StepperProbe(ros_domain)
         probe.wait_status("", timeout=30.0)  # the node is up (its first status, latched)
         yield proc, probe
     finally:
@@ -218,7 +217,7 @@ _CLEAN_SHORT = chamfer_demonstration(style=_SHORT_STYLE)[0]
 
 
 @pytest.mark.cell
-@pytest.mark.parametrize("stepper", [(50, {"speed": 2.0})], indirect=True)
+@pytest.mark.parametrize("stepper", [{"speed": 2.0}], indirect=True)
 def test_learns_from_reference_streams_and_completes(stepper, chamfer) -> None:
     proc, probe = stepper
     ref, clean = chamfer
@@ -263,7 +262,7 @@ def test_learns_from_reference_streams_and_completes(stepper, chamfer) -> None:
 
 
 @pytest.mark.cell
-@pytest.mark.parametrize("stepper", [(51, {"speed": 2.0, "demo_csv": _csv(_CLEAN_SHORT)})], indirect=True)
+@pytest.mark.parametrize("stepper", [{"speed": 2.0, "demo_csv": _csv(_CLEAN_SHORT)}], indirect=True)
 def test_phase_stops_while_the_robot_is_held(stepper) -> None:
     _, probe = stepper
     probe.wait_status("idle:", "geo skill learned from CSV")
@@ -289,7 +288,7 @@ def test_phase_stops_while_the_robot_is_held(stepper) -> None:
 
 
 @pytest.mark.cell
-@pytest.mark.parametrize("stepper", [(52, {})], indirect=True)
+@pytest.mark.parametrize("stepper", [{}], indirect=True)
 def test_start_refused_without_a_skill(stepper) -> None:
     _, probe = stepper
     assert probe.saw("idle:", "no skill")
@@ -301,7 +300,7 @@ def test_start_refused_without_a_skill(stepper) -> None:
 
 
 @pytest.mark.cell
-@pytest.mark.parametrize("stepper", [(53, {"method": "classical", "demo_csv": _csv(_CLEAN_SHORT)})], indirect=True)
+@pytest.mark.parametrize("stepper", [{"method": "classical", "demo_csv": _csv(_CLEAN_SHORT)}], indirect=True)
 def test_method_parameter_is_range_checked(stepper) -> None:
     _, probe = stepper
     probe.wait_status("refused:", "method 'classical' refused", timeout=10.0)
@@ -324,7 +323,7 @@ def test_method_parameter_is_range_checked(stepper) -> None:
 
 
 @pytest.mark.cell
-@pytest.mark.parametrize("stepper", [(54, {"speed": 2.0, "max_force": 10.0, "demo_csv": _csv(_CLEAN_SHORT)})],
+@pytest.mark.parametrize("stepper", [{"speed": 2.0, "max_force": 10.0, "demo_csv": _csv(_CLEAN_SHORT)}],
                          indirect=True)
 def test_a_refused_set_point_stops_the_stream_and_is_never_published(stepper) -> None:
     _, probe = stepper

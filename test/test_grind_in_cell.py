@@ -17,7 +17,6 @@ from geo_dmp_ros.experiments.cell_report import grind_metrics
 pytestmark = pytest.mark.cell
 
 ROOT = Path(__file__).resolve().parents[1]
-DOMAIN = 86
 BAGS = ROOT / "bags" / "curved_raster"
 TOPICS = "ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
 
@@ -28,9 +27,9 @@ def sh(*args, timeout=180):
 
 
 @pytest.mark.skipif(not BAGS.is_dir(), reason="bags/curved_raster not shipped")
-def test_plan_and_execute_a_short_grind_in_the_cell(tmp_path):
+def test_plan_and_execute_a_short_grind_in_the_cell(tmp_path, ros_domain):
     run = tmp_path / "cell"
-    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", DOMAIN,
+    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", ros_domain,
             "--record-topics", TOPICS, "--lockstep", timeout=240)
     try:
         assert up.returncode == 0, up.stderr
@@ -43,7 +42,7 @@ def test_plan_and_execute_a_short_grind_in_the_cell(tmp_path):
             assert sh(*args).returncode == 0
         env_py = [sys.executable, "-m", "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",
                   "/surface_encoder/encode", "/trajectory_generator/plan_grind", "/dmp_stepper/start"]
-        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         assert subprocess.run(env_py, env=env, timeout=120).returncode == 0
         enc = subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/surface_encoder/encode",
                               "--timeout", "300"], env=env, capture_output=True, text=True, timeout=320)

@@ -1,12 +1,13 @@
 """``grind_sequencer``: one service call grinds from A to B, as ``ros2 service call`` would make
 it (a raw nav_msgs/srv/GetPlan request from this process), in a lockstep cell brought up by
 scripts/cell_up.sh with the encoder, the generator and the stepper, each its own process
-(ROS_DOMAIN_ID 98). One cell, in order: a refusal off the support, a grind run to its end
-(progress, the lift-off), a second request while one runs (refused: busy), a cancel during the
-pass (the stepper stopped, the tool lifted, the controller not faulted), nothing to cancel
-afterwards, and Ctrl-C on ``geo-dmp grind`` cancelling its grind."""
+(on the test's ``ros_domain``). One cell, in order: a refusal off the support, a grind run to
+its end (progress, the lift-off), a second request while one runs (refused: busy), a cancel
+during the pass (the stepper stopped, the tool lifted, the controller not faulted), nothing to
+cancel afterwards, and Ctrl-C on ``geo-dmp grind`` cancelling its grind."""
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -26,25 +27,24 @@ from geo_dmp_ros.nodes.grind_sequencer import HISTORY
 pytestmark = pytest.mark.cell
 
 ROOT = Path(__file__).resolve().parents[1]
-DOMAIN = 98
 BAGS = ROOT / "bags" / "curved_raster"
 SEQ = "/grind_sequencer"
 
 
-def _env() -> dict[str, str]:
-    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(DOMAIN),
+def _env(domain: int) -> dict[str, str]:
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(domain),
                 ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
 
 
-def _sh(*args, timeout: float = 240) -> subprocess.CompletedProcess:
-    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=_env())
+def _sh(domain: int, *args, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=_env(domain))
 
 
 class SequencerProbe(Probe):
     """The sequencer's status and outcomes, the controller's status, the tool pose; GetPlan calls."""
 
-    def __init__(self) -> None:
-        super().__init__(DOMAIN, "sequencer_probe")
+    def __init__(self, domain: int) -> None:
+        super().__init__(domain, "sequencer_probe")
         from geometry_msgs.msg import PoseStamped
         from rclpy.qos import qos_profile_sensor_data
         from std_msgs.msg import Float64, String
@@ -88,15 +88,16 @@ class SequencerProbe(Probe):
 
 
 @pytest.mark.skipif(not BAGS.is_dir(), reason="bags/curved_raster not shipped")
-def test_grind_service_runs_refuses_and_cancels(tmp_path):
+def test_grind_service_runs_refuses_and_cancels(tmp_path, ros_domain):
     run = tmp_path / "cell"
-    up = _sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", DOMAIN,
-             "--lockstep")
+    sh = functools.partial(_sh, ros_domain)
+    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", ros_domain,
+            "--lockstep")
     probe = None
     try:
         assert up.returncode == 0, up.stderr
-        start_grinding_nodes(run, _sh, BAGS)
-        probe = SequencerProbe()
+        start_grinding_nodes(run, sh, BAGS)
+        probe = SequencerProbe(ros_domain)
         part = get_freeform_part("curved")
 
         # Off the support: refused at once, with the generator's reason.
@@ -146,7 +147,7 @@ def test_grind_service_runs_refuses_and_cancels(tmp_path):
         n_out, n = len(probe.outcomes), len(probe.status)
         client = subprocess.Popen([str(ROOT / ".venv/bin/geo-dmp"), "grind", "--start", *map(str, a),
                                    "--goal", *map(str, b)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                  text=True, env=_env())
+                                  text=True, env=_env(ros_domain))
         try:
             assert probe.spin_until(lambda: any(s.startswith("grinding") for s in probe.status[n:]), 120.0), \
                 probe.status[n:]
@@ -161,5 +162,5 @@ def test_grind_service_runs_refuses_and_cancels(tmp_path):
     finally:
         if probe is not None:
             probe.close()
-        down = _sh(ROOT / "scripts/cell_down.sh", run, timeout=60)
+        down = sh(ROOT / "scripts/cell_down.sh", run, timeout=60)
         assert down.returncode == 0, down.stderr

@@ -22,7 +22,6 @@ from geo_dmp_ros.experiments.cell_report import grind_metrics
 pytestmark = pytest.mark.cell
 
 ROOT = Path(__file__).resolve().parents[1]
-DOMAIN = 71
 DEMO = ROOT / "bags" / "curved_raster" / "pass_3"
 TOPICS = "ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
 HOG = "import time\nend = time.time() + 600\nwhile time.time() < end:\n    pass\n"
@@ -33,9 +32,9 @@ def sh(*args, timeout=180, env=None):
     return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=env)
 
 
-def lockstep_grind(run: Path) -> dict:
-    """Bring up a lockstep cell in ``run``, reproduce the demonstration, return the metrics."""
-    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", DOMAIN,
+def lockstep_grind(run: Path, domain: int) -> dict:
+    """Bring up a lockstep cell in ``run`` on ``domain``, reproduce the demonstration, return the metrics."""
+    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", domain,
             "--record-topics", TOPICS, "--lockstep", timeout=240)
     try:
         assert up.returncode == 0, up.stderr
@@ -43,7 +42,7 @@ def lockstep_grind(run: Path) -> dict:
         started = sh(ROOT / "scripts/start_node.sh", run, "dmp_stepper", "-p", f"demo_bag:={DEMO}",
                      "-p", "tool_frame:=tool_disc_tcp")
         assert started.returncode == 0, started.stderr
-        env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                    GEO_DMP_LOCKSTEP="1")
         py = [sys.executable, "-m"]
         assert sh(*py, "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services", "/dmp_stepper/start",
@@ -67,8 +66,8 @@ def lockstep_grind(run: Path) -> dict:
 
 
 @pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
-def test_two_lockstep_grinds_give_the_same_errors_one_of_them_beside_a_cpu_hog(tmp_path):
-    quiet = lockstep_grind(tmp_path / "quiet")
+def test_two_lockstep_grinds_give_the_same_errors_one_of_them_beside_a_cpu_hog(tmp_path, ros_domain):
+    quiet = lockstep_grind(tmp_path / "quiet", ros_domain)
     hog = subprocess.Popen([sys.executable, "-c", HOG])
     try:
         os.sched_setaffinity(hog.pid, {0})  # one of the two cores, fully busy
@@ -79,7 +78,7 @@ def test_two_lockstep_grinds_give_the_same_errors_one_of_them_beside_a_cpu_hog(t
                 if int(fh.read().rsplit(")", 1)[1].split()[11]) / ticks > 0.3:
                     break
             time.sleep(0.05)
-        busy = lockstep_grind(tmp_path / "busy")
+        busy = lockstep_grind(tmp_path / "busy", ros_domain)
     finally:
         hog.kill()
         hog.wait(timeout=10)

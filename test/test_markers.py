@@ -1,6 +1,7 @@
 """Views of a grind: the encoded surface mesh and its TRIANGLE_LIST marker, the tool markers, and
 (separate processes) the latched surface marker and planned path read back from recorded bags
-started after they were published, with the controller's tool markers. Domain 97."""
+started after they were published, with the controller's tool markers, each test on its own
+ROS_DOMAIN_ID (``ros_domain``)."""
 from __future__ import annotations
 
 import re
@@ -25,7 +26,6 @@ from geo_dmp_ros.core.craftsman import SURFACE_EXPERIMENT_STYLE, raster_demonstr
 from geo_dmp_ros.nodes.markers import FORCE_ARROW_MIN, FORCE_ARROW_SCALE, ToolMarkers, surface_marker, viridis
 
 PART = get_freeform_part("gentle")
-DOMAIN = 97
 
 
 @pytest.fixture(scope="module")
@@ -194,7 +194,7 @@ def _bag_messages(bag: Path) -> list[tuple[str, int, int, object]]:
 
 
 @pytest.mark.cell
-def test_latched_views_are_in_every_bag(model, tmp_path: Path) -> None:
+def test_latched_views_are_in_every_bag(model, tmp_path: Path, ros_domain: int) -> None:
     from nav_msgs.srv import GetPlan
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
@@ -208,20 +208,20 @@ def test_latched_views_are_in_every_bag(model, tmp_path: Path) -> None:
     save_surface_model(tmp_path / "model.npz", model)
     logs = {n: tmp_path / f"{n}.log" for n in ("enc", "gen", "ctl", "rec", "feed")}
     procs = [
-        start_node("surface_encoder", DOMAIN, {"model_path": str(tmp_path / "model.npz")}, logs["enc"]),
-        start_node("trajectory_generator", DOMAIN, {"feed": 0.05}, logs["gen"]),
+        start_node("surface_encoder", ros_domain, {"model_path": str(tmp_path / "model.npz")}, logs["enc"]),
+        start_node("trajectory_generator", ros_domain, {"feed": 0.05}, logs["gen"]),
         # Generous watchdogs and no real time: FEED (below) is the controller's driver.
-        start_node("impedance_controller", DOMAIN, {"thread_priority": 0, "setpoint_timeout": 0.5,
-                                                    "sensor_timeout": 0.5, "sensor_recovery": 10.0}, logs["ctl"]),
+        start_node("impedance_controller", ros_domain, {"thread_priority": 0, "setpoint_timeout": 0.5,
+                                                        "sensor_timeout": 0.5, "sensor_recovery": 10.0}, logs["ctl"]),
     ]
-    probe = Probe(DOMAIN)
+    probe = Probe(ros_domain)
     latched = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     status: list[str] = []
     probe.node.create_subscription(String, "/surface_encoder/status", lambda m: status.append(m.data), latched)
     q = np.array([0.0, 0.6, 0.0, -1.3, 0.0, 1.2, 0.0])
     force_sensor = np.array([1.0, -2.0, -8.0])  # environment on tool: 8 N pressing, a little sideways
     feed = subprocess.Popen([sys.executable, "-c", FEED, *(repr(float(x)) for x in (*q, *force_sensor))],
-                            env=ros_env(DOMAIN), stdout=logs["feed"].open("w"), stderr=subprocess.STDOUT)
+                            env=ros_env(ros_domain), stdout=logs["feed"].open("w"), stderr=subprocess.STDOUT)
     rec = None
     all_logs = lambda: "\n".join(f"--- {n}\n{read_log(p)[-3000:]}" for n, p in logs.items())  # noqa: E731
     try:
@@ -250,7 +250,8 @@ def test_latched_views_are_in_every_bag(model, tmp_path: Path) -> None:
 
         # The recorder starts after both views were latched.
         topics = ["surface/marker", "grind/reference_path", "grind/tool_markers"]
-        rec = start_node("demo_recorder", DOMAIN, {"output_dir": str(tmp_path / "bags"), "topics": topics}, logs["rec"])
+        rec = start_node("demo_recorder", ros_domain, {"output_dir": str(tmp_path / "bags"), "topics": topics},
+                         logs["rec"])
         for t in topics:
             assert probe.spin_until(lambda t=t: f"/{t}: subscribed" in read_log(logs["rec"]), 30), all_logs()
         assert "/surface/marker: subscribed [visualization_msgs/msg/Marker, reliable, transient local]" in read_log(logs["rec"])
@@ -322,7 +323,7 @@ def test_latched_views_are_in_every_bag(model, tmp_path: Path) -> None:
 
 @pytest.mark.cell
 @pytest.mark.parametrize("reliability", ["auto", "best_effort"])
-def test_recorder_repeats_a_latched_topic_at_each_bag_start(reliability: str, tmp_path: Path) -> None:
+def test_recorder_repeats_a_latched_topic_at_each_bag_start(reliability: str, tmp_path: Path, ros_domain: int) -> None:
     """The last message of a topic whose publishers are all transient local opens every bag
     (stamped with its start), whether it came before the recorder subscribed (history) or
     during an earlier bag; once a volatile publisher joins, the topic is no longer repeated."""
@@ -332,12 +333,12 @@ def test_recorder_repeats_a_latched_topic_at_each_bag_start(reliability: str, tm
     from bag_ros_helpers import RELIABLE, Probe, bag_path_of, read_log, start_node, stop_process
 
     log = tmp_path / "rec.log"
-    probe = Probe(DOMAIN)
+    probe = Probe(ros_domain)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     pub = probe.node.create_publisher(String, "views/latched", latched)
     pub.publish(String(data="v1"))  # before the recorder exists
-    proc = start_node("demo_recorder", DOMAIN, {"output_dir": str(tmp_path / "bags"), "reliability": reliability,
-                                                "topics": ["views/latched:std_msgs/msg/String"]}, log)
+    proc = start_node("demo_recorder", ros_domain, {"output_dir": str(tmp_path / "bags"), "reliability": reliability,
+                                                    "topics": ["views/latched:std_msgs/msg/String"]}, log)
     bags: list[tuple[Path, int, int]] = []
 
     def status_count() -> int:

@@ -12,8 +12,9 @@ deploys the cell, and this test keeps the two equal. For every node of setup.py'
 - the node constructed with ``--params-file`` of its file has the very values it has without,
   so loading the file (scripts/cell_up.sh, scripts/start_node.sh do) changes nothing.
 
-No node is started: test/node_defaults.py constructs each one in a process of its own (ROS_DOMAIN_ID
-28, discovery on this machine only), reads its parameters and destroys it without spinning.
+No node is started: test/node_defaults.py constructs each one in a process of its own (on the
+module's ``module_ros_domain``, discovery on this machine only), reads its parameters and
+destroys it without spinning.
 Besides, the controller's table is checked against the defaults of the dataclasses it fills
 (robot.control_law.LawParams, robot.safety.SafetyParams), so a default is written once in the
 node and nowhere disagrees with it.
@@ -36,8 +37,6 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
-#: This module's ROS_DOMAIN_ID (the nodes are constructed, never spun; no other test uses 28).
-DOMAIN = 28
 #: Played by bag_player's construction (it refuses to start without a bag).
 BAG = ROOT / "bags" / "chamfer" / "edge"
 
@@ -59,10 +58,10 @@ NODES = _nodes()
 
 
 @pytest.fixture(scope="module")
-def declared(tmp_path_factory: pytest.TempPathFactory) -> dict:
+def declared(tmp_path_factory: pytest.TempPathFactory, module_ros_domain: int) -> dict:
     """node -> what test/node_defaults.py found (its docstring)."""
     cwd = tmp_path_factory.mktemp("node_config")  # relative default paths land here, not in the tree
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    env = dict(os.environ, ROS_DOMAIN_ID=str(module_ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONPATH=os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
     r = subprocess.run([sys.executable, str(ROOT / "test" / "node_defaults.py"), str(BAG), str(CONFIG), *NODES],
                        capture_output=True, text=True, timeout=300, cwd=cwd, env=env)

@@ -2,12 +2,12 @@
 the impedance controller reports a fault on its latched status, or when the geo progress stalls;
 the grind client ends its wait on either and on a controller fault by itself.
 
-Multi-process like test_dmp_stepper.py: ``.venv/bin/dmp_stepper`` started with Popen on this
-file's ROS_DOMAIN_IDs (58 and 59, from the stepper's 50-69) and ended by PID; an rclpy probe in
-this process plays the controller (its JSON ``~/status``, latched) and the robot (``tool_pose``);
-the client (``grind_motion.start_and_wait``) runs in a process of its own. Behaviour is
-asserted, with generous time bounds only: a pass ends "at once" here if it ends seconds before
-it could have completed.
+Multi-process like test_dmp_stepper.py: ``.venv/bin/dmp_stepper`` started with Popen on the
+test's ROS_DOMAIN_ID (``ros_domain``) and ended by PID; an rclpy probe in this process plays
+the controller (its JSON ``~/status``, latched) and the robot (``tool_pose``); the client
+(``grind_motion.start_and_wait``) runs in a process of its own. Behaviour is asserted, with
+generous time bounds only: a pass ends "at once" here if it ends seconds before it could have
+completed.
 """
 from __future__ import annotations
 
@@ -121,14 +121,14 @@ def _demo_csv(tmp_path: Path) -> str:
 
 
 @pytest.fixture()
-def stepper(tmp_path: Path, request):
+def stepper(tmp_path: Path, request, ros_domain: int):
     """``dmp_stepper`` learned from the chamfer CSV on the test's domain; yields (process, probe)."""
-    domain, params = request.param
+    params = request.param
     log = tmp_path / "dmp_stepper.log"
-    proc = start_node(STEPPER, domain, {"demo_csv": _demo_csv(tmp_path), **params}, log)
+    proc = start_node(STEPPER, ros_domain, {"demo_csv": _demo_csv(tmp_path), **params}, log)
     probe = None
     try:
-        probe = PassProbe(domain)
+        probe = PassProbe(ros_domain)
         probe.controller(RUNNING)  # a controller that is up, following set-points
         if not probe.spin_until(lambda: any(s.startswith("idle:") and "geo skill learned" in s
                                             for s in probe.status), 60.0):
@@ -166,15 +166,15 @@ def _wait_pressing(probe: PassProbe, client: subprocess.Popen) -> None:
 
 # -- (i) the controller faults: the stepper ends the pass, the client returns with its reason ----
 
-@pytest.mark.parametrize("stepper", [(58, {"speed": 0.25})], indirect=True)
-def test_a_controller_fault_ends_the_pass_unloaded(stepper) -> None:
+@pytest.mark.parametrize("stepper", [{"speed": 0.25}], indirect=True)
+def test_a_controller_fault_ends_the_pass_unloaded(stepper, ros_domain) -> None:
     """A 28 s pass (speed 0.25) pressing; the controller retracts ("no contact within 30 mm"):
     the stepper ends the pass with zero force and a status naming the controller and its
     reason, the client returns with it, and the next start is refused until the controller is
     out of its fault."""
     _, probe = stepper
     mark = len(probe.status)
-    client = _client(58)
+    client = _client(ros_domain)
     try:
         _wait_pressing(probe, client)
         t_fault = time.monotonic()
@@ -210,7 +210,7 @@ def test_a_controller_fault_ends_the_pass_unloaded(stepper) -> None:
 
 # -- (ii) the robot stops following: the geo progress stalls, the pass ends -----------------------
 
-@pytest.mark.parametrize("stepper", [(59, {"stall_timeout": 1.0})], indirect=True)
+@pytest.mark.parametrize("stepper", [{"stall_timeout": 1.0}], indirect=True)
 def test_a_stalled_progress_ends_the_pass_unloaded(stepper) -> None:
     """Closed loop until the pass presses, then tool_pose stays where the robot stopped (it
     retracted, or is stuck): phase stopping holds the set-point, and after stall_timeout the
@@ -237,7 +237,7 @@ def test_a_stalled_progress_ends_the_pass_unloaded(stepper) -> None:
 
 # -- a stepper frozen for a second resumes where the pass was ----------------------------------
 
-@pytest.mark.parametrize("stepper", [(59, {})], indirect=True)
+@pytest.mark.parametrize("stepper", [{}], indirect=True)
 def test_a_stepper_frozen_for_a_second_resumes_instead_of_jumping_ahead(stepper) -> None:
     """SIGSTOP the stepper for 1 s mid-pass (as a SIGKILLed DDS participant once froze it for
     2 s): the 60 mm/s pass resumes near where it was (a late tick makes up at most
@@ -263,15 +263,15 @@ def test_a_stepper_frozen_for_a_second_resumes_instead_of_jumping_ahead(stepper)
 
 # -- the client watches the controller itself: a stepper that does not still ends its wait ------
 
-@pytest.mark.parametrize("stepper", [(58, {"speed": 0.25, "controller_status_topic": "''", "stall_timeout": 0.0})],
+@pytest.mark.parametrize("stepper", [{"speed": 0.25, "controller_status_topic": "''", "stall_timeout": 0.0}],
                          indirect=True)
-def test_the_client_ends_its_wait_on_a_controller_fault_by_itself(stepper) -> None:
+def test_the_client_ends_its_wait_on_a_controller_fault_by_itself(stepper, ros_domain) -> None:
     """With the stepper blind to the controller (controller_status_topic '') and no stall check,
     only the client sees the fault: it returns, saying what the controller reported and that the
     stepper still streams, while the stepper carries on until it is stopped."""
     _, probe = stepper
     mark = len(probe.status)
-    client = _client(58)
+    client = _client(ros_domain)
     try:
         _wait_pressing(probe, client)
         t_fault = time.monotonic()
@@ -295,8 +295,8 @@ def test_the_client_ends_its_wait_on_a_controller_fault_by_itself(stepper) -> No
     probe.assert_stream_ended_unloaded()
 
 
-@pytest.mark.parametrize("stepper", [(59, {"speed": 0.25})], indirect=True)
-def test_the_client_ends_its_wait_on_a_controller_fault_when_the_stepper_hangs(stepper) -> None:
+@pytest.mark.parametrize("stepper", [{"speed": 0.25}], indirect=True)
+def test_the_client_ends_its_wait_on_a_controller_fault_when_the_stepper_hangs(stepper, ros_domain) -> None:
     """The stepper hangs (SIGSTOP) mid-pass, then the controller faults (its set-point watchdog
     would retract): the client does not wait for the 5 s silence timeout; it says what the
     controller reported and that the stepper went silent. Resumed, the stepper ends the pass."""
@@ -304,7 +304,7 @@ def test_the_client_ends_its_wait_on_a_controller_fault_when_the_stepper_hangs(s
 
     proc, probe = stepper
     mark = len(probe.status)
-    client = _client(59)
+    client = _client(ros_domain)
     stopped = False
     try:
         _wait_pressing(probe, client)

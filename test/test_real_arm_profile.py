@@ -2,7 +2,7 @@
 lbr_fri_ros2_stack's (``config/profiles/lbr_fri_ros2_stack.yaml``: ``/lbr/...`` topics,
 ``lbr_A1`` ... ``lbr_A7``, Float64MultiArray commands, a wrench estimated from joint torques in
 ``lbr_link_ee`` at 100 Hz, the controller at 100 Hz in its force-estimate mode), each in a
-lockstep cell of its own (ROS_DOMAIN_IDs 99 and 100), side by side. The lbr grind must come
+lockstep cell of its own (on a ROS_DOMAIN_ID of its own), side by side. The lbr grind must come
 within 2x of the default's force error and 1.5x of its orientation error (lockstep: the same on
 any load). The default's drive interpolates the 125 Hz commands (sim_bridge command_ramp), which
 took its force error from 0.40 to 0.29 N; the lbr path's 100 Hz loop on a 10 Hz estimate stays at
@@ -28,7 +28,7 @@ pytestmark = pytest.mark.cell
 
 ROOT = Path(__file__).resolve().parents[1]
 BAGS = ROOT / "bags" / "curved_raster"
-CELLS = {"default": 99, "lbr_fri_ros2_stack": 100}
+PROFILES = ("default", "lbr_fri_ros2_stack")  # a cell each
 COMMON = "tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,clock"
 TOPICS = {"default": "ft_sensor/wrench,joint_commands," + COMMON,
           "lbr_fri_ros2_stack": "sim/wrench,/lbr/force_torque_broadcaster/wrench,/lbr/joint_states,"
@@ -44,9 +44,8 @@ def _sh(domain: int, *args, timeout: float = 240) -> subprocess.CompletedProcess
     return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=_env(domain))
 
 
-def _grind_in(profile: str, run: Path) -> dict:
-    """Bring a lockstep cell up with ``profile``, encode the shipped passes, grind, measure."""
-    domain = CELLS[profile]
+def _grind_in(profile: str, run: Path, domain: int) -> dict:
+    """Bring a lockstep cell up with ``profile`` on ``domain``, encode the shipped passes, grind, measure."""
     extra = [] if profile == "default" else ["--profile", profile]
     up = _sh(domain, ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", domain,
              "--record-topics", TOPICS[profile], "--lockstep", *extra)
@@ -64,9 +63,9 @@ def _grind_in(profile: str, run: Path) -> dict:
 
 
 @pytest.mark.skipif(not BAGS.is_dir(), reason="bags/curved_raster not shipped")
-def test_the_lbr_profile_grinds_within_2x_of_the_default(tmp_path):
+def test_the_lbr_profile_grinds_within_2x_of_the_default(tmp_path, new_ros_domain):
     with ThreadPoolExecutor(max_workers=2) as pool:
-        jobs = {p: pool.submit(_grind_in, p, tmp_path / p) for p in CELLS}
+        jobs = {p: pool.submit(_grind_in, p, tmp_path / p, new_ros_domain()) for p in PROFILES}
         metrics = {p: job.result() for p, job in jobs.items()}
     base, lbr = metrics["default"], metrics["lbr_fri_ros2_stack"]
     for m in (base, lbr):
@@ -83,14 +82,14 @@ def test_the_lbr_profile_grinds_within_2x_of_the_default(tmp_path):
     (("sensor_frame_is: iiwa_flange", "sensor_frame_is: lbr_link_ee"), "'lbr_link_ee' not in the robot model"),
     (("lbr_A6, lbr_A7]", "lbr_A6]"), "1 joint name(s) missing"),
 ], ids=["unknown frame", "missing joint"])
-def test_a_bad_profile_is_refused_at_start_with_what_is_wrong(edit, said):
+def test_a_bad_profile_is_refused_at_start_with_what_is_wrong(edit, said, ros_domain):
     text = (ROOT / "config/profiles/lbr_fri_ros2_stack.yaml").read_text()
     assert edit[0] in text
     with tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False) as fh:
         fh.write(text.replace(*edit))
     try:
         for node in ("impedance_controller", "sim_bridge"):
-            r = _sh(CELLS["default"], ROOT / ".venv/bin" / node, "--ros-args", "--params-file",
+            r = _sh(ros_domain, ROOT / ".venv/bin" / node, "--ros-args", "--params-file",
                     ROOT / "config" / f"{node}.yaml", "--params-file", fh.name, timeout=60)
             assert r.returncode != 0, node
             assert said in r.stdout + r.stderr, (node, r.stderr[-1500:])

@@ -1,7 +1,7 @@
 """demo_recorder as its own process: three ~1 kHz streams from a probe, start/stop, signals, SIGKILL.
 
 Counts are compared exactly with what the probe published; bags are read back with rosbags and,
-separately, with mcap + mcap_ros2. Domain ids 30-35.
+separately, with mcap + mcap_ros2. Each test on its own ROS_DOMAIN_ID (``ros_domain``).
 """
 from __future__ import annotations
 
@@ -56,12 +56,11 @@ def wait_matched_publishers(probe: Probe, topic: str, want: int, timeout: float 
 
 
 @pytest.fixture()
-def cell(request, tmp_path: Path):
+def cell(tmp_path: Path, ros_domain: int):
     """A recorder process and a probe on the test's own domain; both ended afterwards."""
-    domain = request.param
     log = tmp_path / "recorder.log"
-    proc = start_node("demo_recorder", domain, {"output_dir": str(tmp_path / "bags"), "prefix": "demo"}, log)
-    probe = Probe(domain)
+    proc = start_node("demo_recorder", ros_domain, {"output_dir": str(tmp_path / "bags"), "prefix": "demo"}, log)
+    probe = Probe(ros_domain)
     streams = StreamPublisher(probe)
     try:
         streams.wait_matched()
@@ -88,7 +87,6 @@ def _counts_mcap(bag: Path) -> tuple[dict[str, int], list[float]]:
     return counts, forces
 
 
-@pytest.mark.parametrize("cell", [30], indirect=True)
 def test_start_stop_records_one_bag_each_with_every_message(cell) -> None:
     proc, probe, streams, log = cell
     not_rec = probe.call("/demo_recorder/stop")
@@ -128,7 +126,7 @@ def test_start_stop_records_one_bag_each_with_every_message(cell) -> None:
     assert proc.poll() is None  # still running
 
 
-@pytest.mark.parametrize("cell,sig", [(31, signal.SIGINT), (32, signal.SIGTERM)], indirect=["cell"])
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_signal_closes_bag_completely(cell, sig: int) -> None:
     proc, probe, streams, log = cell
     bag = bag_path_of(probe.call("/demo_recorder/start"))
@@ -144,7 +142,6 @@ def test_signal_closes_bag_completely(cell, sig: int) -> None:
     assert "closed" in read_log(log)
 
 
-@pytest.mark.parametrize("cell", [33], indirect=True)
 def test_sigkill_loses_at_most_half_a_second(cell) -> None:
     proc, probe, streams, log = cell
     bag = bag_path_of(probe.call("/demo_recorder/start"))
@@ -182,9 +179,9 @@ def test_sigkill_loses_at_most_half_a_second(cell) -> None:
     assert forces == [-float(i) for i in range(len(forces))]  # a gap-free prefix
 
 
-def test_bad_parameter_is_one_clear_error(tmp_path: Path) -> None:
+def test_bad_parameter_is_one_clear_error(tmp_path: Path, ros_domain: int) -> None:
     log = tmp_path / "rec.log"
-    proc = start_node("demo_recorder", 34, {"compression": "brotli", "output_dir": str(tmp_path)}, log)
+    proc = start_node("demo_recorder", ros_domain, {"compression": "brotli", "output_dir": str(tmp_path)}, log)
     try:
         code = wait_exit(proc, 20.0)
     finally:
@@ -193,15 +190,16 @@ def test_bad_parameter_is_one_clear_error(tmp_path: Path) -> None:
     assert "compression: 'brotli' is not one of zstd, lz4, none" in read_log(log)
 
 
-def test_auto_qos_follows_the_publishers(tmp_path: Path) -> None:
+def test_auto_qos_follows_the_publishers(tmp_path: Path, ros_domain: int) -> None:
     """auto: reliable while every publisher is reliable; best effort once a best-effort one joins."""
     from geometry_msgs.msg import PoseStamped
 
     from bag_ros_helpers import BEST_EFFORT, RELIABLE
 
     log = tmp_path / "rec.log"
-    proc = start_node("demo_recorder", 35, {"output_dir": str(tmp_path / "bags"), "topics": ["tool_pose"]}, log)
-    probe = Probe(35)
+    proc = start_node("demo_recorder", ros_domain, {"output_dir": str(tmp_path / "bags"), "topics": ["tool_pose"]},
+                      log)
+    probe = Probe(ros_domain)
     try:
         rel = probe.node.create_publisher(PoseStamped, "tool_pose", RELIABLE)
         assert probe.spin_until(lambda: rel.get_subscription_count() >= 1, 20.0), read_log(log)

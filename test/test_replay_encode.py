@@ -16,7 +16,6 @@ from geo_dmp_ros.nodes.surface_encoder import read_demonstrations
 
 pytestmark = pytest.mark.cell
 
-DOMAIN = 81  # surface node tests use 80-81
 #: The middle three of the five shipped raster passes (two of them run backwards), 34 s of replay.
 BAGS = sorted((Path(__file__).resolve().parents[1] / "bags" / "curved_raster").glob("pass_*"))[1:4]
 #: Recorded speed: at 2.5x (a 2.5 kHz wrench) a busy machine made the encoder's Python executor
@@ -25,11 +24,11 @@ RATE = 1.0
 
 
 @pytest.fixture(scope="module")
-def encoder(tmp_path_factory):
+def encoder(tmp_path_factory, module_ros_domain):
     tmp = tmp_path_factory.mktemp("replay_encode")
-    proc = start_node("surface_encoder", DOMAIN, {"model_path": str(tmp / "model.npz"), "load_on_start": False},
-                      tmp / "enc.log")
-    probe = Probe(DOMAIN)
+    proc = start_node("surface_encoder", module_ros_domain,
+                      {"model_path": str(tmp / "model.npz"), "load_on_start": False}, tmp / "enc.log")
+    probe = Probe(module_ros_domain)
     try:
         yield {"tmp": tmp, "probe": probe, "proc": proc}
     finally:
@@ -37,11 +36,11 @@ def encoder(tmp_path_factory):
         stop_process(proc)
 
 
-def replay(tmp: Path, bag: Path) -> None:
+def replay(tmp: Path, bag: Path, domain: int) -> None:
     log = tmp / f"play_{bag.name}.log"
     # wait_for_subscribers: the encoder's subscriptions are matched before the first message
     # goes out (a busy machine takes seconds to discover a new process).
-    player = start_node("bag_player", DOMAIN, {"bag": str(bag), "rate": RATE, "exit_when_done": True,
+    player = start_node("bag_player", domain, {"bag": str(bag), "rate": RATE, "exit_when_done": True,
                                                "wait_for_subscribers": 1}, log)
     try:
         assert wait_exit(player, 60) == 0, read_log(log)
@@ -65,13 +64,13 @@ def test_capture_refuses_out_of_order_calls_and_empty_captures(encoder):
     assert not res.success and "no demonstrations given" in res.message
 
 
-def test_replayed_bags_encode_the_same_model_as_the_bag_files(encoder):
+def test_replayed_bags_encode_the_same_model_as_the_bag_files(encoder, module_ros_domain):
     probe, tmp = encoder["probe"], encoder["tmp"]
     assert len(BAGS) == 3
     res = probe.call("/surface_encoder/capture_start", timeout=20)
     assert res.success, res.message
     for bag in BAGS:
-        replay(tmp, bag)
+        replay(tmp, bag, module_ros_domain)
     res = probe.call("/surface_encoder/capture_stop", timeout=30)
     assert res.success, res.message + read_log(tmp / "enc.log")
     captured = res.message

@@ -1,5 +1,6 @@
 """surface_encoder and trajectory_generator as separate processes: encode bags, plan grinds,
-refuse bad requests with reasons, keep the previous model when an encode fails."""
+refuse bad requests with reasons, keep the previous model when an encode fails (on the module's
+``module_ros_domain``)."""
 from __future__ import annotations
 
 import math
@@ -19,12 +20,11 @@ from geo_dmp_ros.nodes.reference_msgs import cloud_to_reference
 
 pytestmark = pytest.mark.cell
 
-DOMAIN = 80
 LATCHED = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 @pytest.fixture(scope="module")
-def cell(tmp_path_factory):
+def cell(tmp_path_factory, module_ros_domain):
     tmp = tmp_path_factory.mktemp("surface_nodes")
     part = get_freeform_part("gentle")
     style = SURFACE_EXPERIMENT_STYLE.replace(pass_spacing=0.04, repeats=1, rate=250.0)
@@ -32,10 +32,11 @@ def cell(tmp_path_factory):
     for i, d in enumerate(demos):
         write_demo_bag(tmp / "demos" / f"pass_{i}", d)
     procs = [
-        start_node("surface_encoder", DOMAIN, {"demo_dir": str(tmp / "demos"), "model_path": str(tmp / "model.npz")}, tmp / "enc.log"),
-        start_node("trajectory_generator", DOMAIN, {"feed": 0.05}, tmp / "gen.log"),
+        start_node("surface_encoder", module_ros_domain,
+                   {"demo_dir": str(tmp / "demos"), "model_path": str(tmp / "model.npz")}, tmp / "enc.log"),
+        start_node("trajectory_generator", module_ros_domain, {"feed": 0.05}, tmp / "gen.log"),
     ]
-    probe = Probe(DOMAIN)
+    probe = Probe(module_ros_domain)
     status: list[str] = []
     refs: list[PointCloud2] = []
     probe.node.create_subscription(String, "/trajectory_generator/status", lambda m: status.append(m.data), LATCHED)
