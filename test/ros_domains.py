@@ -1,7 +1,7 @@
 """ROS_DOMAIN_IDs for the multi-process tests, each held by one test at a time across processes.
 
-A :class:`DomainPool` hands out ids from 1-101 (the valid ROS_DOMAIN_IDs on Linux are 0-101;
-0 is left to a user's own ROS session). An id is held by an exclusive, non-blocking
+A :class:`DomainPool` hands out ids from 1-101 but the benches' defaults (the valid
+ROS_DOMAIN_IDs on Linux are 0-101; 0 is left to a user's own ROS session). An id is held by an exclusive, non-blocking
 ``fcntl.flock`` on ``<lock_dir>/<id>.lock`` (the file stays; the lock goes with the file
 descriptor, so a killed run frees its ids), so two runs of the suite at the same time, or a
 test and the allocator's own unit test, never share a domain. Within a run the pool walks the
@@ -20,8 +20,13 @@ from typing import Iterator, Sequence
 
 #: Where the lock files live: one per id, shared by every run of the suite on this machine.
 LOCK_DIR = Path("/tmp/geo_dmp_ros_domains")
-#: The ids handed out: ROS's 0-101 on Linux, without 0.
-DOMAIN_IDS = range(1, 102)
+#: The benches' default ROS_DOMAIN_IDs (``geo-dmp bench sim``, ``recorder``, ``cell``, ``nodes``,
+#: ``faults``; test_ros_domains checks them against the CLI): a bench run on its default beside
+#: the suite never shares a domain with a test.
+BENCH_DEFAULTS = (29, 47, 60, 61, 62, 63, 69, 101)
+#: The ids handed out: ROS's 0-101 on Linux, without 0 (a user's own ROS session) and the
+#: benches' defaults.
+DOMAIN_IDS = [d for d in range(1, 102) if d not in BENCH_DEFAULTS]
 
 
 class NoFreeDomain(RuntimeError):

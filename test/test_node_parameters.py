@@ -5,8 +5,8 @@ a refused change leaves the node as it was, an accepted one takes effect, and th
 callback alone (what rclpy calls before it stores the values, and may still be followed by a
 refusal) changes nothing the node runs on.
 
-The nodes are constructed in this process on a fresh default context (ROS_DOMAIN_ID 29,
-discovery on this machine only; no other test uses 29), never spun: ``set_parameters`` calls
+The nodes are constructed in this process on a fresh default context (on the test's own
+ROS_DOMAIN_ID, from the ``ros_domain`` fixture), never spun: ``set_parameters`` calls
 the callbacks directly, as the parameter service does. Their signal handlers are put back
 afterwards.
 """
@@ -30,14 +30,12 @@ from geo_dmp_ros.core.demonstration import Demonstration  # noqa: E402
 from geo_dmp_ros.io.csv_io import write_demo_csv  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-#: This module's ROS_DOMAIN_ID (nodes constructed, never spun).
-DOMAIN = 29
 #: A shipped bag for bag_player (it refuses to start without one).
 BAG = ROOT / "bags" / "chamfer" / "edge"
 
 
 @pytest.fixture()
-def construct() -> Iterator[Callable[..., Node]]:
+def construct(ros_domain: int) -> Iterator[Callable[..., Node]]:
     """``construct(factory, *ros_args)``: rclpy initialised with ``ros_args`` (no real-time
     priority for any thread), the node made; destroyed, rclpy shut down and this process's
     SIGINT/SIGTERM handlers restored afterwards."""
@@ -46,7 +44,7 @@ def construct() -> Iterator[Callable[..., Node]]:
 
     def make(factory: Callable[[], Node], *ros_args: str) -> Node:
         assert not made, "one node per test"
-        rclpy.init(args=["--ros-args", "-p", "thread_priority:=0", *ros_args], domain_id=DOMAIN,
+        rclpy.init(args=["--ros-args", "-p", "thread_priority:=0", *ros_args], domain_id=ros_domain,
                    signal_handler_options=SignalHandlerOptions.NO)
         made.append(factory())
         return made[0]

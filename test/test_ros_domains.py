@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from ros_domains import DOMAIN_IDS, DomainPool, NoFreeDomain
+from ros_domains import BENCH_DEFAULTS, DOMAIN_IDS, DomainPool, NoFreeDomain
 
 #: Holds an exclusive flock on argv[1] until its stdin is closed (another run of the suite).
 HOLDER = """
@@ -66,8 +66,16 @@ def _stop_holder(proc: subprocess.Popen) -> None:
             proc.wait(5)
 
 
-def test_the_pool_is_ros_s_range_without_zero() -> None:
-    assert list(DOMAIN_IDS) == list(range(1, 102))
+def test_the_pool_is_ros_s_range_without_zero_and_the_benches_defaults() -> None:
+    from geo_dmp_ros.bench.sim import BENCH_DOMAIN_ID as sim
+    from geo_dmp_ros.cli.bag_cmds import BENCH_DOMAIN_ID as recorder
+    from geo_dmp_ros.cli.cell_cmds import DEFAULT_DOMAINS, parse_domains
+    from geo_dmp_ros.cli.fault_cmds import BENCH_DOMAIN_ID as faults
+    from geo_dmp_ros.cli.node_cmds import BENCH_DOMAIN_ID as nodes
+
+    benches = {sim, recorder, faults, nodes, *parse_domains(DEFAULT_DOMAINS)}
+    assert benches == set(BENCH_DEFAULTS)
+    assert list(DOMAIN_IDS) == [d for d in range(1, 102) if d not in benches]
 
 
 def test_two_allocations_differ_and_are_held(tmp_path: Path) -> None:

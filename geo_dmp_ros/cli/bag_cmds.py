@@ -112,10 +112,15 @@ def _run_bag(args: argparse.Namespace) -> int:
 
 # -- bench recorder -----------------------------------------------------------------------------
 
+#: The recorder bench's default ROS_DOMAIN_ID.
+BENCH_DOMAIN_ID = 47
+
+
 def _add_bench_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=60.0, help="seconds of publishing (default 60; 600 for the soak)")
     p.add_argument("--rate", type=float, default=1000.0, help="rate of each of the three publishers, Hz")
-    p.add_argument("--domain", type=int, default=47, help="ROS_DOMAIN_ID of the run (default 47)")
+    p.add_argument("--domain", type=int, default=BENCH_DOMAIN_ID,
+                   help=f"ROS_DOMAIN_ID of the run (default {BENCH_DOMAIN_ID})")
     p.add_argument("--sample", type=float, default=1.0, help="recorder RSS/CPU sampling period, s")
     p.add_argument("--qos-depth", type=int, default=None, help="recorder history depth (default: the node's)")
     p.add_argument("--reliability", choices=("best_effort", "reliable"), default="best_effort",

@@ -6,7 +6,7 @@ import argparse
 
 from .main import CliError, Command
 
-DEFAULT_DOMAINS = "60-63"  # the smoke test uses 64
+DEFAULT_DOMAINS = "60-63"
 
 
 def parse_domains(text: str) -> list[int]:

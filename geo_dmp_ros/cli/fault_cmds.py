@@ -16,7 +16,7 @@ import time
 from ..bench.output import write_json
 from .main import CliError, Command
 
-BENCH_DOMAIN_ID = 101  # the fault bench's own ROS_DOMAIN_ID (the fault tests use 90-95)
+BENCH_DOMAIN_ID = 101  # the fault bench's own ROS_DOMAIN_ID
 
 
 def _add_args(p: argparse.ArgumentParser) -> None:
