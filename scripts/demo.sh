@@ -16,9 +16,11 @@
 #      more, which takes the main job past 10 minutes here)              -> OUT/report/
 # Usage: scripts/demo.sh [OUT] [--passes N] [--coverage-width M] [--skip-offline] [--skip-surface] [--lockstep]
 #          [--videos]
-# --lockstep runs every cell in lockstep (simulated time waits for the controller: the grinds'
-# results do not depend on the machine's load; see scripts/cell_up.sh). The default is real
-# time, as a real arm runs.
+# The chamfer's demonstration is always recorded in a lockstep cell (simulated time waits for
+# the controller; see scripts/cell_up.sh): its timing, which the time-based Quat-DMP follows,
+# is then the same in every run, whatever the load, and it takes no longer here than in real
+# time. Everything else runs in real time, as a real arm runs; --lockstep runs every cell in
+# lockstep (the grinds' results then do not depend on the machine's load either).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
@@ -149,9 +151,9 @@ say "3/4 chamfer cell: C-shaped part, pen tool"
 ccell="$out/chamfer_cell"
 rm -rf "$ccell"
 cells+=("$ccell")
-"$s/cell_up.sh" "$ccell" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" "${lockstep[@]}" \
+"$s/cell_up.sh" "$ccell" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" --lockstep \
   --demo-param pattern:=chamfer
-say "   demonstrating the edge"
+say "   demonstrating the edge (in lockstep)"
 demo_bag=$("$s/record_demos.sh" "$ccell" --passes 1 --retries 2)
 "$s/cell_down.sh" "$ccell"
 mkdir -p "$ccell/grinds"
