@@ -225,3 +225,30 @@ def test_scripts_refuse_bad_arguments(tmp_path: Path, script: str, args: list[st
     assert out.returncode == code, out.stderr
     assert says in out.stderr
     assert not (tmp_path / "run" / "pids").exists() or not list((tmp_path / "run" / "pids").glob("*.pid"))
+
+
+@pytest.mark.cell
+def test_two_lockstep_demonstrations_are_the_same(tmp_path: Path, ros_domain: int) -> None:
+    """The same pass demonstrated in two lockstep cells is the same trajectory in simulated
+    time (the player counts from the pass's first cycle, not from the stamps' wall-clock
+    origin, whose rounding moved its segment ends by a cycle from one start-up to the next)."""
+    demos = []
+    for k in range(2):
+        run = tmp_path / f"run{k}"
+        up = _script("cell_up.sh", str(run), "--part", "gentle", "--domain", str(ros_domain),
+                     "--demo-param", "margin:=0.08", "--record-topics", "ft_sensor/wrench,tool_pose", "--lockstep")
+        try:
+            assert up.returncode == 0, up.stderr + _logs(run)
+            rec = _script("record_demos.sh", str(run), "--passes", "1", "--timeout", "60")
+            assert rec.returncode == 0, rec.stderr + _logs(run)
+            demos.append(read_demo_bag(Path(rec.stdout.split()[0])))
+        finally:
+            assert _script("cell_down.sh", str(run)).returncode == 0
+    # Simulated time from the first contact (the recordings start and stop at wall-clock times).
+    rel = [np.round(d.t - d.t[np.flatnonzero(d.fn > 2.0)[0]], 4) for d in demos]
+    common, ia, ib = np.intersect1d(rel[0], rel[1], return_indices=True)
+    contact = [int((d.fn > 2.0).sum()) for d in demos]
+    assert contact[0] == contact[1] and len(common) >= contact[0], (contact, len(common))
+    gap = np.abs(demos[0].p[ia] - demos[1].p[ib]).max()
+    assert gap < 5e-5, f"the two demonstrations differ by {gap * 1e3:.3f} mm"
+    assert np.abs(demos[0].fn[ia] - demos[1].fn[ib]).max() < 0.05

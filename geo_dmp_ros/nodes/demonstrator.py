@@ -364,6 +364,7 @@ class Demonstrator(Node):
             nxt = time.monotonic()
             period_ns = int(round(1e9 / self.rate))
             cycle_ns = -1
+            origin_ns: int | None = None  # lockstep: the pass's first cycle, the player's time 0
             while not self._stop.is_set():
                 fn, p, _ = self._feedback()
                 if self.lockstep:
@@ -377,7 +378,13 @@ class Demonstrator(Node):
                             continue
                     else:
                         cycle_ns, nxt = self._pose_stamp_ns, time.monotonic()
-                    now = (cycle_ns + period_ns) * 1e-9
+                    # The player's clock counts from the pass's first cycle, in whole ns: the
+                    # stamps count from the wall clock at start-up (~1.8e9 s), where a double
+                    # resolves only ~0.2 us, so its "held for 0.2 s yet?" came out a cycle
+                    # early or late with the start-up time, and lockstep demonstrations differed.
+                    if origin_ns is None:
+                        origin_ns = cycle_ns
+                    now = (cycle_ns + period_ns - origin_ns) * 1e-9
                     stamp = conv.stamp_from_ns(cycle_ns + period_ns)
                 else:
                     now = time.monotonic()
