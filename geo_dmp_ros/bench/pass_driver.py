@@ -36,11 +36,15 @@ class PassRecord:
     bag: str = ""
     start_call_ns: int = 0
     start_message: str = ""
-    final_status: str = ""  # how the stepper said the pass ended ("state: reason")
-    final: Status | None = None  # the same, with its counts
+    final: Status | None = None  # how the stepper said the pass ended, with its counts
     recorder_stop: str = ""
     statuses: list[Status] = field(default_factory=list)
     hover_s: float = 0.0
+
+    @property
+    def final_status(self) -> str:
+        """:attr:`final` as a person reads it ("state: reason"; "" before the end)."""
+        return self.final.text if self.final is not None else ""
 
 
 class PassFailed(RuntimeError):
@@ -193,7 +197,7 @@ class PassDriver:
                         if not began[0]:
                             raise PassFailed(f"the pass ended before it ran: {s.text}")
                         on_edge("end")
-                        rec.final_status, rec.final = s.text, s
+                        rec.final = s
                         return True
                 # A stepper that does not watch the controller would wait for a retracted arm
                 # (phase stopping) until the timeout: give it FAULT_GRACE s to end the pass.

@@ -393,8 +393,10 @@ class Demonstrator(Node):
                 segment = player.segment or "idle"
                 if segment != self._state:  # a few times a pass: the stream's period allows it
                     self._state = segment
-                    self._status_pub.publish(segment, f"playing {player.demo_pass.description}",
-                                             part=self._config["part"], demonstrations=self._count, last=self._last)
+                    if player.segment:  # the end is published with its result, by _run
+                        self._status_pub.publish(segment, f"playing {player.demo_pass.description}",
+                                                 part=self._config["part"], demonstrations=self._count,
+                                                 last=self._last)
                 conv.pose_stamped(cmd.p, cmd.q, self.world_frame, stamp, pose_msg)
                 wrench_msg.header.stamp, wrench_msg.header.frame_id = stamp, self.tool_frame
                 conv.desired_wrench(cmd.fn, wrench_msg.wrench)

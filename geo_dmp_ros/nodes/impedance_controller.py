@@ -298,7 +298,7 @@ class ImpedanceController(Node):
         self._fn_target = 0.0
         self._last_pose: tuple[np.ndarray, np.ndarray] | None = None  # jump reference
         self._last_cmd: np.ndarray | None = None
-        self._status_key: tuple = ()
+        self._last_status: dict[str, Any] = {}  # the last one published
         self._log_times: dict[tuple[str, str], float] = {}
 
         qos = SENSOR
@@ -837,17 +837,15 @@ class ImpedanceController(Node):
 
     def _publish_status(self, force: bool = False) -> None:
         status = self._status()
-        key = (status["state"], status["reason"], status["phase"], status["enabled"], status["retract_done"],
-               tuple(status["rejected"]))
-        if key == self._status_key and not force:
+        if status == self._last_status and not force:
             return
-        if status["state"] != (self._status_key[0] if self._status_key else None):
+        if status["state"] != self._last_status.get("state"):
             text = f"state {status['state']}" + (f": {status['reason']}" if status["reason"] else "")
             if status["state"] in ("running", "holding"):
                 self.get_logger().info(text)
             else:
                 self.get_logger().warning(text)
-        self._status_key = key
+        self._last_status = status
         self.pub_status.publish(**status)
 
     def _publish_diagnostics(self) -> None:
