@@ -230,8 +230,9 @@ def test_scripts_refuse_bad_arguments(tmp_path: Path, script: str, args: list[st
 @pytest.mark.cell
 def test_two_lockstep_demonstrations_are_the_same(tmp_path: Path, ros_domain: int) -> None:
     """The same pass demonstrated in two lockstep cells is the same trajectory in simulated
-    time (the player counts from the pass's first cycle, not from the stamps' wall-clock
-    origin, whose rounding moved its segment ends by a cycle from one start-up to the next)."""
+    time: the player counts from the pass's first cycle (differences of seconds since the
+    bridge's start-up rounded its segment ends a cycle either way), and each cycle takes the
+    force stamped at it, not the newest reading (the simulation steps on while it answers)."""
     demos = []
     for k in range(2):
         run = tmp_path / f"run{k}"
@@ -250,5 +251,9 @@ def test_two_lockstep_demonstrations_are_the_same(tmp_path: Path, ros_domain: in
     contact = [int((d.fn > 2.0).sum()) for d in demos]
     assert contact[0] == contact[1] and len(common) >= contact[0], (contact, len(common))
     gap = np.abs(demos[0].p[ia] - demos[1].p[ib]).max()
-    assert gap < 5e-5, f"the two demonstrations differ by {gap * 1e3:.3f} mm"
-    assert np.abs(demos[0].fn[ia] - demos[1].fn[ib]).max() < 0.05
+    force_gap = np.abs(demos[0].fn[ia] - demos[1].fn[ib]).max()
+    print(f"lockstep demonstrations: {len(common)} common samples, gap {gap * 1e6:.3f} um, {force_gap:.5f} N")
+    # Measured under a busy core: <= 0.012 um and 1e-5 N; the wrench read as it came (before
+    # each cycle took the reading stamped at it) gave 89 um in CI.
+    assert gap < 5e-6, f"the two demonstrations differ by {gap * 1e6:.3f} um"
+    assert force_gap < 0.01, f"the two demonstrations' forces differ by {force_gap:.4f} N"

@@ -14,7 +14,9 @@ Topics (relative names)
 - sub ``tool_pose`` (geometry_msgs/PoseStamped, world), ``ft_sensor/wrench`` (geometry_msgs/
   WrenchStamped, environment on tool: fn = -force.z); best effort, depth 1, and polled for the
   latest sample by the worker rather than called back per message (the 1 kHz wrench would
-  otherwise cost a tenth of a core)
+  otherwise cost a tenth of a core). In lockstep the wrench is kept to depth 32 and each cycle
+  takes the reading stamped at its tool_pose (the simulation steps on meanwhile), so a
+  demonstration is the same whatever the load
 - pub ``grind/desired_pose`` (geometry_msgs/PoseStamped, world), ``grind/desired_wrench``
   (geometry_msgs/WrenchStamped, force.z = desired normal force), only while a pass or a move
   is being played (so another node, e.g. the dmp_stepper, can drive the cell otherwise)
@@ -55,6 +57,7 @@ from __future__ import annotations
 
 import threading
 import time
+from collections import deque
 from typing import Any, Sequence
 
 import numpy as np
@@ -72,7 +75,7 @@ from ..core.demo_pass import DemoPass
 from ..sim.pass_player import PassPlayer
 from . import conversions as conv
 from .intake import IntakeGroup
-from .qos import LATEST, SENSOR
+from .qos import LATEST, SENSOR, best_effort
 from .realtime import checked_priority, promoted
 from .runner import run_node
 from .status import Status, StatusPublisher
@@ -80,6 +83,9 @@ from .status import Status, StatusPublisher
 #: Parameters that choose the passes (a change restarts the walk through the lines).
 PASS_PARAMETERS = ("part", "pattern", "pass_index", "n_passes", "step_over", "direction", "margin",
                    "seed", "speed")
+
+# Lockstep: the wrench readings kept, more than a control cycle's steps (8 at 1 kHz / 125 Hz).
+LOCKSTEP_WRENCH_QOS = best_effort(32)
 
 
 class Demonstrator(Node):
@@ -122,6 +128,7 @@ class Demonstrator(Node):
         self._pose: tuple[np.ndarray, np.ndarray, float] | None = None  # p, q, monotonic time
         self._pose_stamp_ns = -1  # header stamp of the newest tool_pose taken
         self._fn: tuple[float, float] | None = None  # fn, monotonic time
+        self._fn_stamps: deque[tuple[int, float]] = deque(maxlen=LOCKSTEP_WRENCH_QOS.depth)  # lockstep: (stamp ns, fn)
         self._busy = threading.Lock()
         self._count = 0
         self._state = "idle"
@@ -135,7 +142,11 @@ class Demonstrator(Node):
         polled = IntakeGroup()
         self._sub_pose = self.create_subscription(PoseStamped, "tool_pose", lambda _m: None, LATEST,
                                                   callback_group=polled)
-        self._sub_wrench = self.create_subscription(WrenchStamped, "ft_sensor/wrench", lambda _m: None, LATEST,
+        # In lockstep the simulation runs on to the next cycle while the worker answers this one,
+        # so the newest wrench is any of the next cycle's steps: the worker keeps the recent ones
+        # and takes the one stamped at the cycle (see _cycle_force).
+        self._sub_wrench = self.create_subscription(WrenchStamped, "ft_sensor/wrench", lambda _m: None,
+                                                    LOCKSTEP_WRENCH_QOS if self.lockstep else LATEST,
                                                     callback_group=polled)
         self.pub_pose = self.create_publisher(PoseStamped, "grind/desired_pose", qos)
         self.pub_wrench = self.create_publisher(WrenchStamped, "grind/desired_wrench", qos)
@@ -230,17 +241,22 @@ class Demonstrator(Node):
 
     # -- feedback -----------------------------------------------------------------------------
     @staticmethod
-    def _take_latest(sub: Subscription) -> Any:
-        msg = None
+    def _take_all(sub: Subscription) -> list[Any]:
+        msgs = []
         while True:
             try:
                 with sub.handle:
                     taken = sub.handle.take_message(sub.msg_type, False)
             except InvalidHandle:  # destroyed while shutting down
-                return None
+                return msgs
             if taken is None:
-                return msg
-            msg = taken[0]
+                return msgs
+            msgs.append(taken[0])
+
+    @classmethod
+    def _take_latest(cls, sub: Subscription) -> Any:
+        msgs = cls._take_all(sub)
+        return msgs[-1] if msgs else None
 
     def _feedback(self) -> tuple[float | None, np.ndarray | None, np.ndarray | None]:
         """The latest measured normal force (N) and TCP pose (p, q wxyz), None where missing
@@ -253,17 +269,31 @@ class Demonstrator(Node):
                 if np.isfinite(p).all() and np.isfinite(q).all() and abs(np.linalg.norm(q) - 1.0) < 1e-2:
                     self._pose = (p, q, now)
                     self._pose_stamp_ns = conv.stamp_to_ns(pose.header.stamp)
-            wrench = self._take_latest(self._sub_wrench)
-            if wrench is not None:
+            for wrench in self._take_all(self._sub_wrench):
                 fn = conv.measured_normal_force(wrench.wrench)
                 if np.isfinite(fn):
                     self._fn = (fn, now)
+                    self._fn_stamps.append((conv.stamp_to_ns(wrench.header.stamp), fn))
             pose_t, fn_t = self._pose, self._fn
         fresh_pose = pose_t is not None and now - pose_t[2] < self.feedback_timeout
         fresh_fn = fn_t is not None and now - fn_t[1] < self.feedback_timeout
         return (fn_t[0] if fresh_fn else None,  # type: ignore[index]
                 pose_t[0] if fresh_pose else None,  # type: ignore[index]
                 pose_t[1] if fresh_pose else None)  # type: ignore[index]
+
+    def _cycle_force(self, cycle_ns: int) -> float | None:
+        """Lockstep: the measured normal force (N) of the simulation step at ``cycle_ns`` (the
+        newest reading stamped at or before it), waiting up to ``feedback_timeout`` for a
+        reading stamped at or after it; None when none comes."""
+        end = time.monotonic() + self.feedback_timeout
+        while True:
+            with self._lock:
+                at_or_before = [fn for stamp, fn in self._fn_stamps if stamp <= cycle_ns]
+                arrived = bool(self._fn_stamps) and self._fn_stamps[-1][0] >= cycle_ns
+            if arrived or time.monotonic() > end:
+                return at_or_before[-1] if arrived and at_or_before else None
+            time.sleep(0.0002)
+            self._feedback()
 
     # -- services -----------------------------------------------------------------------------
     def _on_demonstrate(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
@@ -379,11 +409,13 @@ class Demonstrator(Node):
                     else:
                         cycle_ns, nxt = self._pose_stamp_ns, time.monotonic()
                     # The player's clock counts from the pass's first cycle, in whole ns: the
-                    # stamps count from the wall clock at start-up (~1.8e9 s), where a double
-                    # resolves only ~0.2 us, so its "held for 0.2 s yet?" came out a cycle
-                    # early or late with the start-up time, and lockstep demonstrations differed.
+                    # stamps count from the bridge's start-up, and a difference of two such
+                    # seconds in doubles ("held for 0.2 s yet?") rounds either side of the
+                    # threshold with the start-up time, so it came out a cycle early or late.
                     if origin_ns is None:
                         origin_ns = cycle_ns
+                    if p is not None:
+                        fn = self._cycle_force(cycle_ns)
                     now = (cycle_ns + period_ns - origin_ns) * 1e-9
                     stamp = conv.stamp_from_ns(cycle_ns + period_ns)
                 else:
