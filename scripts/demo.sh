@@ -127,14 +127,11 @@ read -r box_x0 box_y0 box_x1 box_y1 < <(sed -n 2p "$cell/band.txt")
 for mode in field mean; do
   say "   coverage of a $cov_width m band across both halves, force: $mode"
   log="$cell/logs/coverage_$mode.log"
+  # The client records the coverage itself: its log's first line names the bag.
   if ( source "$cell/env.sh"
-       call() { python -m geo_dmp_ros.tools.call_trigger "$@"; }
-       bag=$(call /demo_recorder/start --timeout 10)
-       trap 'call /demo_recorder/stop --timeout 10 > /dev/null || true' EXIT
-       echo "$bag" > "$cell/coverage/$mode.path"
        geo-dmp grind --coverage --step-over 0.015 --start "$bx0" "$by0" "$bz0" --goal "$bx1" "$by1" "$bz1" \
-         --width "$cov_width" --force "$mode" < /dev/null > "$log" 2>&1 ); then
-    mv "$(cat "$cell/coverage/$mode.path")" "$cell/coverage/$mode"
+         --width "$cov_width" --force "$mode" --record < /dev/null > "$log" 2>&1 ); then
+    mv "$(sed -n 's/^recording to //p' "$log" | head -n 1)" "$cell/coverage/$mode"
     idle geo-dmp removal "$cell/coverage/$mode" --part coated --model "$cell/surface_model.npz" \
       --box "$box_x0" "$box_y0" "$box_x1" "$box_y1" --out "$cell/removal/$mode" > "$cell/logs/removal_$mode.log" 2>&1 &
     batch+=($!)
@@ -165,17 +162,18 @@ for method in geo quat; do
   say "   reproducing with $method"
   "$s/cell_up.sh" "$run" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" "${lockstep[@]}"
   "$s/start_node.sh" "$run" dmp_stepper -p "method:=$method" -p "demo_bag:=$demo_bag" -p tool_frame:=tool_pen_tcp
+  # The tool records the hover and the pass itself (its output's first line names the bag) and
+  # waits for the stepper's service while the arm moves; its stderr also goes to a file, for the
+  # reason if it fails.
   ( source "$run/env.sh"
-    call() { python -m geo_dmp_ros.tools.call_trigger "$@"; }
-    python -m geo_dmp_ros.tools.wait_for --quiet --timeout 60 --services /dmp_stepper/start
-    bag=$(call /demo_recorder/start --timeout 10)
-    ok=1
-    # Its output goes to stderr as before; its stderr also to a file, for the reason if it fails.
-    { python -m geo_dmp_ros.tools.reproduce_in_cell --demo-bag "$demo_bag" --stepper /dmp_stepper \
-        --tool-frame tool_pen_tcp 2>&1 1>&3 3>&- | tee "$run/reproduce.stderr" >&2; } 3>&2 \
-      || { ok=0; say "   $method did not complete the pass"; }
-    call /demo_recorder/stop --timeout 10 > /dev/null
-    [ "$ok" = 0 ] || mv "$bag" "$ccell/grinds/$method" )
+    if { python -m geo_dmp_ros.tools.reproduce_in_cell --demo-bag "$demo_bag" --stepper /dmp_stepper \
+           --tool-frame tool_pen_tcp --record 2>&1 1>&3 3>&- | tee "$run/reproduce.stderr" >&2; } 3> "$run/reproduce.out"
+    then
+      mv "$(sed -n 's/^recording to //p' "$run/reproduce.out" | head -n 1)" "$ccell/grinds/$method"
+    else
+      say "   $method did not complete the pass"
+    fi
+    sed '/^recording to /d' "$run/reproduce.out" >&2 )
   [ -d "$ccell/grinds/$method" ] || failed+=(--failed "chamfer_$method=$(reason_of "$run/reproduce.stderr")")
   "$s/cell_down.sh" "$run"
 done

@@ -17,11 +17,16 @@ while [ $# -gt 0 ]; do
   esac
 done
 source "$run_dir/env.sh"
-call() { python -m geo_dmp_ros.tools.call_trigger "$@"; }
-bag=""
-if [ "$record" = 1 ]; then
-  bag=$(call /demo_recorder/start --timeout 10)
-  trap 'call /demo_recorder/stop --timeout 10 > /dev/null || true' EXIT
+if [ "$record" = 0 ]; then
+  geo-dmp grind --start "${start[@]}" --goal "${goal[@]}" >&2
+  exit 0
 fi
-geo-dmp grind --start "${start[@]}" --goal "${goal[@]}" >&2
-[ -z "$bag" ] || echo "$bag"
+# The client starts and stops the recording itself (no service-call process before and after).
+# Its output goes to stderr as it comes; the bag's path, once the grind succeeded, to stdout.
+shopt -s lastpipe  # the loop runs in this shell: $bag survives it
+bag=""
+geo-dmp grind --start "${start[@]}" --goal "${goal[@]}" --record | while IFS= read -r line; do
+  printf '%s\n' "$line" >&2
+  [[ $line != "recording to "* ]] || bag=${line#recording to }
+done
+echo "$bag"

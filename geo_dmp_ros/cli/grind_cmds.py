@@ -26,9 +26,22 @@ def _add(p: argparse.ArgumentParser) -> None:
     p.add_argument("--width", type=float, default=0.0,
                    help="with --coverage, --start and --goal: cover only the rectangle with the edge start-goal and "
                         "this extent to its left (negative: right), m (default 0: the whole support)")
+    p.add_argument("--record", action="store_true",
+                   help="record the grind to a bag: the recorder's ~/start before the request, ~/stop after its end "
+                        "(in any case); prints 'recording to PATH' first")
+    p.add_argument("--recorder", default="/demo_recorder", help="with --record: the demo_recorder node")
     p.add_argument("--force", default=None, metavar="MODE",
                    help="with --coverage: the generator's force_mode for the passes: field (the encoded force), "
                         "mean (one constant force, the field's mean: the baseline) or newtons (default: as set)")
+
+
+def _recording(args: argparse.Namespace) -> dict:
+    """The client's recording arguments for ``--record``: the recorder, and where its bag is told."""
+    if not args.record:
+        return {}
+    if args.no_wait:
+        raise CliError("--record needs the grind followed to its end (not --no-wait)")
+    return {"recorder": args.recorder, "on_record": lambda bag: print(f"recording to {bag}", flush=True)}
 
 
 def _run_coverage(args: argparse.Namespace) -> int:
@@ -50,7 +63,7 @@ def _run_coverage(args: argparse.Namespace) -> int:
 
     try:
         out = request_coverage(args.step_over, args.start, args.goal, args.width, args.frame, timeout=args.timeout,
-                               sequencer=args.sequencer, on_pass=report, force_mode=args.force)
+                               sequencer=args.sequencer, on_pass=report, force_mode=args.force, **_recording(args))
     except (TimeoutError, ValueError) as exc:
         raise CliError(str(exc)) from None
     except KeyboardInterrupt:
@@ -77,8 +90,8 @@ def _run(args: argparse.Namespace) -> int:
         raise CliError("--start and --goal are required (or --coverage)")
     try:
         out = request_grind(args.start, args.goal, args.frame, args.sequencer, wait=not args.no_wait,
-                            timeout=args.timeout)
-    except TimeoutError as exc:
+                            timeout=args.timeout, **_recording(args))
+    except (TimeoutError, ValueError) as exc:
         raise CliError(str(exc)) from None
     except KeyboardInterrupt:
         raise CliError("interrupted: the grind was cancelled") from None

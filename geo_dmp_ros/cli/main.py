@@ -45,26 +45,37 @@ def _collect() -> tuple[dict[str, Command], dict[str, Command], dict[str, Comman
     return commands, experiments, benches
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The whole command line's parser; given the ``argv`` it will parse, only the command named
+    there declares its options (some declarations import heavy modules for their defaults, and
+    a short command such as ``geo-dmp grind`` should not pay for them)."""
     commands, experiments, benches = _collect()
+    words = [w for w in (argv or []) if not w.startswith("-")][:2] if argv is not None else None
+
+    def wanted(*path: str) -> bool:
+        return words is None or list(path) == words[:len(path)]
+
     parser = argparse.ArgumentParser(prog="geo-dmp", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name, cmd in sorted(commands.items()):
         p = sub.add_parser(name, help=cmd.help, description=cmd.help)
-        cmd.add_args(p)
+        if wanted(name):
+            cmd.add_args(p)
         p.set_defaults(_run=cmd.run)
     for group, table in (("experiment", experiments), ("bench", benches)):
         gp = sub.add_parser(group, help=f"run a {group}: {', '.join(sorted(table))}")
         gsub = gp.add_subparsers(dest="name", required=True, metavar="NAME")
         for name, cmd in sorted(table.items()):
             p = gsub.add_parser(name, help=cmd.help, description=cmd.help)
-            cmd.add_args(p)
+            if wanted(group, name):
+                cmd.add_args(p)
             p.set_defaults(_run=cmd.run)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)

@@ -15,8 +15,9 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 import rclpy
 from geometry_msgs.msg import PoseStamped
@@ -37,13 +38,52 @@ SEQUENCER_SILENCE_S = 10.0
 
 @dataclass(frozen=True)
 class GrindOutcome:
-    """What a grind request came to."""
+    """What a grind request came to (``bag``: the recording of it, "" when none was asked for)."""
 
     planned: bool
     samples: int
     started: bool
     message: str
     final_progress: float
+    bag: str = ""
+
+
+@dataclass
+class Recording:
+    """A bag being recorded around a request: its path, once started, and the stop's answer."""
+
+    recorder: str
+    bag: str = ""
+    stop_message: str = ""
+    stopped: bool = False
+
+
+@contextmanager
+def recording(node: Node, recorder: str | None, timeout: float,
+              on_start: Callable[[str], None] | None = None) -> Iterator[Recording | None]:
+    """Record the block to a bag: ``recorder``/start before it (``on_start(bag path)``), and
+    ``recorder``/stop after it in any case (an error or Ctrl-C included), from this process,
+    so no Python start-up of a service-call process sits between the recording and the grind.
+    ``recorder`` None: nothing is recorded (yields None). Raises TimeoutError when the
+    recorder does not answer, ValueError when it refuses to start."""
+    if recorder is None:
+        yield None
+        return
+    rec = Recording(recorder)
+    answer = call_service(node, node.create_client(Trigger, f"{recorder}/start"), Trigger.Request(), timeout)
+    if not answer.success:
+        raise ValueError(f"{recorder}/start refused: {answer.message}")
+    rec.bag = answer.message.split()[0] if answer.message.split() else ""
+    if on_start is not None:
+        on_start(rec.bag)
+    try:
+        yield rec
+    finally:
+        try:
+            stop = call_service(node, node.create_client(Trigger, f"{recorder}/stop"), Trigger.Request(), timeout)
+            rec.stopped, rec.stop_message = bool(stop.success), str(stop.message)
+        except TimeoutError as exc:
+            rec.stop_message = str(exc)
 
 
 def _follow_job(node: Node, sequencer: str, outcomes: list[dict[str, Any]], stamp_ns: int, done_timeout: float,
@@ -110,23 +150,30 @@ def _request(node: Node, sequencer: str, service: str, req: GetPlan.Request, tim
 
 def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str = "world",
                   sequencer: str = "/grind_sequencer", wait: bool = True, timeout: float = 30.0,
-                  done_timeout: float = 900.0) -> GrindOutcome:
+                  done_timeout: float = 900.0, recorder: str | None = None,
+                  on_record: Callable[[str], None] | None = None) -> GrindOutcome:
     """Ask ``sequencer`` for a grind from ``start`` to ``goal`` (world points on the part, m).
-    With ``wait``, follow it until it ends (transit, touch-down, pass, lift-off)."""
+    With ``wait``, follow it until it ends (transit, touch-down, pass, lift-off). With
+    ``recorder`` (a demo_recorder node, e.g. ``/demo_recorder``), record it to a bag (see
+    :func:`recording`; ``on_record(bag path)`` when the recording starts)."""
+    if recorder is not None and not wait:
+        raise ValueError("recording a grind needs wait (the bag would stop before the grind ends)")
     # Python's own SIGINT handling: Ctrl-C raises KeyboardInterrupt, and the context stays up to cancel.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("geo_dmp_grind_client")
     try:
-        answer, out = _request(node, sequencer, "grind", plan_request(start, goal, frame_id), timeout, wait,
-                               done_timeout)
+        with recording(node, recorder, timeout, on_record) as rec:
+            answer, out = _request(node, sequencer, "grind", plan_request(start, goal, frame_id), timeout, wait,
+                                   done_timeout)
+        bag = _recorded(rec)
         n = len(answer.plan.poses)
         if not n:
-            return GrindOutcome(False, 0, False, out.get("message", "refused"), 0.0)
+            return GrindOutcome(False, 0, False, out.get("message", "refused"), 0.0, bag)
         if not wait:
             return GrindOutcome(True, n, True, f"accepted by {sequencer}", 0.0)
         passes = out.get("passes") or [{}]
         return GrindOutcome(True, n, out.get("state") == "done", f"{out.get('state')}: {out.get('message')}",
-                            float(passes[-1].get("final_progress", 0.0)))
+                            float(passes[-1].get("final_progress", 0.0)), bag)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -155,6 +202,7 @@ class CoverageOutcome:
     planned_passes: int
     passes: list[PassOutcome] = field(default_factory=list)
     lift_message: str = ""
+    bag: str = ""
 
     @property
     def completed(self) -> bool:
@@ -167,13 +215,15 @@ def request_coverage(step_over: float, start: Sequence[float] | None = None, goa
                      width: float = 0.0, frame_id: str = "world", generator: str = "/trajectory_generator",
                      sequencer: str = "/grind_sequencer", timeout: float = 30.0, done_timeout: float = 7200.0,
                      on_pass: Callable[[PassOutcome, int], None] | None = None,
-                     force_mode: str | None = None) -> CoverageOutcome:
+                     force_mode: str | None = None, recorder: str | None = None,
+                     on_record: Callable[[str], None] | None = None) -> CoverageOutcome:
     """Cover the demonstrated area through ``sequencer``/cover: set the generator's
     ``coverage_width`` (``width`` m with ``start``/``goal``: only the rectangle with the edge
     start-goal and this extent to its left; else 0, the whole support) and, unless None, its
     ``force_mode`` (field, mean or newtons); ask for passes at ``step_over`` m (0 = the
     generator's default), first from ``start`` towards ``goal`` or the generator's choice when
-    both are None; follow them to the end. ``on_pass(outcome, planned)`` after each pass."""
+    both are None; follow them to the end. ``on_pass(outcome, planned)`` after each pass.
+    ``recorder``, ``on_record``: record the passes to one bag, as :func:`request_grind`."""
     if (start is None) != (goal is None):
         raise ValueError("give both start and goal, or neither")
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
@@ -193,14 +243,25 @@ def request_coverage(step_over: float, start: Sequence[float] | None = None, goa
                     on_pass(_pass_outcome(rec), int(o.get("planned_passes", 0)))
             reported[0] = max(reported[0], len(o.get("passes", [])))
 
-        answer, out = _request(node, sequencer, "cover", req, timeout, True, done_timeout, on_update)
+        with recording(node, recorder, timeout, on_record) as rec:
+            answer, out = _request(node, sequencer, "cover", req, timeout, True, done_timeout, on_update)
+        bag = _recorded(rec)
         if not answer.plan.poses:
-            return CoverageOutcome(False, out.get("message", "refused"), 0)
+            return CoverageOutcome(False, out.get("message", "refused"), 0, bag=bag)
         return CoverageOutcome(True, out.get("plan_summary", ""), int(out.get("planned_passes", 0)),
-                               [_pass_outcome(r) for r in out.get("passes", [])], out.get("lift_message", ""))
+                               [_pass_outcome(r) for r in out.get("passes", [])], out.get("lift_message", ""), bag)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
+
+
+def _recorded(rec: Recording | None) -> str:
+    """The bag a recording wrote; TimeoutError or ValueError when it was not closed."""
+    if rec is None:
+        return ""
+    if not rec.stopped:
+        raise ValueError(f"{rec.recorder}/stop failed, the bag {rec.bag} may be incomplete: {rec.stop_message}")
+    return rec.bag
 
 
 def _pass_outcome(rec: dict[str, Any]) -> PassOutcome:
@@ -210,19 +271,25 @@ def _pass_outcome(rec: dict[str, Any]) -> PassOutcome:
 
 
 def reproduce(first_pose: PoseStamped, stepper: str = "/dmp_stepper", tool_frame: str = "tool_pen_tcp",
-              timeout: float = 30.0, done_timeout: float = 600.0) -> GrindOutcome:
-    """Run a stepper that learned from a demonstration: hover above its first pose, start, wait."""
+              timeout: float = 30.0, done_timeout: float = 600.0, recorder: str | None = None,
+              on_record: Callable[[str], None] | None = None) -> GrindOutcome:
+    """Run a stepper that learned from a demonstration: hover above its first pose, start, wait
+    (``recorder``, ``on_record``: record it all to a bag, as :func:`request_grind`)."""
     rclpy.init()
     node = rclpy.create_node("geo_dmp_reproduce_client")
     try:
-        why = hover_above(node, first_pose, tool_frame)
+        with recording(node, recorder, timeout, on_record) as rec:
+            why = hover_above(node, first_pose, tool_frame)
+            if not why:
+                started, message, progress = start_and_wait(node, stepper, True, timeout, done_timeout)
+        bag = _recorded(rec)
         if why:
-            return GrindOutcome(True, 0, False, why, 0.0)
-        started, message, progress = start_and_wait(node, stepper, True, timeout, done_timeout)
-        return GrindOutcome(True, 0, started, message, progress)
+            return GrindOutcome(True, 0, False, why, 0.0, bag)
+        return GrindOutcome(True, 0, started, message, progress, bag)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
 
 
-__all__ = ["CoverageOutcome", "GrindOutcome", "PassOutcome", "reproduce", "request_coverage", "request_grind"]
+__all__ = ["CoverageOutcome", "GrindOutcome", "PassOutcome", "Recording", "recording", "reproduce",
+           "request_coverage", "request_grind"]

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.signal import savgol_filter
 
 from . import quaternion as quat
 from .demonstration import Demonstration
@@ -37,6 +36,8 @@ def savgol(values: ArrayLike, window: int, order: int = 3, deriv: int = 0, delta
         for _ in range(deriv):
             out = np.gradient(out, delta, axis=0)
         return out
+    from scipy.signal import savgol_filter  # here: scipy.signal takes ~1 s to import, and most users never filter
+
     return savgol_filter(v, w, order, deriv=deriv, delta=delta, axis=0, mode="interp")
 
 

@@ -67,12 +67,14 @@ def lockstep_from_env() -> bool:
 def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float = 0.02,
                 tol: float = 0.002, timeout: float = 60.0, speed: float = 0.08, turn_rate: float = 0.5,
                 rate_hz: float = 100.0, lift: float = 0.03, touch_speed: float = 0.005,
-                standoff: float = 0.001, priority: int = 40,
-                controller: str = "/impedance_controller", lockstep: bool | None = None,
+                standoff: float = 0.001, slow_zone: float = 0.005, descent_speed: float = 0.02,
+                priority: int = 40, controller: str = "/impedance_controller", lockstep: bool | None = None,
                 cancel: Cancel = None) -> str:
     """Bring the tool, with zero force, just above the pass's first pose: up to a safe height,
-    across to ``clearance`` above the start (back along the tool axis), then down at
-    ``touch_speed`` to ``standoff`` (m) above it, so the pass begins with the controller's
+    across to ``clearance`` above the start (back along the tool axis), down at
+    ``descent_speed`` (m/s) to ``slow_zone`` above the stop, then at ``touch_speed`` to
+    ``standoff`` (m) above the start (the slow zone is where a surface a few millimetres off
+    the model would be touched, gently), so the pass begins with the controller's
     force-controlled approach over that last millimetre instead of striking the part (an arm
     sent straight onto the surface hits it at the controller's speed limit). Stopping short of
     contact also means this client never presses: a stall of this process (a gap in its
@@ -88,9 +90,13 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     z_tool = quat.rotate(q, np.array([0.0, 0.0, 1.0]))
     hover = p - clearance * z_tool
     touch = p - standoff * z_tool
+    # Down at descent_speed while clear of the slow zone: at touch_speed all the way the last
+    # 19 mm took 3.8 s of every approach.
+    descent = ([(p - (standoff + slow_zone) * z_tool, q, descent_speed)] if clearance > standoff + slow_zone
+               else [])
 
     def legs(at_p: np.ndarray, at_q: np.ndarray) -> list[tuple[np.ndarray, np.ndarray, float]]:
-        return _waypoints(at_p, at_q, hover, q, lift, speed) + [(touch, q, touch_speed)]
+        return _waypoints(at_p, at_q, hover, q, lift, speed) + descent + [(touch, q, touch_speed)]
 
     return follow_legs(node, legs, pose.header.frame_id or "world", tool_frame, tol, timeout, turn_rate, rate_hz,
                        priority, controller, lockstep, "the hover pose above the start", cancel)
