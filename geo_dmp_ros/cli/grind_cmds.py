@@ -4,6 +4,7 @@ run in sequence), and follow it to its end (a thin ROS client; Ctrl-C cancels th
 from __future__ import annotations
 
 import argparse
+import sys
 
 from .main import CliError, Command
 
@@ -44,6 +45,11 @@ def _recording(args: argparse.Namespace) -> dict:
     return {"recorder": args.recorder, "on_record": lambda bag: print(f"recording to {bag}", flush=True)}
 
 
+def _warn(warning: str) -> None:
+    if warning:
+        print(f"geo-dmp grind: warning: {warning}", file=sys.stderr, flush=True)
+
+
 def _run_coverage(args: argparse.Namespace) -> int:
     from ..clients.grind_client import PassOutcome, request_coverage
 
@@ -68,6 +74,7 @@ def _run_coverage(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     except KeyboardInterrupt:
         raise CliError("interrupted: the coverage was cancelled") from None
+    _warn(out.recording_warning)
     if not out.planned:
         raise CliError(f"coverage refused: {out.message}")
     done = sum(p.completed for p in out.passes)
@@ -95,6 +102,7 @@ def _run(args: argparse.Namespace) -> int:
         raise CliError(str(exc)) from None
     except KeyboardInterrupt:
         raise CliError("interrupted: the grind was cancelled") from None
+    _warn(out.recording_warning)
     if not out.planned:
         raise CliError(f"plan refused: {out.message}")
     if not out.started:

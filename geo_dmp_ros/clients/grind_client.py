@@ -38,7 +38,8 @@ SEQUENCER_SILENCE_S = 10.0
 
 @dataclass(frozen=True)
 class GrindOutcome:
-    """What a grind request came to (``bag``: the recording of it, "" when none was asked for)."""
+    """What a grind request came to (``bag``: the recording of it, "" when none was asked for;
+    ``recording_warning``: why its stop was not confirmed, "" when it was)."""
 
     planned: bool
     samples: int
@@ -46,6 +47,7 @@ class GrindOutcome:
     message: str
     final_progress: float
     bag: str = ""
+    recording_warning: str = ""
 
 
 @dataclass
@@ -65,7 +67,9 @@ def recording(node: Node, recorder: str | None, timeout: float,
     ``recorder``/stop after it in any case (an error or Ctrl-C included), from this process,
     so no Python start-up of a service-call process sits between the recording and the grind.
     ``recorder`` None: nothing is recorded (yields None). Raises TimeoutError when the
-    recorder does not answer, ValueError when it refuses to start."""
+    recorder does not answer the start, ValueError when it refuses to start. A stop that is not
+    confirmed (the recorder died mid-grind) does not raise: the grind's result stands and
+    ``stop_message`` says why (its bag can be recovered with ``geo-dmp bag recover``)."""
     if recorder is None:
         yield None
         return
@@ -80,10 +84,16 @@ def recording(node: Node, recorder: str | None, timeout: float,
         yield rec
     finally:
         try:
-            stop = call_service(node, node.create_client(Trigger, f"{recorder}/stop"), Trigger.Request(), timeout)
+            stop = call_service(node, node.create_client(Trigger, f"{recorder}/stop"), Trigger.Request(),
+                                min(timeout, STOP_TIMEOUT_S))
             rec.stopped, rec.stop_message = bool(stop.success), str(stop.message)
         except TimeoutError as exc:
             rec.stop_message = str(exc)
+
+
+#: How long the recorder's stop is waited for, s: a recorder killed mid-grind must not hold the
+#: client up for the whole service timeout.
+STOP_TIMEOUT_S = 10.0
 
 
 def _follow_job(node: Node, sequencer: str, outcomes: list[dict[str, Any]], stamp_ns: int, done_timeout: float,
@@ -165,15 +175,15 @@ def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str =
         with recording(node, recorder, timeout, on_record) as rec:
             answer, out = _request(node, sequencer, "grind", plan_request(start, goal, frame_id), timeout, wait,
                                    done_timeout)
-        bag = _recorded(rec)
+        bag, warning = _recorded(rec)
         n = len(answer.plan.poses)
         if not n:
-            return GrindOutcome(False, 0, False, out.get("message", "refused"), 0.0, bag)
+            return GrindOutcome(False, 0, False, out.get("message", "refused"), 0.0, bag, warning)
         if not wait:
             return GrindOutcome(True, n, True, f"accepted by {sequencer}", 0.0)
         passes = out.get("passes") or [{}]
         return GrindOutcome(True, n, out.get("state") == "done", f"{out.get('state')}: {out.get('message')}",
-                            float(passes[-1].get("final_progress", 0.0)), bag)
+                            float(passes[-1].get("final_progress", 0.0)), bag, warning)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -203,6 +213,7 @@ class CoverageOutcome:
     passes: list[PassOutcome] = field(default_factory=list)
     lift_message: str = ""
     bag: str = ""
+    recording_warning: str = ""
 
     @property
     def completed(self) -> bool:
@@ -245,23 +256,25 @@ def request_coverage(step_over: float, start: Sequence[float] | None = None, goa
 
         with recording(node, recorder, timeout, on_record) as rec:
             answer, out = _request(node, sequencer, "cover", req, timeout, True, done_timeout, on_update)
-        bag = _recorded(rec)
+        bag, warning = _recorded(rec)
         if not answer.plan.poses:
-            return CoverageOutcome(False, out.get("message", "refused"), 0, bag=bag)
+            return CoverageOutcome(False, out.get("message", "refused"), 0, bag=bag, recording_warning=warning)
         return CoverageOutcome(True, out.get("plan_summary", ""), int(out.get("planned_passes", 0)),
-                               [_pass_outcome(r) for r in out.get("passes", [])], out.get("lift_message", ""), bag)
+                               [_pass_outcome(r) for r in out.get("passes", [])], out.get("lift_message", ""), bag,
+                               warning)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
 
 
-def _recorded(rec: Recording | None) -> str:
-    """The bag a recording wrote; TimeoutError or ValueError when it was not closed."""
+def _recorded(rec: Recording | None) -> tuple[str, str]:
+    """The bag a recording wrote and, when its stop was not confirmed, a warning that says so."""
     if rec is None:
-        return ""
+        return "", ""
     if not rec.stopped:
-        raise ValueError(f"{rec.recorder}/stop failed, the bag {rec.bag} may be incomplete: {rec.stop_message}")
-    return rec.bag
+        return rec.bag, (f"{rec.recorder}/stop was not confirmed ({rec.stop_message}): the bag {rec.bag} may be "
+                         f"unfinished; geo-dmp bag recover {rec.bag}")
+    return rec.bag, ""
 
 
 def _pass_outcome(rec: dict[str, Any]) -> PassOutcome:
@@ -282,10 +295,10 @@ def reproduce(first_pose: PoseStamped, stepper: str = "/dmp_stepper", tool_frame
             why = hover_above(node, first_pose, tool_frame)
             if not why:
                 started, message, progress = start_and_wait(node, stepper, True, timeout, done_timeout)
-        bag = _recorded(rec)
+        bag, warning = _recorded(rec)
         if why:
-            return GrindOutcome(True, 0, False, why, 0.0, bag)
-        return GrindOutcome(True, 0, started, message, progress, bag)
+            return GrindOutcome(True, 0, False, why, 0.0, bag, warning)
+        return GrindOutcome(True, 0, started, message, progress, bag, warning)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -39,6 +39,8 @@ def main(argv: list[str] | None = None) -> int:
     except (TimeoutError, ValueError) as exc:
         print(f"reproduce_in_cell: {exc}", file=sys.stderr)
         return 1
+    if out.recording_warning:
+        print(f"reproduce_in_cell: warning: {out.recording_warning}", file=sys.stderr)
     if not (out.started and (out.final_progress >= 0.999 or out.message.startswith("done"))):
         print(f"reproduce_in_cell: {out.message} (progress {out.final_progress:.3f})", file=sys.stderr)
         return 1
