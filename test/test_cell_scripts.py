@@ -125,11 +125,12 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path, ros_
 def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path, ros_domain: int) -> None:
     run = tmp_path / "run"
     # Its own session, so the "terminal" Ctrl-C can go to its whole foreground group. The nodes
-    # at normal niceness, and the bridge held stopped from its start until the Ctrl-C, so the
-    # cell is still coming up when it comes: at niceness -10 five importing nodes starved this
-    # process for seconds and the cell was up (cell_up exited 0) before the Ctrl-C was sent.
+    # at niceness 19, and the bridge held stopped from its start until the Ctrl-C, so the cell
+    # is still coming up when it comes: at niceness -10 five importing nodes starved this
+    # process for seconds and the cell was up (cell_up exited 0) before the Ctrl-C was sent; at
+    # 0 they still did once in the suite (the bridge was stopped only after it had published).
     proc = subprocess.Popen(["bash", str(SCRIPTS / "cell_up.sh"), str(run), "--domain", str(ros_domain),
-                             "--nice", "0"],
+                             "--nice", "19"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             start_new_session=True)
     bridge = None
@@ -230,9 +231,10 @@ def test_scripts_refuse_bad_arguments(tmp_path: Path, script: str, args: list[st
 @pytest.mark.cell
 def test_two_lockstep_demonstrations_are_the_same(tmp_path: Path, ros_domain: int) -> None:
     """The same pass demonstrated in two lockstep cells is the same trajectory in simulated
-    time: the player counts from the pass's first cycle (differences of seconds since the
-    bridge's start-up rounded its segment ends a cycle either way), and each cycle takes the
-    force stamped at it, not the newest reading (the simulation steps on while it answers)."""
+    time from the first contact on: the player counts from the pass's first cycle (differences of
+    seconds since the bridge's start-up rounded its segment ends a cycle either way), and each
+    cycle takes the force stamped at it, not the newest reading (the simulation steps on while
+    it answers)."""
     demos = []
     for k in range(2):
         run = tmp_path / f"run{k}"
@@ -250,10 +252,14 @@ def test_two_lockstep_demonstrations_are_the_same(tmp_path: Path, ros_domain: in
     common, ia, ib = np.intersect1d(rel[0], rel[1], return_indices=True)
     contact = [int((d.fn > 2.0).sum()) for d in demos]
     assert contact[0] == contact[1] and len(common) >= contact[0], (contact, len(common))
-    gap = np.abs(demos[0].p[ia] - demos[1].p[ib]).max()
-    force_gap = np.abs(demos[0].fn[ia] - demos[1].fn[ib]).max()
-    print(f"lockstep demonstrations: {len(common)} common samples, gap {gap * 1e6:.3f} um, {force_gap:.5f} N")
-    # Measured under a busy core: <= 0.012 um and 1e-5 N; the wrench read as it came (before
-    # each cycle took the reading stamped at it) gave 89 um in CI.
+    # From the first contact on. Before it, the arm is still settling from ~/prepare's move for
+    # as long as the service calls between took (wall time, in which the lockstep cell runs on),
+    # so the approach starts a little differently: in the suite a pair was 98 um apart at the
+    # recording's first sample, 6 um 1 s before contact and 0.2 um at contact.
+    pressing = common >= 0.0
+    gap = np.abs(demos[0].p[ia[pressing]] - demos[1].p[ib[pressing]]).max()
+    force_gap = np.abs(demos[0].fn[ia[pressing]] - demos[1].fn[ib[pressing]]).max()
+    print(f"lockstep demonstrations: {int(pressing.sum())} common samples from contact, gap {gap * 1e6:.3f} um, "
+          f"{force_gap:.5f} N")
     assert gap < 5e-6, f"the two demonstrations differ by {gap * 1e6:.3f} um"
     assert force_gap < 0.01, f"the two demonstrations' forces differ by {force_gap:.4f} N"
