@@ -11,6 +11,8 @@
 #      (the baseline), and what each removed (Preston's law)       -> OUT/surface_cell/
 #   3. the chamfer cell: one demonstration of the edge, reproduced with geo and with quat
 #                                                                        -> OUT/chamfer_cell/
+#      and offline, beside them at SCHED_IDLE, each method fitted to that demonstration cut
+#      0-0.4 s later at its start (geo-dmp experiment demo-cuts)    -> OUT/demo_cuts/
 #   4. the report: markdown + JSON + PNGs; with --videos also one short video per kind of
 #      grind (across the paint step, the encoded-force coverage, the geo chamfer: about 70 s
 #      more, which takes the main job past 10 minutes here)              -> OUT/report/
@@ -19,7 +21,8 @@
 # The chamfer's demonstration is always recorded in a lockstep cell (simulated time waits for
 # the controller; see scripts/cell_up.sh): its timing, which the time-based Quat-DMP follows,
 # is then the same in every run, whatever the load, and it takes no longer here than in real
-# time. Everything else runs in real time, as a real arm runs; --lockstep runs every cell in
+# time. Where its recording begins still varies by a control cycle or so with the service
+# call's latency, and Quat-DMP's result with it (demo_cuts shows how much). Everything else runs in real time, as a real arm runs; --lockstep runs every cell in
 # lockstep (the grinds' results then do not depend on the machine's load either).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -153,6 +156,9 @@ cells+=("$ccell")
 say "   demonstrating the edge (in lockstep)"
 demo_bag=$("$s/record_demos.sh" "$ccell" --passes 1 --retries 2)
 "$s/cell_down.sh" "$ccell"
+# Offline, beside the reproductions: how much each method depends on where the recording began.
+idle geo-dmp experiment demo-cuts "$demo_bag" --out "$out/demo_cuts" > "$out/demo_cuts.log" 2>&1 &
+batch+=($!)
 mkdir -p "$ccell/grinds"
 for method in geo quat; do
   # A fresh cell for each run: the pass winds the arm 270 degrees about the tool axis, and
@@ -188,7 +194,8 @@ for m in geo quat; do [ ! -d "$ccell/grinds/$m" ] || chamfer_bags+=("$ccell/grin
 surface_bags=()
 # (Only bags that exist: with every surface grind failed, the glob would stay a literal pattern.)
 [ "$surface" = 0 ] || for b in "$cell"/grinds/*; do [ ! -d "$b" ] || surface_bags+=("$b"); done
-removal=() quality=()
+removal=() quality=() cuts=()
+[ ! -f "$out/demo_cuts/demo_cuts.json" ] || cuts=(--demo-cuts "$out/demo_cuts")
 [ "$surface" = 0 ] || for m in field mean; do
   [ ! -f "$cell/removal/$m/removal.json" ] || removal+=(--removal "coverage_$m=$cell/removal/$m")
 done
@@ -215,7 +222,7 @@ video() {  # video NAME BAG PART SPEED
 video chamfer_geo "$ccell/grinds/geo" chamfer 2
 geo-dmp report --out "$out/report" \
   --grinds "${surface_bags[@]}" --part coated \
-  "${removal[@]}" "${quality[@]}" "${videos[@]}" \
+  "${removal[@]}" "${quality[@]}" "${cuts[@]}" "${videos[@]}" \
   --chamfer "${chamfer_bags[@]}" \
   --chamfer-demo "$demo_bag" \
   --chamfer-experiment "$out/chamfer/results.json" \

@@ -20,6 +20,9 @@ def _add(p: argparse.ArgumentParser) -> None:
                    help="a `geo-dmp removal` output folder to summarize (repeatable): paint removed, putty worn, maps")
     p.add_argument("--chamfer-quality", default=None, metavar="DIR",
                    help="a `geo-dmp chamfer-quality` output folder: its table goes into the report")
+    p.add_argument("--demo-cuts", default=None, metavar="DIR",
+                   help="a `geo-dmp experiment demo-cuts` output folder (of the --chamfer-demo): each method's "
+                        "spread over the cuts goes into the report")
     p.add_argument("--video", action="append", default=[], metavar="NAME=MP4",
                    help="a `geo-dmp video` of a grind (repeatable): linked in the report")
     p.add_argument("--failed", action="append", default=[], metavar="NAME=REASON",
@@ -50,6 +53,20 @@ def parse_removal(items: list[str]) -> dict[str, dict]:
             raise CliError(f"--removal {item!r}: {path} not found (write it with geo-dmp removal)")
         out[name.strip()] = {**json.loads(path.read_text()), "dir": str(Path(folder).resolve())}
     return out
+
+
+def demo_cuts_lines(folder: Path) -> dict[str, str]:
+    """The report's lines for a ``geo-dmp experiment demo-cuts`` folder: per method, its nominal
+    maximum orientation error's range over the cuts; a missing file is a CliError."""
+    path = folder / "demo_cuts.json"
+    if not path.is_file():
+        raise CliError(f"--demo-cuts {folder}: {path} not found (write it with geo-dmp experiment demo-cuts)")
+    payload = json.loads(path.read_text())
+    starts = sorted({c["start_s"] for c in payload["cuts"]})
+    ends = sorted({c["end_s"] for c in payload["cuts"]})
+    where = f"cut {starts[0]:g}-{starts[-1]:g} s later" + (f" and {ends[0]:g}-{ends[-1]:g} s earlier" if ends[-1] > 0 else "")
+    return {f"chamfer demonstration {where} ({s['cuts']} cuts), nominal max orientation error {m} (deg)":
+            f"{s['min']:.2f}-{s['max']:.2f}, median {s['median']:.2f}" for m, s in payload["ori_max_deg"].items()}
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -86,6 +103,8 @@ def _run(args: argparse.Namespace) -> int:
             if other != "geo" and against and geo_against and against["orientation_error_deg"]["max"] > 0:
                 extra[f"chamfer in the cell, max orientation error against the demonstration geo/{other}"] = round(
                     geo_against["orientation_error_deg"]["max"] / against["orientation_error_deg"]["max"], 3)
+    if args.demo_cuts:
+        extra.update(demo_cuts_lines(Path(args.demo_cuts)))
     quality = None
     if args.chamfer_quality:
         qpath = Path(args.chamfer_quality) / "chamfer_quality.md"

@@ -64,6 +64,56 @@ def _run_chamfer(args: argparse.Namespace) -> int:
     return 0
 
 
+def _floats(text: str, what: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise CliError(f"{what} must be comma-separated seconds, got {text!r}") from None
+    if not values:
+        raise CliError(f"{what} is empty")
+    return values
+
+
+def _add_demo_cuts(p: argparse.ArgumentParser) -> None:
+    p.add_argument("bag", metavar="BAG", help="a demonstration bag (tool_pose, ft_sensor/wrench), or a demonstration CSV")
+    p.add_argument("--out", required=True, help="output folder (demo_cuts.json)")
+    p.add_argument("--starts", default="0,0.08,0.16,0.24,0.32,0.4",
+                   help="seconds cut off the start, comma-separated (default 0 to 0.4 s in 8 ms control cycles x10)")
+    p.add_argument("--ends", default="0", help="seconds cut off the end, comma-separated (default 0)")
+    p.add_argument("--methods", default="geo,quat", help="comma-separated (default geo,quat)")
+    p.add_argument("--contact-n", type=float, default=3.0, help="pressing threshold, N (default 3)")
+
+
+def _run_demo_cuts(args: argparse.Namespace) -> int:
+    from ..experiments.demo_cuts import results_payload, run_demo_cuts, spread
+
+    src = Path(args.bag)
+    if not src.exists():
+        raise CliError(f"{src}: no such bag or CSV")
+    if src.suffix == ".csv":
+        from ..io.csv_io import read_demo_csv
+        demo = read_demo_csv(src)
+    else:
+        from ..io.bag_demo import read_demo_bag
+        demo = read_demo_bag(src)
+    starts, ends = _floats(args.starts, "--starts"), _floats(args.ends, "--ends")
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    results = run_demo_cuts(demo, starts, ends, methods, args.contact_n)
+    print(f"{'method':8s} {'start cut (s)':>13s} {'end cut (s)':>11s} {'ori max (deg)':>13s} {'ori RMS (deg)':>13s} "
+          f"{'pos max (mm)':>12s}")
+    for r in results:
+        print(f"{r.method:8s} {r.start_s:13.3f} {r.end_s:11.3f} {r.ori_max_deg:13.2f} {r.ori_rms_deg:13.2f} "
+              f"{r.pos_max_mm:12.2f}")
+    for m, s in spread(results).items():
+        print(f"{m}: max orientation error over {s['cuts']} cuts {s['min']:.2f}-{s['max']:.2f} deg "
+              f"(median {s['median']:.2f})")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "demo_cuts.json").write_text(json.dumps(results_payload(results, str(src)), indent=2))
+    print(f"written: {out / 'demo_cuts.json'}")
+    return 0
+
+
 def _add_bench_skill(p: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=5000, help="steps per timing run")
     p.add_argument("--repeats", type=int, default=5)
@@ -146,6 +196,8 @@ COMMANDS = {
 }
 EXPERIMENTS = {
     "chamfer": Command("the C-shaped chamfer experiment (paper Figs. 8-9): all methods, all scenarios", _add_chamfer, _run_chamfer),
+    "demo-cuts": Command("how much each method's reproduction depends on where its demonstration was cut "
+                         "(start and end trimmed by a few control cycles)", _add_demo_cuts, _run_demo_cuts),
 }
 BENCHES = {
     "skill": Command("online step cost of the synchronized skill vs movement_primitives CartesianDMP", _add_bench_skill, _run_bench_skill),
