@@ -57,7 +57,9 @@ reason_of() { local r=""; [ ! -s "$1" ] || r=$(grep -v '^[[:space:]]*$' "$1" | t
 batch=()  # PIDs of the offline work running beside the cells
 # Offline work (the chamfer experiment, the removal model) runs beside the cells at SCHED_IDLE:
 # it takes only the CPU the real-time cell leaves (the cell's loops run at SCHED_FIFO).
-idle() { if command -v chrt > /dev/null; then chrt -i 0 "$@"; else nice -n 19 "$@"; fi; }
+# Only ever run in the background ('idle_bg CMD &'): it execs, so the PID in batch is the
+# command's own and the cleanup's kill reaches it (a Ctrl-C left the offline experiment running).
+idle_bg() { if command -v chrt > /dev/null; then exec chrt -i 0 "$@"; else exec nice -n 19 "$@"; fi; }
 cleanup() {
   for c in "${cells[@]}"; do "$s/cell_down.sh" "$c" 2>/dev/null || true; done
   for p in "${batch[@]}"; do kill "$p" 2>/dev/null || true; done
@@ -67,7 +69,7 @@ trap cleanup EXIT
 
 if [ "$offline" = 1 ]; then
   say "1/4 chamfer experiment (offline, beside the cells) -> $out/chamfer"
-  idle geo-dmp experiment chamfer --out "$out/chamfer" > "$out/chamfer.log" 2>&1 &
+  idle_bg geo-dmp experiment chamfer --out "$out/chamfer" > "$out/chamfer.log" 2>&1 &
   offline_pid=$!
   batch+=("$offline_pid")
 fi
@@ -135,7 +137,7 @@ for mode in field mean; do
        geo-dmp grind --coverage --step-over 0.015 --start "$bx0" "$by0" "$bz0" --goal "$bx1" "$by1" "$bz1" \
          --width "$cov_width" --force "$mode" --record < /dev/null > "$log" 2>&1 ); then
     mv "$(sed -n 's/^recording to //p' "$log" | head -n 1)" "$cell/coverage/$mode"
-    idle geo-dmp removal "$cell/coverage/$mode" --part coated --model "$cell/surface_model.npz" \
+    idle_bg geo-dmp removal "$cell/coverage/$mode" --part coated --model "$cell/surface_model.npz" \
       --box "$box_x0" "$box_y0" "$box_x1" "$box_y1" --out "$cell/removal/$mode" > "$cell/logs/removal_$mode.log" 2>&1 &
     batch+=($!)
   else
@@ -157,7 +159,7 @@ say "   demonstrating the edge (in lockstep)"
 demo_bag=$("$s/record_demos.sh" "$ccell" --passes 1 --retries 2)
 "$s/cell_down.sh" "$ccell"
 # Offline, beside the reproductions: how much each method depends on where the recording began.
-idle geo-dmp experiment demo-cuts "$demo_bag" --out "$out/demo_cuts" > "$out/demo_cuts.log" 2>&1 &
+idle_bg geo-dmp experiment demo-cuts "$demo_bag" --out "$out/demo_cuts" > "$out/demo_cuts.log" 2>&1 &
 batch+=($!)
 mkdir -p "$ccell/grinds"
 for method in geo quat; do

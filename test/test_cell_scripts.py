@@ -153,6 +153,12 @@ def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path, ros_domain:
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
+        if bridge is not None:
+            try:
+                os.kill(bridge, signal.SIGCONT)  # a stopped bridge cannot take cell_down's SIGINT
+            except ProcessLookupError:
+                pass
+        if _pids(run):  # whatever happened, no cell outlives the test (one that came up slowed the rest)
             _script("cell_down.sh", str(run))
     assert proc.returncode == 130, err
     assert "interrupted" in err
