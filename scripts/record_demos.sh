@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Record demonstrations in a cell started by scripts/cell_up.sh. For each pass: move the tool
 # above the pass's start, start the recorder, demonstrate, stop the recorder (one helper
-# process calls the four services back to back, and stops the recorder whatever happens).
+# process calls the four services back to back, and stops the recorder whatever happens; the
+# recorder's two calls wait 10 s at most, the others --timeout).
 # A failed pass is given up, or with --retries, its bag deleted and the pass demonstrated
 # again. Prints the bag paths (one a line, on stdout); progress goes to stderr.
 #
@@ -34,7 +35,7 @@ while [ "$i" -le "$passes" ]; do
   echo "record_demos: pass $i/$passes ..." >&2
   # Output lines: prepare's message, the bag path, demonstrate's message, stop's message.
   if out=$(python -m geo_dmp_ros.tools.call_trigger --timeout "$timeout" \
-      /demonstrator/prepare /demo_recorder/start /demonstrator/demonstrate --finally /demo_recorder/stop); then
+      /demonstrator/prepare /demo_recorder/start@10 /demonstrator/demonstrate --finally /demo_recorder/stop@10); then
     echo "record_demos: pass $i/$passes: $(sed -n 3p <<< "$out")" >&2
     sed -n 2p <<< "$out"
     i=$((i + 1)) tries=0

@@ -10,7 +10,9 @@ Calls the services one after the other from one process (so nothing waits for a 
 between them) and prints each response's message on its own line of stdout. The first failure
 stops the sequence; the ``--finally`` services are called in any case, afterwards (their
 failures are reported but do not change the exit code). ``--timeout`` applies to each call,
-waiting for the service to appear included.
+waiting for the service to appear included; ``SERVICE@SECONDS`` gives one call its own (a
+recorder's start or stop answers at once, and a recorder that has gone deaf must not hold a
+sequence up for a pass's timeout: seen after a 2 s host stall, when a stop waited 300 s).
 
 Exit codes: 0 all succeeded, 1 a response said failure (its message also goes to stderr), 2 a
 service did not answer in time, 130 Ctrl-C (the ``--finally`` services are still called).
@@ -45,16 +47,37 @@ def call(node: Any, service: str, timeout: float) -> tuple[int, str]:
         node.destroy_client(client)
 
 
+def split_timeout(arg: str, default: float) -> tuple[str, float]:
+    """``/a/b@5`` -> (``/a/b``, 5.0); ``/a/b`` -> (``/a/b``, ``default``). Raises ValueError on a
+    bad or non-positive number."""
+    name, sep, secs = arg.rpartition("@")
+    if not sep:
+        return arg, default
+    try:
+        value = float(secs)
+    except ValueError:
+        raise ValueError(f"{arg!r}: the timeout after '@' must be seconds") from None
+    if not value > 0 or not name:
+        raise ValueError(f"{arg!r}: expected SERVICE@SECONDS with SECONDS > 0")
+    return name, value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m geo_dmp_ros.tools.call_trigger",
                                      description=(__doc__ or "").split("\n")[0])
-    parser.add_argument("services", nargs="+", metavar="SERVICE", help="e.g. /demo_recorder/start")
+    parser.add_argument("services", nargs="+", metavar="SERVICE",
+                        help="e.g. /demo_recorder/start, or /demo_recorder/start@10 (its own timeout, s)")
     parser.add_argument("--finally", dest="always", nargs="+", default=[], metavar="SERVICE",
                         help="services called afterwards in any case")
     parser.add_argument("--timeout", type=float, default=10.0, help="seconds per call (default 10)")
     args = parser.parse_args(argv)
     if not args.timeout > 0:
         parser.error("--timeout must be > 0")
+    try:
+        services = [split_timeout(a, args.timeout) for a in args.services]
+        always = [split_timeout(a, args.timeout) for a in args.always]
+    except ValueError as exc:
+        parser.error(str(exc))
 
     import rclpy  # late: --help works without a ROS environment
 
@@ -63,8 +86,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     code = 0
     try:
         try:
-            for service in args.services:
-                code, msg = call(node, service, args.timeout)
+            for service, timeout in services:
+                code, msg = call(node, service, timeout)
                 if code == 2:
                     print(f"call_trigger: {msg}", file=sys.stderr)
                     break
@@ -74,8 +97,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     break
         except KeyboardInterrupt:
             code = 130
-        for service in args.always:
-            c, msg = call(node, service, args.timeout)
+        for service, timeout in always:
+            c, msg = call(node, service, timeout)
             if c == 0:
                 print(msg, flush=True)
             else:
