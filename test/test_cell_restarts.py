@@ -171,9 +171,14 @@ def test_sigkill_of_any_node_during_a_grind_leaves_the_cell_safe_and_restartable
         _wait_pressing(probe, g)
         _kill(run, "demo_recorder")
         out, err = g.communicate(timeout=180)
-        assert g.returncode == 0, err
+        # As in 2, the SIGKILLed participant can stall the others' shared-memory traffic long
+        # enough that the lift-off's set-points stop and the controller retracts (seen once in
+        # the suite): the grind then fails, safely, and says why; the bag recovers either way.
+        if g.returncode != 0:
+            assert "the controller went into a fault" in err, (out, err)
+            assert probe.wait_until(lambda: probe.fn_recent(0.05) < 1.0, 10.0), probe.fn_recent(0.05)
         _others_alive(run, ("demo_recorder",))
-        bag = Path(out.strip().splitlines()[-1])
+        bag = Path(err.split("recording to ", 1)[1].split()[0])
         rec = sh(ros_domain, "geo-dmp", "bag", "recover", bag, timeout=120)
         assert rec.returncode == 0, rec.stderr
         recovered = open_bag(bag.parent / f"{bag.name}_recovered")

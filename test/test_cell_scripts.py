@@ -121,19 +121,19 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path, ros_
     assert demo.fn[0] < 1.0 and demo.fn[-1] < 1.0  # starts and ends in the air
 
 
-@pytest.mark.cell
-def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path, ros_domain: int) -> None:
-    run = tmp_path / "run"
+def _interrupt_while_coming_up(run: Path, domain: int) -> tuple[int, str, dict[str, int]]:
+    """Start cell_up, stop its bridge as soon as it starts, Ctrl-C once every node has a PID:
+    (cell_up's exit code, its stderr, the nodes' PIDs). No cell outlives the call."""
     # Its own session, so the "terminal" Ctrl-C can go to its whole foreground group. The nodes
     # at niceness 19, and the bridge held stopped from its start until the Ctrl-C, so the cell
-    # is still coming up when it comes: at niceness -10 five importing nodes starved this
-    # process for seconds and the cell was up (cell_up exited 0) before the Ctrl-C was sent; at
-    # 0 they still did once in the suite (the bridge was stopped only after it had published).
-    proc = subprocess.Popen(["bash", str(SCRIPTS / "cell_up.sh"), str(run), "--domain", str(ros_domain),
+    # is normally still coming up when it comes (at niceness -10 five importing nodes starved
+    # this process for seconds and the cell was up first).
+    proc = subprocess.Popen(["bash", str(SCRIPTS / "cell_up.sh"), str(run), "--domain", str(domain),
                              "--nice", "19"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
                             start_new_session=True)
     bridge = None
+    err = ""
     try:
         deadline = time.monotonic() + 60.0
         while proc.poll() is None and time.monotonic() < deadline:
@@ -146,9 +146,9 @@ def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path, ros_domain:
             time.sleep(0.01)
         pids = _pids(run)
         assert set(pids) == set(NODES), proc.stderr.read() if proc.poll() is not None else "no PID files"
-        assert proc.poll() is None, "the cell came up before the Ctrl-C"
-        os.killpg(proc.pid, signal.SIGINT)
-        os.kill(bridge, signal.SIGCONT)  # it takes cell_down's SIGINT like the others
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+            os.kill(bridge, signal.SIGCONT)  # it takes cell_down's SIGINT like the others
         _, err = proc.communicate(timeout=60)
     finally:
         if proc.poll() is None:
@@ -160,7 +160,20 @@ def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path, ros_domain:
                 pass
         if _pids(run):  # whatever happened, no cell outlives the test (one that came up slowed the rest)
             _script("cell_down.sh", str(run))
-    assert proc.returncode == 130, err
+    return proc.returncode, err, pids
+
+
+@pytest.mark.cell
+def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path, ros_domain: int) -> None:
+    # Twice in the suite the cell came up (cell_up exited 0) before the Ctrl-C got to it, the
+    # bridge stopped too late; such a try proves nothing either way and is made again.
+    tries = []
+    for k in range(3):
+        code, err, pids = _interrupt_while_coming_up(tmp_path / f"run{k}", ros_domain)
+        tries.append(code)
+        if code != 0 or "cell up in" not in err:
+            break
+    assert code == 130, (tries, err)
     assert "interrupted" in err
     deadline = time.monotonic() + 5.0
     while any(_running(pid) for pid in pids.values()) and time.monotonic() < deadline:
