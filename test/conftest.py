@@ -11,6 +11,9 @@ A test that starts ROS 2 processes takes its ROS_DOMAIN_ID from a fixture, never
 Each id is held with a lock file in /tmp/geo_dmp_ros_domains (ros_domains.py) until the fixture
 is torn down, so no other test and no other run of the suite on this machine has it meanwhile.
 """
+import os
+import warnings
+
 import pytest
 
 from geo_dmp_ros.core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonstration
@@ -70,3 +73,24 @@ def new_ros_domain(ros_domains: DomainPool):
     finally:
         for domain in taken:
             ros_domains.release(domain)
+
+
+@pytest.fixture(autouse=True, scope="module")
+def normal_scheduling_after_each_module(request):
+    """A test that leaves this process at SCHED_FIFO (a probe promoted and not restored) would
+    hand it to every process a later test starts (suspected: the Ctrl-C test's nodes, importing
+    at SCHED_FIFO, starved this process's 10 ms poll for seconds and the cell came up before its
+    Ctrl-C, in three suite runs of one session, never alone). After each module (its own
+    module-scoped probes may stay promoted across its tests), every thread goes back to normal
+    scheduling, with a warning that names the module."""
+    yield
+    leaked = []
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            if os.sched_getscheduler(int(tid)) != os.SCHED_OTHER:
+                os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+                leaked.append(tid)
+        except OSError:  # the thread ended meanwhile
+            pass
+    if leaked:
+        warnings.warn(f"{request.node.nodeid} left {len(leaked)} thread(s) at real-time scheduling; reset")

@@ -128,10 +128,13 @@ def _interrupt_while_coming_up(run: Path, domain: int) -> tuple[int, str, dict[s
     # at niceness 19, and the bridge held stopped from its start until the Ctrl-C, so the cell
     # is normally still coming up when it comes (at niceness -10 five importing nodes starved
     # this process for seconds and the cell was up first).
+    # Normal scheduling for cell_up and its nodes whatever this process runs at: nodes that
+    # inherited SCHED_FIFO ignored their niceness and starved this poll.
     proc = subprocess.Popen(["bash", str(SCRIPTS / "cell_up.sh"), str(run), "--domain", str(domain),
                              "--nice", "19"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-                            start_new_session=True)
+                            start_new_session=True,
+                            preexec_fn=lambda: os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0)))
     bridge = None
     err = ""
     try:

@@ -18,7 +18,8 @@ from geo_dmp_ros.io.bag_demo import read_demo_bag
 ROOT = Path(__file__).resolve().parents[1]
 EDGE = ROOT / "bags" / "chamfer" / "edge"
 
-pytestmark = pytest.mark.skipif(not EDGE.is_dir(), reason="bags/chamfer/edge not shipped")
+# Slow: fitting and rolling out a 20 s chamfer skill per cut takes tens of seconds in all.
+pytestmark = [pytest.mark.skipif(not EDGE.is_dir(), reason="bags/chamfer/edge not shipped"), pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
