@@ -78,9 +78,8 @@ def new_ros_domain(ros_domains: DomainPool):
 @pytest.fixture(autouse=True, scope="module")
 def normal_scheduling_after_each_module(request):
     """A test that leaves this process at SCHED_FIFO (a probe promoted and not restored) would
-    hand it to every process a later test starts (suspected: the Ctrl-C test's nodes, importing
-    at SCHED_FIFO, starved this process's 10 ms poll for seconds and the cell came up before its
-    Ctrl-C, in three suite runs of one session, never alone). After each module (its own
+    hand it to every process a later test starts, and their niceness would not hold. The suite
+    found one: test_cell_conversions.py left a thread at SCHED_FIFO. After each module (its own
     module-scoped probes may stay promoted across its tests), every thread goes back to normal
     scheduling, with a warning that names the module."""
     yield

@@ -146,7 +146,7 @@ def _interrupt_while_coming_up(run: Path, domain: int) -> tuple[int, str, dict[s
                 os.kill(bridge, signal.SIGSTOP)
             if len(pids) == len(NODES):
                 break
-            time.sleep(0.01)
+            time.sleep(0.001)  # a warm bridge is up ~0.7 s after it starts
         pids = _pids(run)
         assert set(pids) == set(NODES), proc.stderr.read() if proc.poll() is not None else "no PID files"
         if proc.poll() is None:
@@ -168,14 +168,18 @@ def _interrupt_while_coming_up(run: Path, domain: int) -> tuple[int, str, dict[s
 
 @pytest.mark.cell
 def test_ctrl_c_while_coming_up_brings_the_cell_down(tmp_path: Path, ros_domain: int) -> None:
-    # Twice in the suite the cell came up (cell_up exited 0) before the Ctrl-C got to it, the
-    # bridge stopped too late; such a try proves nothing either way and is made again.
+    # In the suite the cell has come up (cell_up exited 0) before the Ctrl-C got to it, the
+    # bridge stopped too late (in four runs of one session, never alone: a warm bridge is up
+    # ~0.7 s after it starts, and pytest's poll was slower than that there). Such a try proves
+    # nothing either way and is made again; if every try raced, the test says so and skips.
     tries = []
     for k in range(3):
         code, err, pids = _interrupt_while_coming_up(tmp_path / f"run{k}", ros_domain)
         tries.append(code)
         if code != 0 or "cell up in" not in err:
             break
+    else:
+        pytest.skip(f"the cell came up before the Ctrl-C in all {len(tries)} tries: the interrupt was not exercised")
     assert code == 130, (tries, err)
     assert "interrupted" in err
     deadline = time.monotonic() + 5.0
