@@ -50,7 +50,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     there declares its options (some declarations import heavy modules for their defaults, and
     a short command such as ``geo-dmp grind`` should not pay for them)."""
     commands, experiments, benches = _collect()
-    words = [w for w in (argv or []) if not w.startswith("-")][:2] if argv is not None else None
+    words = None if argv is None else [w for w in argv if not w.startswith("-")][:2]
 
     def wanted(*path: str) -> bool:
         return words is None or list(path) == words[:len(path)]

@@ -59,6 +59,14 @@ class Recording:
     stop_message: str = ""
     stopped: bool = False
 
+    @property
+    def warning(self) -> str:
+        """Why the bag may be unfinished ("" once the stop was confirmed)."""
+        if self.stopped:
+            return ""
+        return (f"{self.recorder}/stop was not confirmed ({self.stop_message}): the bag {self.bag} may be "
+                f"unfinished; geo-dmp bag recover {self.bag}")
+
 
 @contextmanager
 def recording(node: Node, recorder: str | None, timeout: float,
@@ -268,13 +276,8 @@ def request_coverage(step_over: float, start: Sequence[float] | None = None, goa
 
 
 def _recorded(rec: Recording | None) -> tuple[str, str]:
-    """The bag a recording wrote and, when its stop was not confirmed, a warning that says so."""
-    if rec is None:
-        return "", ""
-    if not rec.stopped:
-        return rec.bag, (f"{rec.recorder}/stop was not confirmed ({rec.stop_message}): the bag {rec.bag} may be "
-                         f"unfinished; geo-dmp bag recover {rec.bag}")
-    return rec.bag, ""
+    """(bag, warning) of a recording, ("", "") when none was asked for."""
+    return ("", "") if rec is None else (rec.bag, rec.warning)
 
 
 def _pass_outcome(rec: dict[str, Any]) -> PassOutcome:

@@ -60,11 +60,13 @@ def cut(demo: Demonstration, start_s: float, end_s: float) -> Demonstration:
     """
     if start_s < 0 or end_s < 0:
         raise ValueError(f"cuts must be >= 0 s, got start {start_s}, end {end_s}")
-    keep = (demo.t >= demo.t[0] + start_s - 1e-9) & (demo.t <= demo.t[-1] - end_s + 1e-9)
-    if int(keep.sum()) < 10:
+    i0 = int(np.searchsorted(demo.t, demo.t[0] + start_s - 1e-9))
+    i1 = int(np.searchsorted(demo.t, demo.t[-1] - end_s + 1e-9, side="right"))
+    if i1 - i0 < 10:
         raise ValueError(f"cutting {start_s:g} s and {end_s:g} s off a {demo.duration:.2f} s demonstration "
-                         f"leaves {int(keep.sum())} samples")
-    return Demonstration(demo.t[keep] - demo.t[keep][0], demo.p[keep], demo.q[keep], demo.fn[keep])
+                         f"leaves {max(0, i1 - i0)} samples")
+    piece = demo.slice(i0, i1)
+    return Demonstration(piece.t - piece.t[0], piece.p, piece.q, piece.fn)
 
 
 def run_demo_cuts(demo: Demonstration, starts: Sequence[float], ends: Sequence[float] = (0.0,),

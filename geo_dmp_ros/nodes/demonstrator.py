@@ -273,7 +273,8 @@ class Demonstrator(Node):
                 fn = conv.measured_normal_force(wrench.wrench)
                 if np.isfinite(fn):
                     self._fn = (fn, now)
-                    self._fn_stamps.append((conv.stamp_to_ns(wrench.header.stamp), fn))
+                    if self.lockstep:  # only _cycle_force reads them
+                        self._fn_stamps.append((conv.stamp_to_ns(wrench.header.stamp), fn))
             pose_t, fn_t = self._pose, self._fn
         fresh_pose = pose_t is not None and now - pose_t[2] < self.feedback_timeout
         fresh_fn = fn_t is not None and now - fn_t[1] < self.feedback_timeout
@@ -286,14 +287,13 @@ class Demonstrator(Node):
         newest reading stamped at or before it), waiting up to ``feedback_timeout`` for a
         reading stamped at or after it; None when none comes."""
         end = time.monotonic() + self.feedback_timeout
-        while True:
-            with self._lock:
-                at_or_before = [fn for stamp, fn in self._fn_stamps if stamp <= cycle_ns]
-                arrived = bool(self._fn_stamps) and self._fn_stamps[-1][0] >= cycle_ns
-            if arrived or time.monotonic() > end:
-                return at_or_before[-1] if arrived and at_or_before else None
+        while not (self._fn_stamps and self._fn_stamps[-1][0] >= cycle_ns):
+            if time.monotonic() > end:
+                return None
             time.sleep(0.0002)
             self._feedback()
+        with self._lock:
+            return next((fn for stamp, fn in reversed(self._fn_stamps) if stamp <= cycle_ns), None)
 
     # -- services -----------------------------------------------------------------------------
     def _on_demonstrate(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
