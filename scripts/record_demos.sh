@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Record demonstrations in a cell started by scripts/cell_up.sh. For each pass: move the tool
-# above the pass's start, start the recorder, demonstrate, stop the recorder (one helper
-# process calls the four services back to back, and stops the recorder whatever happens; the
-# recorder's two calls wait 10 s at most, the others --timeout).
+# above the pass's start, start the recorder, demonstrate, stop the recorder whatever
+# happens: every pass from the one process of geo_dmp_ros.tools.record_demos, the recorder's
+# two calls waiting 10 s at most, the others --timeout.
 # A failed pass is given up, or with --retries, its bag deleted and the pass demonstrated
 # again. Prints the bag paths (one a line, on stdout); progress goes to stderr.
 #
@@ -28,26 +28,4 @@ done
 [[ $retries =~ ^[0-9]+$ ]] || { echo "record_demos: --retries must be a non-negative integer" >&2; exit 2; }
 [ -f "$run_dir/env.sh" ] || { echo "record_demos: no cell in $run_dir (scripts/cell_up.sh $run_dir first)" >&2; exit 1; }
 source "$run_dir/env.sh"
-trap 'echo "record_demos: interrupted" >&2; exit 130' INT TERM
-
-i=1 tries=0
-while [ "$i" -le "$passes" ]; do
-  echo "record_demos: pass $i/$passes ..." >&2
-  # Output lines: prepare's message, the bag path, demonstrate's message, stop's message.
-  if out=$(python -m geo_dmp_ros.tools.call_trigger --timeout "$timeout" \
-      /demonstrator/prepare /demo_recorder/start@10 /demonstrator/demonstrate --finally /demo_recorder/stop@10); then
-    echo "record_demos: pass $i/$passes: $(sed -n 3p <<< "$out")" >&2
-    sed -n 2p <<< "$out"
-    i=$((i + 1)) tries=0
-    continue
-  fi
-  bag=$(sed -n 2p <<< "$out")
-  echo "record_demos: pass $i failed: $(sed -n 3p <<< "$out")" >&2
-  tries=$((tries + 1))
-  if [ "$tries" -gt "$retries" ]; then
-    [ -z "$bag" ] || echo "record_demos: its bag is kept: $bag" >&2
-    exit 1
-  fi
-  [[ $bag != /* || ! -f $bag/metadata.yaml ]] || rm -rf -- "$bag"
-  echo "record_demos: retrying pass $i ($tries/$retries)" >&2
-done
+exec python -m geo_dmp_ros.tools.record_demos --passes "$passes" --retries "$retries" --timeout "$timeout"
