@@ -12,6 +12,7 @@
     demo_csv: ""               # learn from this demonstration CSV at start ("" = none)
     bag_pose_topic: tool_pose  # pose topic in demo_bag
     bag_wrench_topic: ft_sensor/wrench  # wrench topic in demo_bag
+    trim_still: true           # learn demo_bag / demo_csv from the tool's first motion to its last
     max_force: 60.0            # N, largest desired normal force published [0, 1000]
     max_jump: 0.01             # m, largest position step between set-points [1e-5, 1]
     negative_force_tolerance: 0.5  # N: desired forces in [-tol, 0) go out as 0 N [0, 10]

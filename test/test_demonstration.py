@@ -51,3 +51,38 @@ def test_from_streams_merges_pose_and_force_at_their_own_times():
         Demonstration.from_streams(tp, p, q, tw + 10**10, fn)
     with pytest.raises(ValueError, match="force samples"):
         Demonstration.from_streams(tp, p, q, tw[:1], fn[:1])
+
+
+def _still_then_moving(lead_s: float, tail_s: float, rate: float = 125.0) -> Demonstration:
+    """At rest for ``lead_s`` (creeping 1 um/s, as an arm settling), a 2 s min-jerk move of
+    0.1 m along x, at rest for ``tail_s``."""
+    t = np.arange(0.0, lead_s + 2.0 + tail_s, 1.0 / rate)
+    u = np.clip((t - lead_s) / 2.0, 0.0, 1.0)
+    x = 0.1 * (10 * u**3 - 15 * u**4 + 6 * u**5) + 1e-6 * t
+    return Demonstration.from_arrays(t, np.column_stack([x, 0 * t, 0 * t]), np.tile([1.0, 0, 0, 0], (len(t), 1)),
+                                     np.where((u > 0.2) & (u < 0.8), 10.0, 0.0))
+
+
+def test_without_still_ends_pins_where_the_motion_begins_whatever_the_wait():
+    # The same move, recorded after a wait of 0.13 s or 0.23 s: once trimmed, the same samples.
+    a, b = (_still_then_moving(lead, tail).without_still_ends() for lead, tail in ((0.128, 0.3), (0.232, 0.05)))
+    assert len(a) == len(b) and a.t[0] == 0.0 == b.t[0]
+    assert np.allclose(a.p, b.p, atol=1e-6) and np.array_equal(a.fn, b.fn)
+    # One still sample either side of the motion, no more: the first and last steps move.
+    speed = np.linalg.norm(np.diff(a.p, axis=0), axis=1) / np.diff(a.t)
+    assert speed[0] > 0.002 and speed[-1] > 0.002
+    assert 1.8 < a.duration < 2.0  # (a min-jerk move creeps below 2 mm/s at either end)
+
+
+def test_without_still_ends_keeps_a_turn_in_place_and_a_recording_that_never_stops():
+    t = np.linspace(0.0, 2.0, 251)
+    angle = np.where(t > 1.0, 0.5 * (t - 1.0), 0.0)  # still for 1 s, then turns at 0.5 rad/s
+    q = np.column_stack([np.cos(angle / 2), 0 * t, 0 * t, np.sin(angle / 2)])
+    d = Demonstration.from_arrays(t, np.zeros((len(t), 3)), q, np.zeros(len(t)))
+    turned = d.without_still_ends()
+    assert turned.duration == pytest.approx(1.0, abs=0.01)  # the turn is motion
+    moving = Demonstration.from_arrays(t, np.column_stack([0.01 * t, 0 * t, 0 * t]), np.tile([1.0, 0, 0, 0], (251, 1)),
+                                       np.zeros(251))
+    assert len(moving.without_still_ends()) == 251
+    still = Demonstration.from_arrays(t, np.zeros((251, 3)), np.tile([1.0, 0, 0, 0], (251, 1)), np.zeros(251))
+    assert still.without_still_ends() is still

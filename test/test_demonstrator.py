@@ -234,7 +234,8 @@ def test_the_player_holds_the_end_of_a_transfer_until_the_tool_is_there() -> Non
             first_approach = t
         t += 0.008
     assert player.result is not None and player.result.success, player.result
-    assert first_approach == pytest.approx(move.duration + lag, abs=0.05)
+    # There, and then still for the player's window.
+    assert first_approach == pytest.approx(move.duration + lag + player.still_window, abs=0.05)
 
     never = PassPlayer(demo, move, arrive_timeout=1.0, max_error_air=1.0)
     t = 0.0
@@ -243,6 +244,31 @@ def test_the_player_holds_the_end_of_a_transfer_until_the_tool_is_there() -> Non
         t += 0.008
     assert never.result is not None and not never.result.success
     assert "did not arrive" in never.result.message
+
+
+def test_the_player_waits_for_the_tool_to_come_to_rest_before_it_moves_on() -> None:
+    # A hold where the tool already is: released only once the arm, converging on the pose at
+    # 6 mm/s, then 1 mm/s until 1 s, has stayed put for the player's window (it opens the next
+    # recording; the window restarts each time the tool has moved 0.05 mm).
+    demo = cm.raster_pass("gentle", 0, margin=0.1, speed=2.0)
+    hover, q = demo.hover_pose
+    player = PassPlayer(demo, cm.hold(hover, q))
+    t, first_approach = 0.0, None
+    while not player.finished and t < 60.0:
+        creep = 0.005 * max(0.0, 0.4 - t) + 0.001 * max(0.0, 1.0 - t)  # m from the pose, shrinking
+        cmd = player.step(t, 0.0, hover + [0.0, 0.0, creep])
+        if cmd.segment == "approach" and first_approach is None:
+            first_approach = t
+            break
+        t += 0.008
+    assert 1.0 + 0.5 * player.still_window <= first_approach <= 1.0 + player.still_window + 0.01
+    restless = PassPlayer(demo, cm.hold(hover, q), arrive_timeout=1.0)
+    t = 0.0
+    while not restless.finished and t < 60.0:
+        restless.step(t, 0.0, hover + [0.0, 0.0, 0.001 * np.sin(10.0 * t)])  # within 3 mm, never still
+        t += 0.008
+    assert restless.result is not None and not restless.result.success
+    assert "did not come to rest" in restless.result.message
 
 
 def test_a_transfer_goes_up_across_and_down() -> None:

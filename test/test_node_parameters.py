@@ -111,9 +111,11 @@ def test_stepper_on_set_only_validates_and_post_set_queues(construct, demo_csv: 
     assert (node._method, node._demo, node._job) == ("geo", None, None)
     # The whole set: the CSV is queued with the new method and learned.
     assert _set(node, demo_csv=str(demo_csv), method="quat") == (True, "")
-    assert node._method == "quat" and node._demo is not None and node._demo[1] == f"CSV {demo_csv}"
+    # (Learned from the first motion to the last: the pass rests 0.4 s at either end.)
+    source = f"CSV {demo_csv} (0.800 s standing still trimmed)"
+    assert node._method == "quat" and node._demo is not None and node._demo[1] == source
     assert _wait(lambda: node._learned is not None, 20.0), "the queued CSV was not learned"
-    assert (node._learned.method, node._learned.source) == ("quat", f"CSV {demo_csv}")
+    assert (node._learned.method, node._learned.source) == ("quat", source)
     # A new method alone re-learns the current demonstration.
     assert _set(node, method="geo") == (True, "")
     assert _wait(lambda: node._learned.method == "geo", 20.0), "the new method was not learned"
@@ -128,7 +130,22 @@ def test_stepper_loads_the_bag_with_the_topics_set_with_it(construct, tmp_path: 
     ok, reason = _set(node, demo_bag=str(BAG))
     assert not ok and "demonstration refused" in reason and node._demo is None
     assert _set(node, demo_bag=str(BAG), bag_pose_topic="tool_pose") == (True, "")
-    assert node._demo is not None and node._demo[1] == f"bag {BAG}"
+    assert node._demo is not None and node._demo[1].startswith(f"bag {BAG} (")
+
+
+def test_stepper_learns_a_file_from_the_first_motion_to_the_last_unless_told_not_to(construct, demo_csv: Path) -> None:
+    from geo_dmp_ros.io.csv_io import read_demo_csv
+    from geo_dmp_ros.nodes.dmp_stepper import DmpStepper
+
+    whole = read_demo_csv(demo_csv)
+    node = construct(DmpStepper, "-p", "trim_still:=false", "-p", f"demo_csv:={demo_csv}")
+    assert node._demo is not None and node._demo[1] == f"CSV {demo_csv}"
+    assert node._demo[0].duration == whole.duration
+    assert _set(node, trim_still=True, demo_csv="") == (True, "")
+    assert _set(node, demo_csv=str(demo_csv)) == (True, "")
+    moving = node._demo[0]
+    assert node._demo[1] == f"CSV {demo_csv} (0.800 s standing still trimmed)"
+    assert moving.t[0] == 0.0 and moving.duration == pytest.approx(whole.duration - 0.8)
 
 
 # -- impedance_controller ----------------------------------------------------------------------

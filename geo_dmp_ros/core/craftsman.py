@@ -585,9 +585,14 @@ def transfer(p0: ArrayLike, q0: ArrayLike, p1: ArrayLike, q1: ArrayLike, travel_
     return Segment("transfer", t, p, q, np.zeros(len(t)), wait_to_arrive=True)
 
 
+def hold(p: ArrayLike, q: ArrayLike, style: CraftsmanStyle = CELL_STYLE) -> Segment:
+    """Stay at pose (p, q) until the tool is there and at rest (a one-cycle ``transfer`` that
+    waits to arrive: see :class:`~geo_dmp_ros.sim.pass_player.PassPlayer`)."""
+    pp = np.tile(np.asarray(p, float), (2, 1))
+    qq = np.tile(quat.as_quaternions(q, "q"), (2, 1))
+    return Segment("transfer", np.array([0.0, 1.0 / style.rate]), pp, qq, np.zeros(2), wait_to_arrive=True)
 
-# ----------------------------------------------------------------------------------------------
-# Recorded rasters (the offline surface experiment)
+
 # ----------------------------------------------------------------------------------------------
 def line_demonstration(part: FreeFormPart, rng: np.random.Generator, y_line: float, x0: float, x1: float,
                        style: CraftsmanStyle = SURFACE_EXPERIMENT_STYLE) -> Demonstration:

@@ -47,7 +47,8 @@ class Segment:
         force reaches the last desired force (the craftsman feels the contact before moving).
     wait_to_arrive : bool
         Whether the player holds the last sample, after the segment's time, until the measured
-        position is there (a transfer ends where the pass begins, however slow the arm was).
+        position is there and at rest (a transfer ends where the pass begins, however slow the
+        arm was).
     """
 
     name: str

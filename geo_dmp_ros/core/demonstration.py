@@ -24,6 +24,12 @@ PASS_MIN_S = 0.5
 PASS_BRIDGE_S = 0.3
 #: Pose samples further than this outside the force samples' time span are dropped, seconds.
 MAX_FORCE_EXTRAPOLATION = 0.05
+#: The tool stands still (:meth:`Demonstration.without_still_ends`) while it moves slower than
+#: STILL_SPEED m/s and turns slower than STILL_TURN_RATE rad/s: an arm settling after a move
+#: creeps at well under 0.1 mm/s, a hand or a pass setting off crosses 2 mm/s within a few
+#: milliseconds.
+STILL_SPEED = 0.002
+STILL_TURN_RATE = 0.02
 
 
 def stamps_usable(stamps_ns: ArrayLike) -> bool:
@@ -175,6 +181,40 @@ class Demonstration:
     def slice(self, start: int, stop: int) -> "Demonstration":
         """Samples [start, stop) as a new demonstration (no copy of validation)."""
         return Demonstration(self.t[start:stop], self.p[start:stop], self.q[start:stop], self.fn[start:stop])
+
+    def without_still_ends(self, min_speed: float = STILL_SPEED,
+                           min_turn_rate: float = STILL_TURN_RATE) -> "Demonstration":
+        """The recording from the last still sample before the tool first moves to the first
+        still sample after it last moves, time from 0.
+
+        A recording begins and ends where someone pressed record, with the tool standing still
+        for however long that took. A time-based method (Quat-DMP) learns the wait as part of the
+        skill, and its fit moves with it: of three lockstep recordings of one chamfer pass, cut
+        0.13-0.23 s before the tool set off, every one moved 1.144 s before its first contact
+        once trimmed here, and Quat-DMP's nominal error was 3.92-3.96 deg on all three
+        (docs/chamfer_quality.md, "Where the demonstration is cut").
+
+        Parameters
+        ----------
+        min_speed : float
+            Moving means faster than this between two samples, m/s, ...
+        min_turn_rate : float
+            ... or turning faster than this, rad/s.
+
+        Returns
+        -------
+        Demonstration
+            The moving part with one still sample either side; the whole recording when the
+            tool never moves or moves from the first sample to the last.
+        """
+        dt = np.diff(self.t)
+        speed = np.linalg.norm(np.diff(self.p, axis=0), axis=1) / dt
+        turn = quat.distance(self.q[1:], self.q[:-1]) / dt
+        moving = np.flatnonzero((speed > min_speed) | (turn > min_turn_rate))
+        if len(moving) == 0:
+            return self
+        piece = self.slice(int(moving[0]), int(moving[-1]) + 2)
+        return Demonstration(piece.t - piece.t[0], piece.p, piece.q, piece.fn)
 
     def contact_segments(self, fn_min: float = PASS_FORCE, min_duration: float = PASS_MIN_S,
                          bridge: float = PASS_BRIDGE_S, min_samples: int = 10) -> list["Demonstration"]:

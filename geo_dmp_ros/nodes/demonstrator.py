@@ -25,8 +25,9 @@ Services (std_srvs/Trigger)
 - ``~/demonstrate``: play the next pass; success and a message with the pass duration
   (``... line 9.40 s, whole pass 11.95 s``), or failure and why (busy, no feedback, no contact,
   contact lost, tool far from the desired pose).
-- ``~/prepare``: only move (in the air) to the hover pose above the next pass's start, so a
-  recording started afterwards holds the approach, the pass and the lift alone.
+- ``~/prepare``: only move (in the air) to the hover pose above the next pass's start and wait
+  there until the tool is at rest, so a recording started afterwards holds the approach, the
+  pass and the lift alone, and opens with the tool still.
 - ``~/status``: the node's status as on the topic below, asked for.
 
 Publishes ``~/status`` (the one status convention, :mod:`.status`; JSON on change, reliable,
@@ -339,10 +340,12 @@ class Demonstrator(Node):
             hover_p, hover_q = demo.hover_pose
             move = cm.transfer(p, q, hover_p, hover_q, demo.travel_height, float(self._config["speed"]))  # type: ignore[arg-type]
             if prepare_only:
-                if move is None:
-                    return True, f"already above the start of {demo.description}"
-                demo = DemoPass(demo.part, demo.pattern, demo.index, (move,),
-                                   f"moved above the start of {demo.description}", demo.travel_height)
+                # Already above: held where it is until it has come to rest, as after a move (the
+                # arm may still be converging, on the start-up pose too): a recording started
+                # next opens with the tool still.
+                what = "moved" if move is not None else "already"
+                demo = DemoPass(demo.part, demo.pattern, demo.index, (move or cm.hold(p, q),),
+                                f"{what} above the start of {demo.description}", demo.travel_height)
                 move = None
             self._reset_controller()
             player = PassPlayer(demo, move, contact_timeout=self.contact_timeout)

@@ -115,6 +115,8 @@ Parameters (doubles need a decimal point on the command line: ``-p rate_hz:=500.
     ``rate_hz`` (double 10-2000, default 1000), ``speed`` (feed factor 0.01-10, default 1),
     ``frame_id`` (world), ``tool_frame`` (tool), ``demo_bag`` / ``demo_csv`` (paths, default
     none; at most one), ``bag_pose_topic`` (tool_pose), ``bag_wrench_topic`` (ft_sensor/wrench),
+    ``trim_still`` (bool, default true: learn a bag or CSV from the tool's first motion to its
+    last, :meth:`~geo_dmp_ros.core.demonstration.Demonstration.without_still_ends`),
     ``max_force`` (N, default 60), ``max_jump`` (m, default 0.01), ``negative_force_tolerance``
     (N, default 0.5), ``progress_rate_hz`` (default 50), ``baseline_step_hz`` (default 250),
     ``start_from_measured`` (bool, default false: start the DMPs from the measured pose
@@ -269,6 +271,9 @@ class DmpStepper(Node):
         dp("demo_csv", "", ParameterDescriptor(description="learn from this demonstration CSV"))
         dp("bag_pose_topic", "tool_pose", ParameterDescriptor(description="pose topic in demo_bag"))
         dp("bag_wrench_topic", "ft_sensor/wrench", ParameterDescriptor(description="wrench topic in demo_bag"))
+        dp("trim_still", True, ParameterDescriptor(
+            description="learn demo_bag / demo_csv from the tool's first motion to its last (the wait before "
+                        "and after, where the recording began and ended, is not part of the skill)"))
         dp("max_force", 60.0, _range(0.0, 1000.0, "largest desired normal force published, N"))
         dp("max_jump", 0.01, _range(1e-5, 1.0, "largest position step between set-points, m"))
         dp("negative_force_tolerance", 0.5, _range(0.0, 10.0, "desired forces in [-tol, 0) go out as 0 N"))
@@ -403,10 +408,18 @@ class DmpStepper(Node):
             demo = read_demo_bag(Path(bag).expanduser(),
                                  pose_topic=pose_topic or str(self.get_parameter("bag_pose_topic").value),
                                  wrench_topic=wrench_topic or str(self.get_parameter("bag_wrench_topic").value))
-            return demo, f"bag {bag}"
-        from ..io.csv_io import read_demo_csv
+            source = f"bag {bag}"
+        else:
+            from ..io.csv_io import read_demo_csv
 
-        return read_demo_csv(Path(csv).expanduser()), f"CSV {csv}"
+            demo, source = read_demo_csv(Path(csv).expanduser()), f"CSV {csv}"
+        if not self.get_parameter("trim_still").value:
+            return demo, source
+        # Quat-DMP learns time: the wait before the tool set off (how long the recorder's start
+        # took) would shift its whole fit (docs/chamfer_quality.md).
+        moving = demo.without_still_ends()
+        still_s = demo.duration - moving.duration
+        return moving, (f"{source} ({still_s:.3f} s standing still trimmed)" if still_s > 0.0 else source)
 
     def _queue(self, demo: Demonstration, method: str, source: str) -> None:
         """Queue a learning job (the latest wins); it runs as soon as no pass is running."""

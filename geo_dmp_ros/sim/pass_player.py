@@ -51,7 +51,9 @@ class PassPlayer:
     returned :class:`Command`. The player keeps each segment's own timing, except that after a
     ``wait_for_contact`` segment it holds the last sample until the measured force has stayed
     above ``contact_fraction`` of the desired force for ``settle_time``, and after a
-    ``wait_to_arrive`` segment until the measured position is within ``arrive_tolerance``. It
+    ``wait_to_arrive`` segment until the measured position is within ``arrive_tolerance`` and
+    still (it moved less than ``still_speed`` x ``still_window`` over the last ``still_window``:
+    an arm converging on the pose at mm/s would open the next recording moving). It
     fails (and then lifts the tool along its axis, no force asked) when contact does not come
     within ``contact_timeout``, the tool does not arrive within ``arrive_timeout``, contact is
     lost during the line for ``lost_contact_time``, or the measured position stays more than
@@ -79,6 +81,8 @@ class PassPlayer:
     max_error_time: float = 1.0
     arrive_tolerance: float = 0.003
     arrive_timeout: float = 5.0
+    still_speed: float = 0.0005
+    still_window: float = 0.1
     result: PlayerResult | None = None
     _segments: list[Segment] = field(default_factory=list, init=False, repr=False)
     _k: int = field(default=0, init=False, repr=False)
@@ -87,6 +91,7 @@ class PassPlayer:
     _settled_since: float | None = field(default=None, init=False, repr=False)
     _lost_since: float | None = field(default=None, init=False, repr=False)
     _far_since: float | None = field(default=None, init=False, repr=False)
+    _still_from: tuple[float, Array] | None = field(default=None, init=False, repr=False)
     _pass_t0: float | None = field(default=None, init=False, repr=False)
     _pass_time: float = field(default=0.0, init=False, repr=False)
     _failure: str = field(default="", init=False, repr=False)
@@ -167,11 +172,14 @@ class PassPlayer:
                     return self._fail(now, f"no contact within {self.contact_timeout:g} s of touching "
                                            f"({got}, {fd:.1f} N asked)")
         if seg.wait_to_arrive and local > seg.duration:
-            if p is not None and np.linalg.norm(np.asarray(p, float) - pd) < self.arrive_tolerance:
+            there = p is not None and np.linalg.norm(np.asarray(p, float) - pd) < self.arrive_tolerance
+            if there and self._still(now, np.asarray(p, float)):
                 self._release(seg, now)
             elif local - seg.duration > self.arrive_timeout:
                 return self._fail(now, f"the tool did not arrive at the end of the {seg.name} within "
-                                       f"{self.arrive_timeout:g} s")
+                                       f"{self.arrive_timeout:g} s" + ("" if not there else " (it did not come to rest)"))
+            elif not there:
+                self._still_from = None
         if seg.name == "pass":
             if fn is not None and fn < self.release_force:
                 self._lost_since = now if self._lost_since is None else self._lost_since
@@ -182,11 +190,18 @@ class PassPlayer:
                 self._lost_since = None
         return None
 
+    def _still(self, now: float, p: Array) -> bool:
+        """Whether the tool has stayed within ``still_speed * still_window`` of where it was
+        ``still_window`` s ago (the reference restarts whenever it moves further)."""
+        if self._still_from is None or np.linalg.norm(p - self._still_from[1]) > self.still_speed * self.still_window:
+            self._still_from = (now, p)
+        return now - self._still_from[0] >= self.still_window
+
     def _release(self, seg: Segment, now: float) -> None:
         # End a held segment now: the next cycle moves on to the next segment.
         self._released = self._k
         self._seg_t0 = now - seg.duration
-        self._settled_since = None
+        self._settled_since = self._still_from = None
 
     def _fail(self, now: float, why: str) -> None:
         # Give up: drop what is left and lift the tool along its axis from the last command.
