@@ -11,12 +11,16 @@
 # --lockstep: simulated time advances only when the controller's command for the cycle has
 # come (and it waits for the stepper's set-points); every stamp is simulated time and the
 # nodes time everything by those stamps, so a grind's result does not depend on the load.
+# --low-priority (with --lockstep): the nodes at niceness 19 and normal scheduling (no
+# SCHED_FIFO loops), so a lockstep cell runs beside a real-time one on the CPU it leaves; its
+# result does not depend on how much that is, only its duration (its wall-clock watchdogs
+# wait longer).
 # --profile NAME: the bridge presents, and the controller talks to, the driver of
 # config/profiles/NAME.yaml (lbr_fri_ros2_stack: docs/real_arm.md).
 #
 # Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|coated|chamfer] [--tool disc|pen]
 #          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]... [--profile NAME]
-#          [--record-topics T1,T2,...] [--nice N] [--timeout SECONDS] [--lockstep]
+#          [--record-topics T1,T2,...] [--nice N] [--timeout SECONDS] [--lockstep [--low-priority]]
 # Stop it with scripts/cell_down.sh RUN_DIR.
 #
 # (start_node.sh follows --lockstep. The nodes do not get use_sim_time: a /clock subscription
@@ -29,10 +33,11 @@ usage() { sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 
 [ $# -ge 1 ] && [[ $1 != -* ]] || usage
 run_dir=$1; shift
-part=gentle tool="" domain=$(( $$ % 102 )) timeout=60 topics="" niceness=-10
-extra=() demo_params=() lockstep=0 profile=""
+part=gentle tool="" domain=$(( $$ % 102 )) timeout="" topics="" niceness=-10
+extra=() demo_params=() lockstep=0 profile="" low=0
 while [ $# -gt 0 ]; do
   if [ "$1" = --lockstep ]; then lockstep=1; shift; continue; fi
+  if [ "$1" = --low-priority ]; then low=1; shift; continue; fi
   [ $# -ge 2 ] || { [[ $1 = -h || $1 = --help ]] || echo "cell_up: $1 needs a value" >&2; usage; }
   case $1 in
     --part) part=$2 ;;
@@ -53,6 +58,18 @@ case $part in gentle|curved|ridge|coated|chamfer) ;; *) echo "cell_up: unknown p
 case $tool in disc|pen) ;; *) echo "cell_up: unknown tool '$tool' (disc or pen)" >&2; exit 2 ;; esac
 [[ $domain =~ ^[0-9]+$ ]] && [ "$domain" -le 101 ] || { echo "cell_up: --domain must be 0-101" >&2; exit 2; }
 [[ $niceness =~ ^-?[0-9]+$ ]] || { echo "cell_up: --nice must be an integer" >&2; exit 2; }
+# A real-time cell at low priority would miss its deadlines whenever the machine is busy.
+[ "$low" = 0 ] || [ "$lockstep" = 1 ] || { echo "cell_up: --low-priority needs --lockstep" >&2; exit 2; }
+rt=()  # the nodes' real-time loops' priority: their config's, or (--low-priority) none
+bridge_low=() ctl_low=() demo_low=()
+if [ "$low" = 1 ]; then
+  # Starved for a while, a low-priority cell is slow, not broken: its wall-clock watchdogs wait
+  # longer (the bridge before it runs free, the controller for a set-point while not pressing,
+  # the demonstrator for feedback: a busy loop beside one starved it for 0.5 s).
+  niceness=19 rt=(-p thread_priority:=0) timeout=${timeout:-180}
+  bridge_low=(-p lockstep_timeout:=30.0) ctl_low=(-p lockstep_wait:=2.0) demo_low=(-p feedback_timeout:=5.0)
+fi
+timeout=${timeout:-60}  # s for the nodes to come up (a low-priority cell's start-up is starved too: 180)
 profile_args=() wait_topics=(/tool_pose /ft_sensor/wrench)
 if [ -n "$profile" ]; then
   f="$here/../config/profiles/$profile.yaml"
@@ -66,8 +83,8 @@ fi
 mkdir -p "$run_dir/logs" "$run_dir/pids" "$run_dir/bags"
 run_dir="$(cd "$run_dir" && pwd)"
 export ROS_DOMAIN_ID=$domain
-printf 'export ROS_DOMAIN_ID=%s\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST\nexport GEO_DMP_LOCKSTEP=%s\n' \
-  "$domain" "$lockstep" > "$run_dir/env.sh"
+printf 'export ROS_DOMAIN_ID=%s\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST\nexport GEO_DMP_LOCKSTEP=%s\nexport GEO_DMP_LOW_PRIORITY=%s\n' \
+  "$domain" "$lockstep" "$low" > "$run_dir/env.sh"
 trap 'echo "cell_up: interrupted: bringing the cell down" >&2; "$here/cell_down.sh" "$run_dir"; exit 130' INT TERM
 
 config="$here/../config"
@@ -90,18 +107,18 @@ bridge_ls=() sim_time=()
 if [ "$lockstep" = 1 ]; then bridge_ls=(-p lockstep:=true); sim_time=(-p lockstep:=true); fi
 set -m  # job control: each node gets its own process group and does not ignore SIGINT
 start sim_bridge sim_bridge --ros-args --params-file "$config/sim_bridge.yaml" "${profile_args[@]}" \
-  -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0" "${bridge_ls[@]}"
+  -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0" "${bridge_ls[@]}" "${rt[@]}" "${bridge_low[@]}"
 start impedance_controller impedance_controller --ros-args \
-  --params-file "$config/impedance_controller.yaml" "${profile_args[@]}" -p "tool:=$tool" "${sim_time[@]}"
-start demo_recorder demo_recorder --ros-args --params-file "$config/demo_recorder.yaml" "${recorder_args[@]}"
+  --params-file "$config/impedance_controller.yaml" "${profile_args[@]}" -p "tool:=$tool" "${sim_time[@]}" "${rt[@]}" "${ctl_low[@]}"
+start demo_recorder demo_recorder --ros-args --params-file "$config/demo_recorder.yaml" "${recorder_args[@]}" "${rt[@]}"
 start demonstrator demonstrator --ros-args --params-file "$config/demonstrator.yaml" -p "part:=$part" \
-  -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}" "${sim_time[@]}"
+  -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}" "${sim_time[@]}" "${rt[@]}" "${demo_low[@]}"
 start grind_sequencer grind_sequencer --ros-args --params-file "$config/grind_sequencer.yaml" \
   -p "tool_frame:=tool_${tool}_tcp" "${sim_time[@]}"
 for node in "${extra[@]}"; do
   args=(--ros-args)
   [ ! -f "$config/$node.yaml" ] || args+=(--params-file "$config/$node.yaml")
-  start "$node" "$node" "${args[@]}" "${sim_time[@]}"
+  start "$node" "$node" "${args[@]}" "${sim_time[@]}" "${rt[@]}"
 done
 set +m
 

@@ -9,8 +9,9 @@
 #      (1 kHz stepper, 125 Hz impedance controller), each recorded to an execution bag; then a
 #      coverage of a band across both halves with the encoded force and with one constant force
 #      (the baseline), and what each removed (Preston's law)       -> OUT/surface_cell/
-#   3. the chamfer cell: one demonstration of the edge, reproduced with geo and with quat
-#                                                                        -> OUT/chamfer_cell/
+#   3. the chamfer cell: one demonstration of the edge, recorded in a lockstep cell at low
+#      priority beside the free-form cell's grinds (after its demonstrations), reproduced with
+#      geo and with quat once that cell is down                          -> OUT/chamfer_cell/
 #      and offline, beside them at SCHED_IDLE, each method fitted to that demonstration cut
 #      0-0.4 s later at its start (geo-dmp experiment demo-cuts)    -> OUT/demo_cuts/
 #   4. the report: markdown + JSON + PNGs; with --videos also one short video per kind of
@@ -20,10 +21,10 @@
 #          [--videos]
 # The chamfer's demonstration is always recorded in a lockstep cell (simulated time waits for
 # the controller; see scripts/cell_up.sh): its timing, which the time-based Quat-DMP follows,
-# is then the same in every run, whatever the load, and it takes no longer here than in real
-# time. Where its recording begins still varies by a control cycle or so with the service
-# call's latency, and Quat-DMP's result with it (demo_cuts shows how much). Everything else runs in real time, as a real arm runs; --lockstep runs every cell in
-# lockstep (the grinds' results then do not depend on the machine's load either).
+# is then the same in every run, whatever the load. Where its recording begins varies with the
+# service call's latency; the stepper learns it from the tool's first motion on (trim_still),
+# which pins that. Everything else runs in real time, as a real arm runs; --lockstep runs every
+# cell in lockstep (the grinds' results then do not depend on the machine's load either).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
@@ -67,6 +68,38 @@ cleanup() {
 trap 'say "interrupted"; cleanup; exit 130' INT TERM
 trap cleanup EXIT
 
+# The chamfer's demonstration, in a lockstep cell at low priority (niceness 19, no real-time
+# loops) on a domain of its own, beside the free-form cell's grinds: simulated time waits for
+# its controller, so it is the same trajectory however little CPU the real-time cell leaves it
+# (it only takes longer). Prints the bag's path.
+ccell="$out/chamfer_cell"
+rm -rf "$ccell"
+cells+=("$ccell")
+chamfer_demo() {
+  "$s/cell_up.sh" "$ccell" --part chamfer --tool pen --domain "$(( domain + 1 ))" --record-topics "$topics" \
+    --lockstep --low-priority --demo-param pattern:=chamfer
+  local rc=0
+  "$s/record_demos.sh" "$ccell" --passes 1 --retries 2 || rc=$?
+  "$s/cell_down.sh" "$ccell"
+  return "$rc"
+}
+demo_bag="" demo_pid=""
+start_chamfer_demo() { chamfer_demo > "$out/chamfer_demo.txt" 2> "$out/chamfer_demo.log" & demo_pid=$!; }
+# Once the chamfer's demonstration is done (or, with --wait, when it is), its bag and, beside the
+# cells at SCHED_IDLE, how much each method depends on where the recording began.
+collect_chamfer_demo() {
+  [ -n "$demo_pid" ] || return 0
+  [ "${1:-}" = --wait ] || ! kill -0 "$demo_pid" 2>/dev/null || return 0
+  if ! wait "$demo_pid"; then
+    say "   the chamfer's demonstration failed (see $out/chamfer_demo.log):"; tail -n 5 "$out/chamfer_demo.log" >&2
+    exit 1
+  fi
+  demo_pid="" demo_bag=$(head -n 1 "$out/chamfer_demo.txt")
+  say "   the chamfer's demonstration (lockstep, beside) is done: $(basename "$demo_bag")"
+  idle_bg geo-dmp experiment demo-cuts "$demo_bag" --out "$out/demo_cuts" > "$out/demo_cuts.log" 2>&1 &
+  batch+=($!)
+}
+
 if [ "$offline" = 1 ]; then
   say "1/4 chamfer experiment (offline, beside the cells) -> $out/chamfer"
   idle_bg geo-dmp experiment chamfer --out "$out/chamfer" > "$out/chamfer.log" 2>&1 &
@@ -85,11 +118,13 @@ cells+=("$cell")
 "$s/start_node.sh" "$cell" surface_encoder -p "demo_dir:=$cell/demos" -p "model_path:=$cell/surface_model.npz"
 "$s/start_node.sh" "$cell" trajectory_generator -p edge_margin:=0.0
 "$s/start_node.sh" "$cell" dmp_stepper -p method:=geo -p tool_frame:=tool_disc_tcp
-( source "$cell/env.sh"; python -m geo_dmp_ros.tools.wait_for --quiet --timeout 60 \
-    --services /surface_encoder/encode /trajectory_generator/plan_grind /dmp_stepper/start )
+# (They start up beside the first pass: waited for before the encoding.)
 say "   demonstrating $passes passes (one bag each)"
 mkdir -p "$cell/demos"
 "$s/record_demos.sh" "$cell" --passes "$passes" --retries 2 | while read -r bag; do mv "$bag" "$cell/demos/"; echo "   $(basename "$bag")" >&2; done
+start_chamfer_demo
+( source "$cell/env.sh"; python -m geo_dmp_ros.tools.wait_for --quiet --timeout 60 \
+    --services /surface_encoder/encode /trajectory_generator/plan_grind /dmp_stepper/start )
 say "   encoding"
 ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /surface_encoder/encode --timeout 300 >&2 )
 mkdir -p "$cell/grinds" "$cell/coverage" "$cell/removal"
@@ -126,6 +161,7 @@ while read -r name x0 y0 z0 x1 y1 z1; do
     say "   grind $name did not complete (see $cell/logs/); clearing any controller fault and going on"
     ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /impedance_controller/reset_fault >&2 ) || true
   fi
+  collect_chamfer_demo
 done < "$cell/pairs.txt"
 read -r bx0 by0 bz0 bx1 by1 bz1 < <(sed -n 1p "$cell/band.txt")
 read -r box_x0 box_y0 box_x1 box_y1 < <(sed -n 2p "$cell/band.txt")
@@ -145,22 +181,14 @@ for mode in field mean; do
     say "   the $mode coverage did not complete (see $log); going on"
     ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /impedance_controller/reset_fault >&2 ) || true
   fi
+  collect_chamfer_demo
 done
 "$s/cell_down.sh" "$cell"
 fi
 
 say "3/4 chamfer cell: C-shaped part, pen tool"
-ccell="$out/chamfer_cell"
-rm -rf "$ccell"
-cells+=("$ccell")
-"$s/cell_up.sh" "$ccell" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" --lockstep \
-  --demo-param pattern:=chamfer
-say "   demonstrating the edge (in lockstep)"
-demo_bag=$("$s/record_demos.sh" "$ccell" --passes 1 --retries 2)
-"$s/cell_down.sh" "$ccell"
-# Offline, beside the reproductions: how much each method depends on where the recording began.
-idle_bg geo-dmp experiment demo-cuts "$demo_bag" --out "$out/demo_cuts" > "$out/demo_cuts.log" 2>&1 &
-batch+=($!)
+[ -n "$demo_bag" ] || [ -n "$demo_pid" ] || { say "   demonstrating the edge (in lockstep)"; start_chamfer_demo; }
+collect_chamfer_demo --wait
 mkdir -p "$ccell/grinds"
 for method in geo quat; do
   # A fresh cell for each run: the pass winds the arm 270 degrees about the tool axis, and

@@ -2,7 +2,8 @@
 # Start one more node in a cell brought up by scripts/cell_up.sh: a background process on the
 # cell's ROS_DOMAIN_ID, log in RUN_DIR/logs/NODE.log, PID in RUN_DIR/pids/NODE.pid (so
 # scripts/cell_down.sh stops it too). config/NODE.yaml is applied first when it exists. In a
-# cell brought up with --lockstep the node gets lockstep:=true (it follows the simulated time).
+# cell brought up with --lockstep the node gets lockstep:=true (it follows the simulated time),
+# with --low-priority niceness 19 and thread_priority:=0 (as the cell's nodes).
 #
 # Usage: scripts/start_node.sh RUN_DIR NODE [-p NAME:=VALUE]... [--name NAME]
 set -euo pipefail
@@ -16,6 +17,10 @@ name=$node
 args=(--ros-args)
 [ ! -f "$here/../config/$node.yaml" ] || args+=(--params-file "$here/../config/$node.yaml")
 [ "${GEO_DMP_LOCKSTEP:-0}" != 1 ] || args+=(-p lockstep:=true)
+prio=()
+# (and the stepper waits 30 s of wall time for a tool_pose, as the cell's bridge for a command)
+[ "${GEO_DMP_LOW_PRIORITY:-0}" != 1 ] || { args+=(-p thread_priority:=0); prio=(nice -n 19)
+  [ "$node" != dmp_stepper ] || args+=(-p lockstep_timeout:=30.0); }
 while [ $# -gt 0 ]; do
   case $1 in
     -p) args+=(-p "$2"); shift 2 ;;
@@ -26,5 +31,5 @@ done
 [ ! -f "$run_dir/pids/$name.pid" ] || ! kill -0 "$(cat "$run_dir/pids/$name.pid")" 2>/dev/null \
   || { echo "start_node: $name is already running" >&2; exit 1; }
 set -m
-"$node" "${args[@]}" > "$run_dir/logs/$name.log" 2>&1 &
+"${prio[@]}" "$node" "${args[@]}" > "$run_dir/logs/$name.log" 2>&1 &
 echo $! > "$run_dir/pids/$name.pid"

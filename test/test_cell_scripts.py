@@ -55,6 +55,18 @@ def _pids(run_dir: Path) -> dict[str, int]:
     return {name: int(text) for name, text in texts.items() if text.isdigit()}
 
 
+HOG = "import time\nend = time.time() + 300\nwhile time.time() < end:\n    pass\n"
+
+
+def _realtime_threads(pid: int) -> int:
+    """How many of the process's threads run at a real-time policy (SCHED_FIFO or SCHED_RR)."""
+    n = 0
+    for stat in Path(f"/proc/{pid}/task").glob("*/stat"):
+        policy = int(stat.read_text().rsplit(")", 1)[1].split()[38])  # field 41 of proc(5)
+        n += policy in (os.SCHED_FIFO, os.SCHED_RR)
+    return n
+
+
 def _logs(run_dir: Path) -> str:
     out = []
     for log in sorted((run_dir / "logs").glob("*.log")):
@@ -245,6 +257,7 @@ def test_the_demonstrator_validates_parameter_changes_and_needs_feedback(ros_dom
         ("record_demos.sh", ["RUN", "--passes", "0"], 2, "positive integer"),
         ("record_demos.sh", ["RUN", "--retries", "-1"], 2, "non-negative"),
         ("cell_up.sh", ["RUN", "--nice", "low"], 2, "integer"),
+        ("cell_up.sh", ["RUN", "--low-priority"], 2, "needs --lockstep"),
     ],
 )
 def test_scripts_refuse_bad_arguments(tmp_path: Path, script: str, args: list[str], code: int, says: str) -> None:
@@ -256,22 +269,35 @@ def test_scripts_refuse_bad_arguments(tmp_path: Path, script: str, args: list[st
 
 @pytest.mark.cell
 def test_two_lockstep_demonstrations_are_the_same(tmp_path: Path, ros_domain: int) -> None:
-    """The same pass demonstrated in two lockstep cells is the same trajectory in simulated
-    time from the first contact on: the player counts from the pass's first cycle (differences of
-    seconds since the bridge's start-up rounded its segment ends a cycle either way), and each
-    cycle takes the force stamped at it, not the newest reading (the simulation steps on while
-    it answers)."""
+    """The same pass demonstrated in two lockstep cells, one at low priority beside a busy loop,
+    is the same trajectory in simulated time from the first contact on: the player counts from
+    the pass's first cycle (differences of seconds since the bridge's start-up rounded its
+    segment ends a cycle either way), and each cycle takes the force stamped at it, not the
+    newest reading (the simulation steps on while it answers)."""
     demos = []
-    for k in range(2):
+    for k, low in enumerate(([], ["--low-priority"])):
         run = tmp_path / f"run{k}"
-        up = _script("cell_up.sh", str(run), "--part", "gentle", "--domain", str(ros_domain),
-                     "--demo-param", "margin:=0.08", "--record-topics", "ft_sensor/wrench,tool_pose", "--lockstep")
+        # The second at low priority (niceness 19, no real-time loops) beside a busy loop on one
+        # of the two cores, as the main job records the chamfer beside the free-form cell.
+        hog = subprocess.Popen([sys.executable, "-c", HOG]) if low else None
         try:
+            if hog is not None:
+                os.sched_setaffinity(hog.pid, {0})
+            up = _script("cell_up.sh", str(run), "--part", "gentle", "--domain", str(ros_domain),
+                         "--demo-param", "margin:=0.08", "--record-topics", "ft_sensor/wrench,tool_pose", "--lockstep",
+                         *low, timeout=240.0)
             assert up.returncode == 0, up.stderr + _logs(run)
-            rec = _script("record_demos.sh", str(run), "--passes", "1", "--timeout", "60")
+            rec = _script("record_demos.sh", str(run), "--passes", "1", "--timeout", "120", timeout=300.0)
             assert rec.returncode == 0, rec.stderr + _logs(run)
             demos.append(read_demo_bag(Path(rec.stdout.split()[0])))
+            if low:
+                pids = _pids(run)
+                assert {name: os.getpriority(os.PRIO_PROCESS, pid) for name, pid in pids.items()} == dict.fromkeys(pids, 19)
+                assert not {name: n for name, pid in pids.items() if (n := _realtime_threads(pid))}, "real-time threads"
         finally:
+            if hog is not None:
+                hog.kill()
+                hog.wait(timeout=10)
             assert _script("cell_down.sh", str(run)).returncode == 0
     # Simulated time from the first contact (the recordings start and stop at wall-clock times).
     rel = [np.round(d.t - d.t[np.flatnonzero(d.fn > 2.0)[0]], 4) for d in demos]
