@@ -3,7 +3,9 @@
 :func:`open_bag` checks a bag and tells what it holds (topics, types, counts, times);
 :func:`iter_raw` yields its serialized messages in log-time order and :func:`iter_messages`
 deserializes them with rosbags' typestore (types the bag defines but the Jazzy store lacks are
-registered from the bag's own schemas).
+registered from the bag's own schemas). :func:`read_topics` reads whole topics at once, and
+:func:`read_columns` a few fields of whole topics of common types as numpy arrays, both from
+the MCAP chunks directly (:mod:`.mcap_chunks`, :mod:`.cdr_columns`): many times faster.
 
 Every problem is reported as one :class:`ValueError` naming the file: :class:`IncompleteBagError`
 for a recording that was not closed (run ``geo-dmp bag recover``), :class:`CorruptBagError` for
@@ -15,16 +17,20 @@ import os
 import struct
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Any, Callable, Iterable, Iterator, Mapping, Sequence
 
+import numpy as np
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
 from mcap.summary import Summary
+from numpy.typing import NDArray
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from .bag_writer import BAG_VERSION, absolute_topic, default_typestore
+from .cdr_columns import check_fields, decode_columns
+from .mcap_chunks import DamagedMcapError, Messages, join_messages, read_channels
 
 _MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_LEN = 1 + 8 + 20  # opcode, length, summary_start + summary_offset_start + crc
@@ -393,14 +399,32 @@ def iter_messages(
     info = path if isinstance(path, BagInfo) else open_bag(path)
     store = typestore_for(info)
     for raw in iter_raw(info, topics):
+        yield raw, _deserialize(store, info, raw.topic, raw.msgtype, raw.log_time_ns, raw.data)
+
+
+def _deserialize(store: Typestore, info: BagInfo, topic: str, msgtype: str, log_time_ns: int, data: bytes) -> Any:
+    try:
+        return store.deserialize_cdr(data, msgtype)
+    except Exception as exc:  # truncated CDR raises struct/Index/Value errors
+        raise CorruptBagError(
+            f"{info.path}: message on {topic} at {log_time_ns} ns does not deserialize as {msgtype} "
+            f"({type(exc).__name__})"
+        ) from None
+
+
+def _read_raw(info: BagInfo, topics: Iterable[str]) -> dict[str, Messages]:
+    """Whole topics (absolute names in the bag), file after file, each file's in log-time order."""
+    parts: dict[str, list[Messages]] = {t: [] for t in topics}
+    for f in info.files:
+        summary = _read_summary(f)
+        groups = {cid: ch.topic for cid, ch in summary.channels.items() if ch.topic in parts}
         try:
-            msg = store.deserialize_cdr(raw.data, raw.msgtype)
-        except Exception as exc:  # truncated CDR raises struct/Index/Value errors
-            raise CorruptBagError(
-                f"{info.path}: message on {raw.topic} at {raw.log_time_ns} ns does not deserialize as "
-                f"{raw.msgtype} ({type(exc).__name__})"
-            ) from None
-        yield raw, msg
+            got = read_channels(f, summary, groups)
+        except DamagedMcapError as exc:
+            raise CorruptBagError(f"{f}: damaged data ({exc})") from None
+        for topic, msgs in got.items():
+            parts[topic].append(msgs)
+    return {t: join_messages(p) for t, p in parts.items()}
 
 
 def header_stamp_ns(msg: Any) -> int:
@@ -413,22 +437,142 @@ def read_topics(
 ) -> dict[str, list[tuple[BagMessage, Any]]]:
     """All messages of the given topics, deserialized, keyed by the requested names.
 
+    The messages of each topic are in log-time order (ties in file order), file after file
+    for a bag of several storage files: what :func:`iter_messages` yields for the topic.
+
     Raises
     ------
     MissingTopicError
         Naming the first requested topic the bag lacks (and the topics it has).
+    CorruptBagError
+        If a chunk the topics are in is damaged, or a message does not deserialize.
     """
     info = path if isinstance(path, BagInfo) else open_bag(path)
     names = {t: info.resolve_topic(t) for t in topics}
-    by_bag: dict[str, list[tuple[BagMessage, Any]]] = {n: [] for n in names.values()}
-    for raw, msg in iter_messages(info, names.values()):
-        by_bag[raw.topic].append((raw, msg))
+    store = typestore_for(info)
+    by_bag: dict[str, list[tuple[BagMessage, Any]]] = {}
+    for name, msgs in _read_raw(info, set(names.values())).items():
+        msgtype = info.topics[name].msgtype
+        buf = msgs.buffer
+        by_bag[name] = [
+            (BagMessage(name, msgtype, log, pub, seq, buf[a:a + n]),
+             _deserialize(store, info, name, msgtype, log, buf[a:a + n]))
+            for log, pub, seq, a, n in zip(msgs.log_time.tolist(), msgs.publish_time.tolist(), msgs.sequence.tolist(),
+                                           msgs.start.tolist(), msgs.size.tolist())
+        ]
     return {t: by_bag[n] for t, n in names.items()}
 
 
-__all__ = ["header_stamp_ns", 
+@dataclass(frozen=True)
+class Columns:
+    """Some fields of a topic's messages as arrays, one row per message in log-time order.
+
+    Attributes
+    ----------
+    topic : str
+        Absolute topic name.
+    msgtype : str
+        ROS 2 type name.
+    log_time_ns : ndarray of int64, shape (N,)
+        Receive times, nanoseconds since the epoch.
+    fields : dict of str to ndarray
+        The decoded fields, first axis N (see :func:`read_columns`).
+    """
+
+    topic: str
+    msgtype: str
+    log_time_ns: NDArray[np.int64]
+    fields: dict[str, NDArray[Any]]
+
+    def __len__(self) -> int:
+        return len(self.log_time_ns)
+
+    def __getitem__(self, name: str) -> NDArray[Any]:
+        """A decoded field; KeyError naming the fields read when it was not."""
+        try:
+            return self.fields[name]
+        except KeyError:
+            raise KeyError(f"{self.topic}: column {name!r} was not read (read: {', '.join(self.fields)})") from None
+
+
+def read_columns(
+    path: str | os.PathLike[str] | BagInfo, spec: Mapping[str, Iterable[str] | None]
+) -> dict[str, Columns]:
+    """Fields of whole topics as numpy arrays, decoded from the CDR bytes without a message
+    object per message (messages of an unusual layout, e.g. big-endian, through rosbags).
+
+    Parameters
+    ----------
+    path : str, PathLike or BagInfo
+        The bag (see :func:`open_bag`).
+    spec : mapping of str to iterable of str or None
+        Topic (as for :meth:`BagInfo.resolve_topic`) to the fields wanted, None for all of
+        its type's. Per type:
+
+        - ``geometry_msgs/msg/PoseStamped``: ``stamp`` (N,) int64 ns, ``frame_id`` (N,)
+          object (str), ``position`` (N, 3) m, ``orientation`` (N, 4) (w, x, y, z);
+        - ``geometry_msgs/msg/WrenchStamped``: ``stamp``, ``frame_id``, ``force`` (N, 3) N,
+          ``torque`` (N, 3) N m;
+        - ``rosgraph_msgs/msg/Clock``: ``clock`` (N,) int64 ns;
+        - ``sensor_msgs/msg/JointState``: ``stamp``, ``frame_id``, ``position`` (N, J) in
+          the messages' joint order (names not compared; J must not vary).
+
+        Stamps are ``sec * 10**9 + nanosec``.
+
+    Returns
+    -------
+    dict of str to Columns
+        Keyed by the requested names; rows in the order :func:`read_topics` gives.
+
+    Raises
+    ------
+    MissingTopicError
+        Naming the first requested topic the bag lacks.
+    ValueError
+        If a topic's type has no columnar decoder or lacks a field, or a JointState topic's
+        joint count varies.
+    CorruptBagError
+        As :func:`read_topics`.
+    """
+    info = path if isinstance(path, BagInfo) else open_bag(path)
+    names = {t: info.resolve_topic(t) for t in spec}
+    for t, name in names.items():
+        try:
+            check_fields(info.topics[name].msgtype, spec[t])
+        except ValueError as exc:
+            raise ValueError(f"{info.path}: topic {name}: {exc}") from None
+    raw = _read_raw(info, set(names.values()))
+    store: Typestore | None = None  # built only if a message needs rosbags
+
+    def deserializer(name: str, msgtype: str, msgs: Messages) -> Callable[[int], Any]:
+        def deserialize(i: int) -> Any:
+            nonlocal store
+            if store is None:
+                store = typestore_for(info)
+            return _deserialize(store, info, name, msgtype, int(msgs.log_time[i]), msgs.data(i))
+
+        return deserialize
+
+    out: dict[str, Columns] = {}
+    for t, name in names.items():
+        msgs = raw[name]
+        msgtype = info.topics[name].msgtype
+        try:
+            fields = decode_columns(msgtype, msgs.buffer, msgs.start, msgs.size, spec[t],
+                                    deserializer(name, msgtype, msgs))
+        except CorruptBagError:
+            raise
+        except ValueError as exc:  # a JointState's joint count varies
+            raise ValueError(f"{info.path}: topic {name}: {exc}") from None
+        out[t] = Columns(name, msgtype, msgs.log_time.astype(np.int64), fields)
+    return out
+
+
+__all__ = [
+    "header_stamp_ns",
     "BagInfo",
     "BagMessage",
+    "Columns",
     "CorruptBagError",
     "IncompleteBagError",
     "MissingTopicError",
@@ -436,6 +580,7 @@ __all__ = ["header_stamp_ns",
     "iter_messages",
     "iter_raw",
     "open_bag",
+    "read_columns",
     "read_topics",
     "typestore_for",
 ]
