@@ -3,7 +3,8 @@ mcap library's own reader, ``read_columns`` (io/cdr_columns.py) against rosbags'
 messages, on the shipped bags and on bags written here in the layouts MCAP allows (zstd, lz4,
 none; big and tiny chunks; no message indexes; no chunks; messages outside chunks) with awkward
 messages (frame ids of many lengths on one topic, big-endian, padded); damaged data raise
-CorruptBagError naming the file.
+CorruptBagError naming the file. The converted readers (demonstrations, execution streams,
+removal samples) give what the message-by-message code gave.
 """
 from __future__ import annotations
 
@@ -17,6 +18,10 @@ import yaml
 from mcap.reader import SeekingReader
 from mcap.writer import CompressionType, IndexType, Writer
 
+from geo_dmp_ros.core.demonstration import Demonstration, stamps_usable
+from geo_dmp_ros.experiments.cell_report import TOPICS, read_streams
+from geo_dmp_ros.experiments.removal import GROUND_TRUTH_TOPICS, SETPOINT_TOPICS, _pose_and_force
+from geo_dmp_ros.io.bag_demo import read_demo_bag
 from geo_dmp_ros.io.bag_reader import (CorruptBagError, MissingTopicError, header_stamp_ns, open_bag, read_columns,
                                        read_topics)
 from geo_dmp_ros.io.bag_writer import BagWriter, build_metadata, default_typestore
@@ -394,3 +399,123 @@ def test_read_columns_refuses_what_it_cannot_decode(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match=r"topic /joints: .*joint count varies \(\[2, 3\]\)"):
         read_columns(bag, {"joints": ("position",)})
     assert len(read_columns(bag, {"joints": ("stamp",)})["joints"]) == 4  # the stamps stack
+
+
+# --- The converted readers give what the message-by-message code gave ------------------------
+
+
+def _old_read_demo_bag(path: Path, pose_topic: str = "tool_pose", wrench_topic: str = "ft_sensor/wrench") -> Demonstration:
+    """read_demo_bag as it was, on rosbags' messages (time source auto)."""
+    data = read_topics(path, [pose_topic, wrench_topic])
+    pose_raw, pose = zip(*data[pose_topic])
+    wr_raw, wr = zip(*data[wrench_topic])
+    header = stamps_usable([header_stamp_ns(m) for m in pose]) and stamps_usable([header_stamp_ns(m) for m in wr])
+
+    def times(raws, msgs):
+        if header:
+            return np.array([header_stamp_ns(m) for m in msgs], dtype=np.int64)
+        return np.array([r.log_time_ns for r in raws], dtype=np.int64)
+
+    p = [[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in pose]
+    q = [[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z] for m in pose]
+    return Demonstration.from_streams(times(pose_raw, pose), p, q, times(wr_raw, wr), [-m.wrench.force.z for m in wr])
+
+
+def _assert_same_demo(a: Demonstration, b: Demonstration) -> None:
+    for name in ("t", "p", "q", "fn"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
+@pytest.mark.skipif(not SHIPPED, reason="no shipped bags")
+@pytest.mark.parametrize("bag", SHIPPED[:2], ids=lambda p: p.relative_to(ROOT / "bags").as_posix())
+def test_read_demo_bag_as_before(bag: Path) -> None:
+    _assert_same_demo(read_demo_bag(bag), _old_read_demo_bag(bag))
+
+
+def _execution_messages(lockstep: bool) -> list[tuple[str, str, int, bytes]]:
+    """An execution bag's topics, stamped with simulated time from 5 s (lockstep) or wall time
+    with one wrench stamp unset (so removal falls back to receive times)."""
+    epoch = 5 * 10**9 if lockstep else T0
+    out = []
+    for i in range(400):
+        log = T0 + 2 * 10**9 + i * 10**6 + (i * 7919) % 300_000  # received later, jittered, out of order
+        stamp = epoch + i * 10**6
+        wrench = bytes(STORE.serialize_cdr(_wrench(i, FRAMES[i % len(FRAMES)], 0 if i == 13 and not lockstep else stamp),
+                                           WRENCH))
+        out += [("ft_sensor/wrench", WRENCH, log, wrench), ("grind/desired_wrench", WRENCH, log, wrench)]
+        if i % 8 == 0:
+            pose = bytes(STORE.serialize_cdr(_pose(i, FRAMES[i % len(FRAMES)], stamp), POSE))
+            out += [("sim/tool_pose", POSE, log + 3, pose), ("grind/desired_pose", POSE, log + 3, pose)]
+            joints = _joints(i, ["a", "b"], True, stamp)
+            out.append(("joint_commands", JOINTS, log, bytes(STORE.serialize_cdr(joints, JOINTS))))
+            out.append(("clock", CLOCK, log, bytes(STORE.serialize_cdr(T[CLOCK](_time(stamp)), CLOCK))))
+    return out
+
+
+def _old_read_streams(bag: Path) -> dict[str, object]:
+    """read_streams as it was, on rosbags' messages."""
+    data = read_topics(bag, ["sim/tool_pose", "ft_sensor/wrench", "grind/desired_pose", "grind/desired_wrench",
+                             "joint_commands", "clock"])
+    t0 = min(raw.log_time_ns for msgs in data.values() for raw, _ in msgs[:1])
+    lockstep = data["ft_sensor/wrench"][0][1].header.stamp.sec < 1e8
+    log_t0 = t0
+    if lockstep:
+        t0 = min(header_stamp_ns(m) for name in TOPICS for _, m in data[name][:1])
+
+    def when(raw, m):
+        if lockstep:
+            stamp = m.clock if hasattr(m, "clock") else m.header.stamp
+            return (stamp.sec * 1_000_000_000 + stamp.nanosec - t0) * 1e-9
+        return (raw.log_time_ns - t0) * 1e-9
+
+    def t(name):
+        return np.array([when(r, m) for r, m in data[name]])
+
+    def p(name):
+        return np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in data[name]])
+
+    def q(name):
+        return np.array([[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z]
+                         for _, m in data[name]])
+
+    return {"t_pose": t("sim/tool_pose"), "p": p("sim/tool_pose"), "q": q("sim/tool_pose"),
+            "t_wrench": t("ft_sensor/wrench"), "fn": np.array([-1.0 * m.wrench.force.z for _, m in data["ft_sensor/wrench"]]),
+            "t_des": t("grind/desired_pose"), "p_des": p("grind/desired_pose"), "q_des": q("grind/desired_pose"),
+            "t_des_stamp": np.array([(header_stamp_ns(m) - t0) * 1e-9 for _, m in data["grind/desired_pose"]]),
+            "t_des_wrench": t("grind/desired_wrench"),
+            "fn_des": np.array([1.0 * m.wrench.force.z for _, m in data["grind/desired_wrench"]]),
+            "t_cmd": t("joint_commands"), "t_clock": t("clock"),
+            "sim_clock": np.array([m.clock.sec + 1e-9 * m.clock.nanosec for _, m in data["clock"]]),
+            "t_clock_log": np.array([(r.log_time_ns - log_t0) * 1e-9 for r, _ in data["clock"]]), "lockstep": lockstep}
+
+
+def _old_pose_and_force(bag: Path, topics: tuple[str, str], sign: float) -> tuple[np.ndarray, ...]:
+    """removal's bag reading as it was, on rosbags' messages."""
+    data = read_topics(bag, topics)
+    poses, wrenches = data[topics[0]], data[topics[1]]
+    st_p = np.array([header_stamp_ns(m) for _, m in poses], dtype=np.int64)
+    st_w = np.array([header_stamp_ns(m) for _, m in wrenches], dtype=np.int64)
+    if stamps_usable(st_p) and stamps_usable(st_w):
+        tp, tw = st_p, st_w
+    else:
+        tp = np.array([r.log_time_ns for r, _ in poses], dtype=np.int64)
+        tw = np.array([r.log_time_ns for r, _ in wrenches], dtype=np.int64)
+    p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in poses], float)
+    q = np.array([[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z]
+                  for _, m in poses], float)
+    return tp, p, q, tw, sign * np.array([m.wrench.force.z for _, m in wrenches], float)
+
+
+@pytest.mark.parametrize("lockstep", [False, True])
+def test_execution_streams_and_removal_samples_as_before(tmp_path: Path, lockstep: bool) -> None:
+    bag = _write_bag(tmp_path / "grind", _execution_messages(lockstep), chunk_size=4000)
+    s, old = read_streams(bag), _old_read_streams(bag)
+    assert s.lockstep is old["lockstep"] is lockstep
+    for name, want in old.items():
+        if name != "lockstep":
+            got = getattr(s, name)
+            assert got.dtype == want.dtype and np.array_equal(got, want), name
+    info = open_bag(bag)
+    for topics, sign in ((GROUND_TRUTH_TOPICS, -1.0), (SETPOINT_TOPICS, 1.0)):
+        for got, want in zip(_pose_and_force(info, topics, sign, "test"), _old_pose_and_force(bag, topics, sign)):
+            assert got.dtype == want.dtype and np.array_equal(got, want)

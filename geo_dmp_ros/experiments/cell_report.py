@@ -28,7 +28,7 @@ from numpy.typing import NDArray
 
 from ..core import quaternion as quat
 from ..core.parts import CHAMFER_PART, ChamferPart, FreeFormPart, get_freeform_part
-from ..io.bag_reader import open_bag, read_topics
+from ..io.bag_reader import open_bag, read_columns
 from . import pass_metrics as pm
 
 Array = NDArray[np.float64]
@@ -89,8 +89,10 @@ class Streams:
         return float((self.sim_clock[-1] - self.sim_clock[0]) / (t[-1] - t[0]))
 
 
-def _stamp_s(raw: Any, t0: int) -> float:
-    return (raw.log_time_ns - t0) * 1e-9
+#: What :func:`read_streams` decodes of each topic (``bag_reader.read_columns``).
+_COLUMNS = {"sim/tool_pose": ("stamp", "position", "orientation"), "grind/desired_pose": ("stamp", "position", "orientation"),
+            "ft_sensor/wrench": ("stamp", "force"), TRUE_WRENCH: ("stamp", "force"),
+            "grind/desired_wrench": ("stamp", "force"), "joint_commands": ("stamp",), "clock": ("clock",)}
 
 
 def read_streams(bag: str | Path) -> Streams:
@@ -99,52 +101,37 @@ def read_streams(bag: str | Path) -> Streams:
     have = {t.strip("/") for t in info.topics}
     optional = [name for name in ("joint_commands", "clock") if name in have]
     core = [TRUE_WRENCH if name == "ft_sensor/wrench" and TRUE_WRENCH in have else name for name in TOPICS]
-    data = read_topics(info, core + optional)
+    data = read_columns(info, {name: _COLUMNS[name] for name in core + optional})
     if TRUE_WRENCH in data:
         data["ft_sensor/wrench"] = data.pop(TRUE_WRENCH)
-    t0 = min(raw.log_time_ns for msgs in data.values() for raw, _ in msgs[:1])
+    t0 = min(int(c.log_time_ns[0]) for c in data.values() if len(c))
     # Lockstep: the stamps are the simulated time (from 0 at the bridge's start, far below any
     # wall-clock epoch); times then come from the stamps, not from when the recorder got them.
-    wrench_msgs = data["ft_sensor/wrench"]
-    lockstep = bool(wrench_msgs) and bool(data.get("clock")) and wrench_msgs[0][1].header.stamp.sec < 1e8
+    wrench = data["ft_sensor/wrench"]
+    lockstep = bool(len(wrench) and len(data.get("clock", ())) and int(wrench["stamp"][0]) // 1_000_000_000 < 1e8)
     log_t0 = t0
     if lockstep:
-        t0 = min(m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
-                 for name in TOPICS for _, m in data[name][:1])
+        t0 = min(int(data[name]["stamp"][0]) for name in TOPICS if len(data[name]))
 
-    def when(raw: Any, t0: int, m: Any) -> float:
-        """The message's time (s from t0): received, or its stamp in lockstep."""
-        if lockstep and m is not None:
-            stamp = m.clock if hasattr(m, "clock") else m.header.stamp
-            return (stamp.sec * 1_000_000_000 + stamp.nanosec - t0) * 1e-9
-        return (raw.log_time_ns - t0) * 1e-9
+    def when(name: str) -> Array:
+        """The messages' times (s from t0): received, or their stamps in lockstep."""
+        c = data[name]
+        ns = c["clock" if name == "clock" else "stamp"] if lockstep else c.log_time_ns
+        return (ns - t0) * 1e-9
 
-    def poses(name: str) -> tuple[Array, Array, Array]:
-        msgs = data[name]
-        t = np.array([when(r, t0, m) for r, m in msgs])
-        p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in msgs]).reshape(-1, 3)
-        q = np.array([[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z]
-                      for _, m in msgs]).reshape(-1, 4)
-        return t, p, q
-
-    def header_stamps(name: str) -> Array:
-        return np.array([((m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec) - t0) * 1e-9
-                         for _, m in data[name]])
-
-    def forces(name: str, sign: float) -> tuple[Array, Array]:
-        msgs = data[name]
-        return np.array([when(r, t0, m) for r, m in msgs]), np.array([sign * m.wrench.force.z for _, m in msgs])
-
-    t_pose, p, q = poses("sim/tool_pose")
-    t_des, p_des, q_des = poses("grind/desired_pose")
-    t_des_stamp = header_stamps("grind/desired_pose")
-    t_w, fn = forces("ft_sensor/wrench", -1.0)  # environment on tool: fn = -force.z
-    t_dw, fn_des = forces("grind/desired_wrench", 1.0)
-    t_cmd = np.array([when(r, t0, m) for r, m in data.get("joint_commands", [])])
-    clock = data.get("clock", [])
-    t_clock = np.array([when(r, t0, m) for r, m in clock])
-    sim_clock = np.array([m.clock.sec + 1e-9 * m.clock.nanosec for _, m in clock])
-    t_clock_log = np.array([(r.log_time_ns - log_t0) * 1e-9 for r, _ in clock])
+    t_pose, p, q = when("sim/tool_pose"), data["sim/tool_pose"]["position"], data["sim/tool_pose"]["orientation"]
+    t_des, p_des, q_des = (when("grind/desired_pose"), data["grind/desired_pose"]["position"],
+                           data["grind/desired_pose"]["orientation"])
+    t_des_stamp = (data["grind/desired_pose"]["stamp"] - t0) * 1e-9
+    t_w, fn = when("ft_sensor/wrench"), -data["ft_sensor/wrench"]["force"][:, 2]  # environment on tool: fn = -force.z
+    t_dw, fn_des = when("grind/desired_wrench"), data["grind/desired_wrench"]["force"][:, 2]
+    t_cmd = when("joint_commands") if "joint_commands" in data else np.zeros(0)
+    if "clock" in data:
+        clock_ns = data["clock"]["clock"]
+        t_clock, t_clock_log = when("clock"), (data["clock"].log_time_ns - log_t0) * 1e-9
+        sim_clock = clock_ns // 1_000_000_000 + 1e-9 * (clock_ns % 1_000_000_000)
+    else:
+        t_clock, sim_clock, t_clock_log = np.zeros(0), np.zeros(0), np.zeros(0)
     return Streams(t_pose, p, q, t_w, fn, t_des, p_des, t_dw, fn_des, t_cmd, t_clock, sim_clock, t_des_stamp, q_des,
                    lockstep, t_clock_log)
 

@@ -35,7 +35,7 @@ from ..core.parts import get_freeform_part
 from ..core.removal import (DEFAULT_CELL, DEFAULT_CONTACT_N, GONE_TOL, KP_DEFAULT, HeightMap, RemovalRun,
                             ToolFootprint, get_footprint, preston_removal)
 from ..core.resample import interp_rows
-from ..io.bag_reader import BagInfo, MissingTopicError, header_stamp_ns, open_bag, read_topics
+from ..io.bag_reader import BagInfo, MissingTopicError, open_bag, read_columns
 
 Array = NDArray[np.float64]
 
@@ -99,19 +99,14 @@ def _pose_and_force(info: BagInfo, topics: tuple[str, str], force_sign: float, w
     for name in topics:
         if info.topics[f"/{name}"].count == 0:
             raise ValueError(f"{info.path}: no {what}: /{name} has no messages")
-    data = read_topics(info, topics)
+    data = read_columns(info, {topics[0]: ("stamp", "position", "orientation"), topics[1]: ("stamp", "force")})
     poses, wrenches = data[topics[0]], data[topics[1]]
-    st_p = np.array([header_stamp_ns(m) for _, m in poses], dtype=np.int64)
-    st_w = np.array([header_stamp_ns(m) for _, m in wrenches], dtype=np.int64)
-    if stamps_usable(st_p) and stamps_usable(st_w):
-        tp, tw = st_p, st_w
+    if stamps_usable(poses["stamp"]) and stamps_usable(wrenches["stamp"]):
+        tp, tw = poses["stamp"], wrenches["stamp"]
     else:  # no usable stamps: when the recorder got the messages
-        tp = np.array([r.log_time_ns for r, _ in poses], dtype=np.int64)
-        tw = np.array([r.log_time_ns for r, _ in wrenches], dtype=np.int64)
-    p = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in poses], float)
-    q = np.array([[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z]
-                  for _, m in poses], float)
-    fn = force_sign * np.array([m.wrench.force.z for _, m in wrenches], float)
+        tp, tw = poses.log_time_ns, wrenches.log_time_ns
+    p, q = poses["position"], poses["orientation"]
+    fn = force_sign * wrenches["force"][:, 2]
     return tp, p, q, tw, fn
 
 

@@ -7,8 +7,9 @@ shipped sample bags can be produced offline.
 Conventions (DESIGN.md topic contract): ``tool_pose`` is the tool centre point in the world
 frame; ``ft_sensor/wrench`` is the force the environment exerts on the tool, in the tool frame,
 so the normal force the tool presses with is ``fn = -force.z``. ROS quaternions are (x, y, z, w);
-the core's are (w, x, y, z): the reorder happens here and only here for bag data (this layer
-must not import the rclpy-side conversions module).
+the core's are (w, x, y, z): for bag data the reorder happens when writing here and when reading
+in :func:`~geo_dmp_ros.io.bag_reader.read_columns` (its orientations are w, x, y, z), not in
+the rclpy-side conversions module (this layer must not import it).
 """
 from __future__ import annotations
 
@@ -19,24 +20,13 @@ from typing import Any
 import numpy as np
 
 from ..core.demonstration import Demonstration, stamps_usable
-from .bag_reader import BagInfo, header_stamp_ns, open_bag, read_topics
+from .bag_reader import BagInfo, open_bag, read_columns
 from .bag_writer import BagSummary, BagWriter, default_typestore
 
 POSE_TYPE = "geometry_msgs/msg/PoseStamped"
 WRENCH_TYPE = "geometry_msgs/msg/WrenchStamped"
 #: Epoch of synthetic bags written by :func:`write_demo_bag` (2024-01-01T00:00:00Z), ns.
 DEFAULT_START_NS = 1_704_067_200 * 10**9
-
-
-def _times(raws: list[Any], msgs: list[Any], source: str) -> np.ndarray:
-    if source == "header":
-        return np.array([header_stamp_ns(m) for m in msgs], dtype=np.int64)
-    return np.array([r.log_time_ns for r in raws], dtype=np.int64)
-
-
-def _header_usable(msgs: list[Any]) -> bool:
-    """Header stamps are usable when all are set and they never go backwards."""
-    return stamps_usable([header_stamp_ns(m) for m in msgs])
 
 
 def read_demo_bag(
@@ -87,28 +77,25 @@ def read_demo_bag(
         got = info.topics[names[key]].msgtype
         if got != want:
             raise ValueError(f"{info.path}: topic {names[key]} is {got}, expected {want}")
-    data = read_topics(info, [names["pose"], names["wrench"]])
-    pose_raw = [r for r, _ in data[names["pose"]]]
-    pose = [m for _, m in data[names["pose"]]]
-    wr_raw = [r for r, _ in data[names["wrench"]]]
-    wr = [m for _, m in data[names["wrench"]]]
+    data = read_columns(info, {names["pose"]: ("stamp", "frame_id", "position", "orientation"),
+                               names["wrench"]: ("stamp", "force")})
+    pose, wr = data[names["pose"]], data[names["wrench"]]
     if len(pose) < 3:
         raise ValueError(f"{info.path}: topic {names['pose']} has {len(pose)} messages (at least 3 needed)")
     if len(wr) < 2:
         raise ValueError(f"{info.path}: topic {names['wrench']} has {len(wr)} messages (at least 2 needed)")
-    frames = sorted({m.header.frame_id for m in pose})
+    frames = sorted(set(pose["frame_id"]))
     if len(frames) > 1:
         raise ValueError(f"{info.path}: topic {names['pose']} mixes frames {frames}")
 
     source = time_source
     if source == "auto":
-        source = "header" if _header_usable(pose) and _header_usable(wr) else "receive"
-    p = [[m.pose.position.x, m.pose.position.y, m.pose.position.z] for m in pose]
-    # ROS (x, y, z, w) -> core (w, x, y, z)
-    q = [[m.pose.orientation.w, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z] for m in pose]
-    fn = [-m.wrench.force.z for m in wr]
+        # Header stamps are usable when all are set and they never go backwards.
+        source = "header" if stamps_usable(pose["stamp"]) and stamps_usable(wr["stamp"]) else "receive"
+    t_pose, t_wrench = (pose["stamp"], wr["stamp"]) if source == "header" else (pose.log_time_ns, wr.log_time_ns)
+    p, q, fn = pose["position"], pose["orientation"], -wr["force"][:, 2]
     try:
-        return Demonstration.from_streams(_times(pose_raw, pose, source), p, q, _times(wr_raw, wr, source), fn)
+        return Demonstration.from_streams(t_pose, p, q, t_wrench, fn)
     except ValueError as exc:
         raise ValueError(f"{info.path}: {names['pose']} and {names['wrench']} ({source} times): {exc}") from None
 
