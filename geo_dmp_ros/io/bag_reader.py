@@ -34,6 +34,8 @@ from .mcap_chunks import DamagedMcapError, Messages, join_messages, read_channel
 
 _MAGIC = b"\x89MCAP0\r\n"
 _FOOTER_LEN = 1 + 8 + 20  # opcode, length, summary_start + summary_offset_start + crc
+#: libyaml's safe loader when PyYAML has it: the pure-Python one takes ~40 ms per metadata.yaml.
+_YAML_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
 class IncompleteBagError(ValueError):
@@ -234,7 +236,7 @@ def _bag_files(path: Path) -> tuple[tuple[Path, ...], dict[str, Any] | None]:
             )
         raise ValueError(f"{path}: not a bag folder (no metadata.yaml, no .mcap file)")
     try:
-        doc = yaml.safe_load(meta_path.read_text(encoding="utf-8"))
+        doc = yaml.load(meta_path.read_text(encoding="utf-8"), Loader=_YAML_LOADER)
         info = doc["rosbag2_bagfile_information"]
         version = int(info["version"])
         storage = info["storage_identifier"]
