@@ -177,7 +177,7 @@ class CraftsmanStyle:
     press_time: float = 0.4
     release_time: float = 0.25
     lift_speed: float = 0.04
-    travel_speed: float = 0.05
+    travel_speed: float = 0.1
     pass_spacing: float = 0.02
     repeats: int = 2
     edge_margin: float = 0.02

@@ -102,7 +102,7 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
                        priority, controller, lockstep, "the hover pose above the start", cancel)
 
 
-def lift_off(node: Node, tool_frame: str, lift: float = 0.03, speed: float = 0.02, frame: str = "world",
+def lift_off(node: Node, tool_frame: str, lift: float = 0.03, speed: float = 0.04, frame: str = "world",
              tol: float = 0.002, timeout: float = 30.0, turn_rate: float = 0.5, rate_hz: float = 100.0,
              priority: int = 40, controller: str = "/impedance_controller", lockstep: bool | None = None,
              cancel: Cancel = None) -> str:
