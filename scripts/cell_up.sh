@@ -11,6 +11,8 @@
 # --lockstep: simulated time advances only when the controller's command for the cycle has
 # come (and it waits for the stepper's set-points); every stamp is simulated time and the
 # nodes time everything by those stamps, so a grind's result does not depend on the load.
+# --with NODE starts one more node with the cell (its start-up beside the cell's own; waited
+# for until its parameter services are up), --with-param NODE:NAME:=VALUE gives it a parameter.
 # --low-priority (with --lockstep): the nodes at niceness 19 and normal scheduling (no
 # SCHED_FIFO loops), so a lockstep cell runs beside a real-time one on the CPU it leaves; its
 # result does not depend on how much that is, only its duration (its wall-clock watchdogs
@@ -19,7 +21,8 @@
 # config/profiles/NAME.yaml (lbr_fri_ros2_stack: docs/real_arm.md).
 #
 # Usage: scripts/cell_up.sh RUN_DIR [--part gentle|curved|ridge|coated|chamfer] [--tool disc|pen]
-#          [--domain N] [--with NODE]... [--demo-param NAME:=VALUE]... [--profile NAME]
+#          [--domain N] [--with NODE]... [--with-param NODE:NAME:=VALUE]...
+#          [--demo-param NAME:=VALUE]... [--profile NAME]
 #          [--record-topics T1,T2,...] [--nice N] [--timeout SECONDS] [--lockstep [--low-priority]]
 # Stop it with scripts/cell_down.sh RUN_DIR.
 #
@@ -29,12 +32,12 @@
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 source "$here/env.sh"
-usage() { sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
+usage() { sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//' >&2; exit 2; }
 
 [ $# -ge 1 ] && [[ $1 != -* ]] || usage
 run_dir=$1; shift
 part=gentle tool="" domain=$(( $$ % 102 )) timeout="" topics="" niceness=-10
-extra=() demo_params=() lockstep=0 profile="" low=0
+extra=() extra_params=() demo_params=() lockstep=0 profile="" low=0
 while [ $# -gt 0 ]; do
   if [ "$1" = --lockstep ]; then lockstep=1; shift; continue; fi
   if [ "$1" = --low-priority ]; then low=1; shift; continue; fi
@@ -44,6 +47,8 @@ while [ $# -gt 0 ]; do
     --tool) tool=$2 ;;
     --domain) domain=$2 ;;
     --with) extra+=("$2") ;;
+    --with-param) [[ $2 == *:*:=* ]] || { echo "cell_up: --with-param needs NODE:NAME:=VALUE, got '$2'" >&2; exit 2; }
+      extra_params+=("$2") ;;
     --demo-param) demo_params+=(-p "$2") ;;
     --record-topics) topics=$2 ;;
     --profile) profile=$2 ;;
@@ -58,6 +63,9 @@ case $part in gentle|curved|ridge|coated|chamfer) ;; *) echo "cell_up: unknown p
 case $tool in disc|pen) ;; *) echo "cell_up: unknown tool '$tool' (disc or pen)" >&2; exit 2 ;; esac
 [[ $domain =~ ^[0-9]+$ ]] && [ "$domain" -le 101 ] || { echo "cell_up: --domain must be 0-101" >&2; exit 2; }
 [[ $niceness =~ ^-?[0-9]+$ ]] || { echo "cell_up: --nice must be an integer" >&2; exit 2; }
+for np in "${extra_params[@]}"; do
+  [[ " ${extra[*]} " == *" ${np%%:*} "* ]] || { echo "cell_up: --with-param for ${np%%:*}, which no --with starts" >&2; exit 2; }
+done
 # A real-time cell at low priority would miss its deadlines whenever the machine is busy.
 [ "$low" = 0 ] || [ "$lockstep" = 1 ] || { echo "cell_up: --low-priority needs --lockstep" >&2; exit 2; }
 rt=()  # the nodes' real-time loops' priority: their config's, or (--low-priority) none
@@ -118,14 +126,17 @@ start grind_sequencer grind_sequencer --ros-args --params-file "$config/grind_se
 for node in "${extra[@]}"; do
   args=(--ros-args)
   [ ! -f "$config/$node.yaml" ] || args+=(--params-file "$config/$node.yaml")
+  for np in "${extra_params[@]}"; do [ "${np%%:*}" != "$node" ] || args+=(-p "${np#*:}"); done
   start "$node" "$node" "${args[@]}" "${sim_time[@]}" "${rt[@]}"
 done
 set +m
 
+extra_up=()  # a --with node is up once its parameter services are (rclpy makes them with the node)
+for node in "${extra[@]}"; do extra_up+=("/$node/get_parameters"); done
 echo "cell_up: waiting for the nodes (ROS_DOMAIN_ID=$domain, part $part, tool $tool)" >&2
 if ! python -m geo_dmp_ros.tools.wait_for --quiet --timeout "$timeout" \
     --services /sim_bridge/reset /impedance_controller/enable /demo_recorder/start /demonstrator/demonstrate \
-      /grind_sequencer/grind \
+      /grind_sequencer/grind "${extra_up[@]}" \
     --topics "${wait_topics[@]}"; then
   for f in "$run_dir"/pids/*.pid; do
     kill -0 "$(cat "$f")" 2>/dev/null || { n=$(basename "$f" .pid); echo "--- $n died:" >&2; tail -n 15 "$run_dir/logs/$n.log" >&2; }

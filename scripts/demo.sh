@@ -113,12 +113,15 @@ cell="$out/surface_cell"
 rm -rf "$cell"
 cells+=("$cell")
 # The craftsman's passes run along y, across the boundary between the paint halves.
+# The encoder, the generator and the stepper start up with the cell's own nodes (not beside the
+# first demonstrated pass: three processes importing beside it once starved its 125 Hz stream
+# for 64 ms and the controller retracted); their services are waited for before the encoding.
 "$s/cell_up.sh" "$cell" --part coated --tool disc --domain "$domain" --record-topics "$topics" "${lockstep[@]}" \
-  --demo-param "n_passes:=$passes" --demo-param "direction:='y'"
-"$s/start_node.sh" "$cell" surface_encoder -p "demo_dir:=$cell/demos" -p "model_path:=$cell/surface_model.npz"
-"$s/start_node.sh" "$cell" trajectory_generator -p edge_margin:=0.0
-"$s/start_node.sh" "$cell" dmp_stepper -p method:=geo -p tool_frame:=tool_disc_tcp
-# (They start up beside the first pass: waited for before the encoding.)
+  --demo-param "n_passes:=$passes" --demo-param "direction:='y'" \
+  --with surface_encoder --with-param "surface_encoder:demo_dir:=$cell/demos" \
+  --with-param "surface_encoder:model_path:=$cell/surface_model.npz" \
+  --with trajectory_generator --with-param trajectory_generator:edge_margin:=0.0 \
+  --with dmp_stepper --with-param dmp_stepper:method:=geo --with-param dmp_stepper:tool_frame:=tool_disc_tcp
 say "   demonstrating $passes passes (one bag each)"
 mkdir -p "$cell/demos"
 "$s/record_demos.sh" "$cell" --passes "$passes" --retries 2 | while read -r bag; do mv "$bag" "$cell/demos/"; echo "   $(basename "$bag")" >&2; done

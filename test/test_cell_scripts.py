@@ -83,13 +83,19 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path, ros_
     # in real time this VM's CPU, 45 % of it taken by the hypervisor under load, froze the
     # demonstrator or the bridge for 60-150 ms and the pressing controller retracted (CI,
     # 2026-12-16; 1 run in 4 beside a CPU hog).
+    # (With one more node and its parameters, as the main job starts its stepper.)
     up = _script("cell_up.sh", str(run), "--part", "gentle", "--domain", str(ros_domain),
                  "--demo-param", "margin:=0.06", "--record-topics", "ft_sensor/wrench,tool_pose,grind/desired_wrench",
-                 "--lockstep")
+                 "--lockstep", "--with", "dmp_stepper", "--with-param", "dmp_stepper:method:=quat",
+                 "--with-param", "dmp_stepper:rate_hz:=500.0")
     pids = _pids(run)
     try:
         assert up.returncode == 0, up.stderr + _logs(run)
-        assert set(pids) == set(NODES)
+        assert set(pids) == set(NODES) | {"dmp_stepper"}
+        end = time.monotonic() + 20.0
+        while "dmp_stepper: method" not in (run / "logs" / "dmp_stepper.log").read_text() and time.monotonic() < end:
+            time.sleep(0.1)
+        assert "dmp_stepper: method quat, 500 Hz" in (run / "logs" / "dmp_stepper.log").read_text()
         assert (run / "env.sh").read_text().count(f"ROS_DOMAIN_ID={ros_domain}\n") == 1
         assert "GEO_DMP_LOCKSTEP=1" in (run / "env.sh").read_text()
         assert all(_running(pid) for pid in pids.values())
@@ -258,6 +264,8 @@ def test_the_demonstrator_validates_parameter_changes_and_needs_feedback(ros_dom
         ("record_demos.sh", ["RUN", "--retries", "-1"], 2, "non-negative"),
         ("cell_up.sh", ["RUN", "--nice", "low"], 2, "integer"),
         ("cell_up.sh", ["RUN", "--low-priority"], 2, "needs --lockstep"),
+        ("cell_up.sh", ["RUN", "--with-param", "dmp_stepper"], 2, "NODE:NAME:=VALUE"),
+        ("cell_up.sh", ["RUN", "--with-param", "dmp_stepper:method:=quat"], 2, "which no --with starts"),
     ],
 )
 def test_scripts_refuse_bad_arguments(tmp_path: Path, script: str, args: list[str], code: int, says: str) -> None:
