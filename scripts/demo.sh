@@ -199,8 +199,11 @@ for method in geo quat; do
   run="$ccell/$method"
   cells+=("$run")
   say "   reproducing with $method"
-  "$s/cell_up.sh" "$run" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" "${lockstep[@]}"
-  "$s/start_node.sh" "$run" dmp_stepper -p "method:=$method" -p "demo_bag:=$demo_bag" -p tool_frame:=tool_pen_tcp
+  # The stepper starts (and learns) with the cell: started afterwards, its start-up kept the pass
+  # waiting 3.3 s after the arm was above the edge (demoU5).
+  "$s/cell_up.sh" "$run" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" "${lockstep[@]}" \
+    --with dmp_stepper --with-param "dmp_stepper:method:=$method" --with-param "dmp_stepper:demo_bag:=$demo_bag" \
+    --with-param dmp_stepper:tool_frame:=tool_pen_tcp
   # The tool records the hover and the pass itself (its output's first line names the bag) and
   # waits for the stepper's service while the arm moves; its stderr also goes to a file, for the
   # reason if it fails.
