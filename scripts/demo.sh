@@ -9,16 +9,16 @@
 #      (1 kHz stepper, 125 Hz impedance controller), each recorded to an execution bag; then a
 #      coverage of a band across both halves with the encoded force and with one constant force
 #      (the baseline), and what each removed (Preston's law)       -> OUT/surface_cell/
-#   3. the chamfer cell: one demonstration of the edge, recorded in a lockstep cell at low
-#      priority beside the free-form cell's grinds (after its demonstrations), reproduced with
-#      geo and with quat once that cell is down                          -> OUT/chamfer_cell/
+#   3. the chamfer cell: one demonstration of the edge, recorded in a lockstep cell (with
+#      --overlap at low priority beside the free-form cell's grinds), reproduced with geo and
+#      with quat                                                         -> OUT/chamfer_cell/
 #      and offline, beside them at SCHED_IDLE, each method fitted to that demonstration cut
 #      0-0.4 s later at its start (geo-dmp experiment demo-cuts)    -> OUT/demo_cuts/
 #   4. the report: markdown + JSON + PNGs; with --videos also one short video per kind of
 #      grind (across the paint step, the encoded-force coverage, the geo chamfer: about 70 s
 #      more, which takes the main job past 10 minutes here)              -> OUT/report/
 # Usage: scripts/demo.sh [OUT] [--passes N] [--coverage-width M] [--skip-offline] [--skip-surface] [--lockstep]
-#          [--videos]
+#          [--videos] [--overlap]
 # The chamfer's demonstration is always recorded in a lockstep cell (simulated time waits for
 # the controller; see scripts/cell_up.sh): its timing, which the time-based Quat-DMP follows,
 # is then the same in every run, whatever the load. Where its recording begins varies with the
@@ -29,11 +29,12 @@ set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
 source "$root/scripts/env.sh"
-out="$root/out/demo" passes=7 cov_width=0.045 offline=1 surface=1 lockstep=() with_videos=0
+out="$root/out/demo" passes=7 cov_width=0.045 offline=1 surface=1 lockstep=() with_videos=0 overlap=0
 while [ $# -gt 0 ]; do
   case $1 in
     --lockstep) lockstep=(--lockstep); shift ;;
     --videos) with_videos=1; shift ;;
+    --overlap) overlap=1; shift ;;
     --passes) passes=$2; shift 2 ;;
     --coverage-width) cov_width=$2; shift 2 ;;
     --skip-offline) offline=0; shift ;;
@@ -68,16 +69,21 @@ cleanup() {
 trap 'say "interrupted"; cleanup; exit 130' INT TERM
 trap cleanup EXIT
 
-# The chamfer's demonstration, in a lockstep cell at low priority (niceness 19, no real-time
-# loops) on a domain of its own, beside the free-form cell's grinds: simulated time waits for
-# its controller, so it is the same trajectory however little CPU the real-time cell leaves it
-# (it only takes longer). Prints the bag's path.
+# The chamfer's demonstration, in a lockstep cell on a domain of its own (simulated time waits
+# for its controller: the same trajectory whatever the load). Prints the bag's path. With
+# --overlap it runs at low priority (niceness 19, no real-time loops) beside the free-form
+# cell's grinds, on the CPU the real-time cell leaves (about 30 s sooner done); on this VM 2 of
+# the 4 runs with it had a real-time fault in the free-form cell while it ran (demoU5: a 15.8 N
+# spike at RTF 0.988; demoU6: both coverages' set-points stalled 85-99 ms), none of the
+# comparable runs without it, so it is not the default.
 ccell="$out/chamfer_cell"
 rm -rf "$ccell"
 cells+=("$ccell")
+beside=()
+[ "$overlap" = 0 ] || beside=(--low-priority)
 chamfer_demo() {
   "$s/cell_up.sh" "$ccell" --part chamfer --tool pen --domain "$(( domain + 1 ))" --record-topics "$topics" \
-    --lockstep --low-priority --demo-param pattern:=chamfer
+    --lockstep "${beside[@]}" --demo-param pattern:=chamfer
   local rc=0
   "$s/record_demos.sh" "$ccell" --passes 1 --retries 2 || rc=$?
   "$s/cell_down.sh" "$ccell"
@@ -95,7 +101,7 @@ collect_chamfer_demo() {
     exit 1
   fi
   demo_pid="" demo_bag=$(head -n 1 "$out/chamfer_demo.txt")
-  say "   the chamfer's demonstration (lockstep, beside) is done: $(basename "$demo_bag")"
+  say "   the chamfer's demonstration (lockstep) is done: $(basename "$demo_bag")"
   idle_bg geo-dmp experiment demo-cuts "$demo_bag" --out "$out/demo_cuts" > "$out/demo_cuts.log" 2>&1 &
   batch+=($!)
 }
@@ -125,7 +131,7 @@ cells+=("$cell")
 say "   demonstrating $passes passes (one bag each)"
 mkdir -p "$cell/demos"
 "$s/record_demos.sh" "$cell" --passes "$passes" --retries 2 | while read -r bag; do mv "$bag" "$cell/demos/"; echo "   $(basename "$bag")" >&2; done
-start_chamfer_demo
+[ "$overlap" = 0 ] || start_chamfer_demo
 ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.wait_for --quiet --timeout 60 \
     --services /surface_encoder/encode /trajectory_generator/plan_grind /dmp_stepper/start )
 say "   encoding"

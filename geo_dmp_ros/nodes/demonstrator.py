@@ -340,11 +340,13 @@ class Demonstrator(Node):
             hover_p, hover_q = demo.hover_pose
             move = cm.transfer(p, q, hover_p, hover_q, demo.travel_height, float(self._config["speed"]))  # type: ignore[arg-type]
             if prepare_only:
-                # Already above: held where it is until it has come to rest, as after a move (the
-                # arm may still be converging, on the start-up pose too): a recording started
-                # next opens with the tool still.
+                # Already above (within 1 mm): held at the hover pose itself until at rest, as after
+                # a move (the arm may still be converging, on the start-up pose too), so a
+                # recording started next opens with the tool still and the pass sets off from
+                # there. Held where it was, the pass's first set-point stepped up to 1 mm and the
+                # arm's response opened the recording moving, 64 ms before the descent.
                 what = "moved" if move is not None else "already"
-                demo = DemoPass(demo.part, demo.pattern, demo.index, (move or cm.hold(p, q),),
+                demo = DemoPass(demo.part, demo.pattern, demo.index, (move or cm.hold(hover_p, hover_q),),
                                 f"{what} above the start of {demo.description}", demo.travel_height)
                 move = None
             self._reset_controller()
