@@ -74,8 +74,8 @@ trap cleanup EXIT
 # --overlap it runs at low priority (niceness 19, no real-time loops) beside the free-form
 # cell's grinds, on the CPU the real-time cell leaves (about 30 s sooner done); on this VM 2 of
 # the 4 runs with it had a real-time fault in the free-form cell while it ran (demoU5: a 15.8 N
-# spike at RTF 0.988; demoU6: both coverages' set-points stalled 85-99 ms), none of the
-# comparable runs without it, so it is not the default.
+# spike at RTF 0.988; demoU6: both coverages' set-points stalled 85-99 ms), neither of the two
+# without it (suggestive, not proof: host stalls come and go), so it is not the default.
 ccell="$out/chamfer_cell"
 rm -rf "$ccell"
 cells+=("$ccell")
