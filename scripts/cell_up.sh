@@ -16,7 +16,7 @@
 # --low-priority (with --lockstep): the nodes at niceness 19 and normal scheduling (no
 # SCHED_FIFO loops), so a lockstep cell runs beside a real-time one on the CPU it leaves; its
 # result does not depend on how much that is, only its duration (its wall-clock watchdogs
-# wait longer).
+# wait longer: config/low_priority.yaml).
 # --profile NAME: the bridge presents, and the controller talks to, the driver of
 # config/profiles/NAME.yaml (lbr_fri_ros2_stack: docs/real_arm.md).
 #
@@ -68,14 +68,9 @@ for np in "${extra_params[@]}"; do
 done
 # A real-time cell at low priority would miss its deadlines whenever the machine is busy.
 [ "$low" = 0 ] || [ "$lockstep" = 1 ] || { echo "cell_up: --low-priority needs --lockstep" >&2; exit 2; }
-rt=()  # the nodes' real-time loops' priority: their config's, or (--low-priority) none
-bridge_low=() ctl_low=() demo_low=()
+low_args=()  # --low-priority: config/low_priority.yaml after every node's own parameters
 if [ "$low" = 1 ]; then
-  # Starved for a while, a low-priority cell is slow, not broken: its wall-clock watchdogs wait
-  # longer (the bridge before it runs free, the controller for a set-point while not pressing,
-  # the demonstrator for feedback: a busy loop beside one starved it for 0.5 s).
-  niceness=19 rt=(-p thread_priority:=0) timeout=${timeout:-180}
-  bridge_low=(-p lockstep_timeout:=30.0) ctl_low=(-p lockstep_wait:=2.0) demo_low=(-p feedback_timeout:=5.0)
+  niceness=19 low_args=(--params-file "$here/../config/low_priority.yaml") timeout=${timeout:-180}
 fi
 timeout=${timeout:-60}  # s for the nodes to come up (a low-priority cell's start-up is starved too: 180)
 profile_args=() wait_topics=(/tool_pose /ft_sensor/wrench)
@@ -102,7 +97,7 @@ if [ "$niceness" != 0 ] && [ "$(nice -n "$niceness" nice 2>/dev/null)" != "$(nic
 fi
 start() {  # start NAME COMMAND...: a background node with its log and PID file
   local name=$1; shift
-  "${prio[@]}" "$@" > "$run_dir/logs/$name.log" 2>&1 &
+  "${prio[@]}" "$@" "${low_args[@]}" > "$run_dir/logs/$name.log" 2>&1 &
   echo $! > "$run_dir/pids/$name.pid"
 }
 # Start the arm above the first demonstration pass.
@@ -115,19 +110,19 @@ bridge_ls=() sim_time=()
 if [ "$lockstep" = 1 ]; then bridge_ls=(-p lockstep:=true); sim_time=(-p lockstep:=true); fi
 set -m  # job control: each node gets its own process group and does not ignore SIGINT
 start sim_bridge sim_bridge --ros-args --params-file "$config/sim_bridge.yaml" "${profile_args[@]}" \
-  -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0" "${bridge_ls[@]}" "${rt[@]}" "${bridge_low[@]}"
+  -p "part:=$part" -p "tool:=$tool" -p "initial_joints:=$q0" "${bridge_ls[@]}"
 start impedance_controller impedance_controller --ros-args \
-  --params-file "$config/impedance_controller.yaml" "${profile_args[@]}" -p "tool:=$tool" "${sim_time[@]}" "${rt[@]}" "${ctl_low[@]}"
-start demo_recorder demo_recorder --ros-args --params-file "$config/demo_recorder.yaml" "${recorder_args[@]}" "${rt[@]}"
+  --params-file "$config/impedance_controller.yaml" "${profile_args[@]}" -p "tool:=$tool" "${sim_time[@]}"
+start demo_recorder demo_recorder --ros-args --params-file "$config/demo_recorder.yaml" "${recorder_args[@]}"
 start demonstrator demonstrator --ros-args --params-file "$config/demonstrator.yaml" -p "part:=$part" \
-  -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}" "${sim_time[@]}" "${rt[@]}" "${demo_low[@]}"
+  -p "tool_frame:=tool_${tool}_tcp" "${demo_params[@]}" "${sim_time[@]}"
 start grind_sequencer grind_sequencer --ros-args --params-file "$config/grind_sequencer.yaml" \
   -p "tool_frame:=tool_${tool}_tcp" "${sim_time[@]}"
 for node in "${extra[@]}"; do
   args=(--ros-args)
   [ ! -f "$config/$node.yaml" ] || args+=(--params-file "$config/$node.yaml")
   for np in "${extra_params[@]}"; do [ "${np%%:*}" != "$node" ] || args+=(-p "${np#*:}"); done
-  start "$node" "$node" "${args[@]}" "${sim_time[@]}" "${rt[@]}"
+  start "$node" "$node" "${args[@]}" "${sim_time[@]}"
 done
 set +m
 

@@ -3,7 +3,7 @@
 # cell's ROS_DOMAIN_ID, log in RUN_DIR/logs/NODE.log, PID in RUN_DIR/pids/NODE.pid (so
 # scripts/cell_down.sh stops it too). config/NODE.yaml is applied first when it exists. In a
 # cell brought up with --lockstep the node gets lockstep:=true (it follows the simulated time),
-# with --low-priority niceness 19 and thread_priority:=0 (as the cell's nodes).
+# with --low-priority niceness 19 and config/low_priority.yaml (as the cell's nodes).
 #
 # Usage: scripts/start_node.sh RUN_DIR NODE [-p NAME:=VALUE]... [--name NAME]
 set -euo pipefail
@@ -18,9 +18,7 @@ args=(--ros-args)
 [ ! -f "$here/../config/$node.yaml" ] || args+=(--params-file "$here/../config/$node.yaml")
 [ "${GEO_DMP_LOCKSTEP:-0}" != 1 ] || args+=(-p lockstep:=true)
 prio=()
-# (and the stepper waits 30 s of wall time for a tool_pose, as the cell's bridge for a command)
-[ "${GEO_DMP_LOW_PRIORITY:-0}" != 1 ] || { args+=(-p thread_priority:=0); prio=(nice -n 19)
-  [ "$node" != dmp_stepper ] || args+=(-p lockstep_timeout:=30.0); }
+[ "${GEO_DMP_LOW_PRIORITY:-0}" != 1 ] || { args+=(--params-file "$here/../config/low_priority.yaml"); prio=(nice -n 19); }
 while [ $# -gt 0 ]; do
   case $1 in
     -p) args+=(-p "$2"); shift 2 ;;

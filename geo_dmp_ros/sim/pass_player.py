@@ -172,8 +172,9 @@ class PassPlayer:
                     return self._fail(now, f"no contact within {self.contact_timeout:g} s of touching "
                                            f"({got}, {fd:.1f} N asked)")
         if seg.wait_to_arrive and local > seg.duration:
-            there = p is not None and np.linalg.norm(np.asarray(p, float) - pd) < self.arrive_tolerance
-            if there and self._still(now, np.asarray(p, float)):
+            pa = None if p is None else np.asarray(p, float)
+            there = pa is not None and np.linalg.norm(pa - pd) < self.arrive_tolerance
+            if there and self._still(now, pa):
                 self._release(seg, now)
             elif local - seg.duration > self.arrive_timeout:
                 return self._fail(now, f"the tool did not arrive at the end of the {seg.name} within "

@@ -21,10 +21,11 @@ Uses ``ROS_DOMAIN_ID`` from the environment.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 from typing import Any, Sequence
+
+from .client_node import client_node
 
 
 def call(node: Any, service: str, timeout: float) -> tuple[int, str]:
@@ -79,37 +80,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
 
-    import rclpy  # late: --help works without a ROS environment
-
-    rclpy.init(args=None)
-    node = rclpy.create_node(f"call_trigger_{os.getpid()}")
     code = 0
     try:
-        try:
-            for service, timeout in services:
-                code, msg = call(node, service, timeout)
-                if code == 2:
-                    print(f"call_trigger: {msg}", file=sys.stderr)
-                    break
-                print(msg, flush=True)
-                if code == 1:
+        with client_node("call_trigger") as node:
+            try:
+                for service, timeout in services:
+                    code, msg = call(node, service, timeout)
+                    if code == 2:
+                        print(f"call_trigger: {msg}", file=sys.stderr)
+                        break
+                    print(msg, flush=True)
+                    if code == 1:
+                        print(f"call_trigger: {service} failed: {msg}", file=sys.stderr)
+                        break
+            except KeyboardInterrupt:
+                code = 130
+            for service, timeout in always:
+                c, msg = call(node, service, timeout)
+                if c == 0:
+                    print(msg, flush=True)
+                else:
                     print(f"call_trigger: {service} failed: {msg}", file=sys.stderr)
-                    break
-        except KeyboardInterrupt:
-            code = 130
-        for service, timeout in always:
-            c, msg = call(node, service, timeout)
-            if c == 0:
-                print(msg, flush=True)
-            else:
-                print(f"call_trigger: {service} failed: {msg}", file=sys.stderr)
-        return code
+            return code
     except KeyboardInterrupt:
         return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-
 
 if __name__ == "__main__":
     raise SystemExit(main())

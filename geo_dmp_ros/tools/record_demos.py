@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .call_trigger import call
+from .client_node import client_node
 
 PREPARE = "/demonstrator/prepare"
 DEMONSTRATE = "/demonstrator/demonstrate"
@@ -59,11 +60,10 @@ def record_pass(node: Any, timeout: float) -> PassResult:
         code, msg = call(node, DEMONSTRATE, timeout)
     finally:
         stop_code, stop_msg = call(node, RECORDER_STOP, RECORDER_TIMEOUT_S)
-        if stop_code:
-            print(f"record_demos: the recorder's stop failed: {stop_msg}", file=sys.stderr, flush=True)
-    if code == 0 and stop_code:
-        return PassResult(stop_code, bag, f"demonstrated, but the recorder did not confirm the stop: {stop_msg}")
-    return PassResult(code, bag, msg)
+    if not stop_code:
+        return PassResult(code, bag, msg)
+    unconfirmed = f"the recorder did not confirm the stop: {stop_msg}"
+    return PassResult(code or stop_code, bag, f"demonstrated, but {unconfirmed}" if code == 0 else f"{msg}; {unconfirmed}")
 
 
 def delete_finished_bag(bag: str | None) -> None:
@@ -108,18 +108,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.timeout > 0:
         parser.error("--timeout must be > 0")
 
-    import rclpy  # late: --help works without a ROS environment
-
-    rclpy.init(args=None)
-    node = rclpy.create_node(f"record_demos_{os.getpid()}")
-    try:
-        return record(node, args.passes, args.retries, args.timeout)
-    except KeyboardInterrupt:  # record_pass's finally has stopped the recorder
-        print("record_demos: interrupted", file=sys.stderr, flush=True)
-        return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with client_node("record_demos") as node:
+        try:
+            return record(node, args.passes, args.retries, args.timeout)
+        except KeyboardInterrupt:  # record_pass's finally has stopped the recorder
+            print("record_demos: interrupted", file=sys.stderr, flush=True)
+            return 130
 
 
 if __name__ == "__main__":

@@ -16,6 +16,8 @@ import sys
 import time
 from typing import Sequence
 
+from .client_node import client_node
+
 
 def _absolute(name: str) -> str:
     return name if name.startswith("/") else "/" + name
@@ -35,31 +37,26 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import rclpy  # late: --help works without a ROS environment
 
-    rclpy.init(args=None)
-    node = rclpy.create_node(f"wait_for_{__import__('os').getpid()}")
     services = [_absolute(s) for s in args.services]
     topics = [_absolute(t) for t in args.topics]
-    start = time.monotonic()
-    missing: list[str] = services + topics
     try:
-        while True:
-            have = {name for name, _ in node.get_service_names_and_types()}
-            missing = [f"service {s}" for s in services if s not in have]
-            missing += [f"topic {t}" for t in topics if node.count_publishers(t) == 0]
-            if not missing:
-                if not args.quiet:
-                    print(f"ready after {time.monotonic() - start:.1f} s")
-                return 0
-            if time.monotonic() - start > args.timeout:
-                print(f"wait_for: not ready after {args.timeout:g} s: missing {', '.join(missing)}", file=sys.stderr)
-                return 1
-            rclpy.spin_once(node, timeout_sec=0.2)
+        with client_node("wait_for") as node:
+            start = time.monotonic()
+            while True:
+                have = {name for name, _ in node.get_service_names_and_types()}
+                missing = [f"service {s}" for s in services if s not in have]
+                missing += [f"topic {t}" for t in topics if node.count_publishers(t) == 0]
+                if not missing:
+                    if not args.quiet:
+                        print(f"ready after {time.monotonic() - start:.1f} s")
+                    return 0
+                if time.monotonic() - start > args.timeout:
+                    print(f"wait_for: not ready after {args.timeout:g} s: missing {', '.join(missing)}",
+                          file=sys.stderr)
+                    return 1
+                rclpy.spin_once(node, timeout_sec=0.2)
     except KeyboardInterrupt:
         return 130
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-
 
 if __name__ == "__main__":
     raise SystemExit(main())
