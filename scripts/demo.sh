@@ -8,10 +8,11 @@
 #      grinds between start-goal pairs that cross the demonstrated passes run in closed loop
 #      (1 kHz stepper, 125 Hz impedance controller), each recorded to an execution bag; then a
 #      coverage of a band across both halves with the encoded force and with one constant force
-#      (the baseline), and what each removed (Preston's law)       -> OUT/surface_cell/
+#      (the baseline), and what each removed (Preston's law); all five from one client
+#      (geo-dmp grind --jobs OUT/surface_cell/jobs.txt)                  -> OUT/surface_cell/
 #   3. the chamfer cell: one demonstration of the edge, recorded in a lockstep cell (with
 #      --overlap at low priority beside the free-form cell's grinds), reproduced with geo and
-#      with quat                                                         -> OUT/chamfer_cell/
+#      with quat in one real-time cell, reset between them               -> OUT/chamfer_cell/
 #      and offline, beside them at SCHED_IDLE, each method fitted to that demonstration cut
 #      0-0.4 s later at its start (geo-dmp experiment demo-cuts)    -> OUT/demo_cuts/
 #   4. the report: markdown + JSON + PNGs; with --videos also one short video per kind of
@@ -26,6 +27,7 @@
 # which pins that. Everything else runs in real time, as a real arm runs; --lockstep runs every
 # cell in lockstep (the grinds' results then do not depend on the machine's load either).
 set -euo pipefail
+shopt -s lastpipe  # a pipeline's last command runs in this shell: the loops reading a client's lines keep their results
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$root/scripts/setup.sh"
 source "$root/scripts/env.sh"
@@ -121,77 +123,90 @@ cells+=("$cell")
 # The craftsman's passes run along y, across the boundary between the paint halves.
 # The encoder, the generator and the stepper start up with the cell's own nodes (not beside the
 # first demonstrated pass: three processes importing beside it once starved its 125 Hz stream
-# for 64 ms and the controller retracted); their services are waited for before the encoding.
+# for 64 ms and the controller retracted).
 "$s/cell_up.sh" "$cell" --part coated --tool disc --domain "$domain" --record-topics "$topics" "${lockstep[@]}" \
   --demo-param "n_passes:=$passes" --demo-param "direction:='y'" \
   --with surface_encoder --with-param "surface_encoder:demo_dir:=$cell/demos" \
   --with-param "surface_encoder:model_path:=$cell/surface_model.npz" \
   --with trajectory_generator --with-param trajectory_generator:edge_margin:=0.0 \
   --with dmp_stepper --with-param dmp_stepper:method:=geo --with-param dmp_stepper:tool_frame:=tool_disc_tcp
-say "   demonstrating $passes passes (one bag each)"
-mkdir -p "$cell/demos"
-"$s/record_demos.sh" "$cell" --passes "$passes" --retries 2 | while read -r bag; do mv "$bag" "$cell/demos/"; echo "   $(basename "$bag")" >&2; done
-[ "$overlap" = 0 ] || start_chamfer_demo
-( source "$cell/env.sh"; python -m geo_dmp_ros.tools.wait_for --quiet --timeout 60 \
-    --services /surface_encoder/encode /trajectory_generator/plan_grind /dmp_stepper/start )
-say "   encoding"
-( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /surface_encoder/encode --timeout 300 >&2 )
 mkdir -p "$cell/grinds" "$cell/coverage" "$cell/removal"
-# Start-goal pairs in part-local (x, y), m, and the coverage band's first pass and box.
-python - "$cell/pairs.txt" "$cell/band.txt" "$cov_width" <<'EOF'
+# The jobs: the encoding of the demonstrations, then three start-goal pairs (part-local x, y
+# turned into world points on the part) that cross the demonstrated passes, then the coverage
+# band with the encoded force and with one constant force; and the band's box (world) for the
+# removal figures.
+python - "$cell/jobs.txt" "$cell/band_box.txt" "$cov_width" <<'EOF'
 import sys
 from geo_dmp_ros.core.parts import get_freeform_part
 part = get_freeform_part("coated")
 xc, yc, _ = part.center
 w = float(sys.argv[3])
+def ends(a, b):
+    pa, pb = part.point(xc + a[0], yc + a[1]), part.point(xc + b[0], yc + b[1])
+    return " ".join(f"{v:.5f}" for v in (*pa, *pb))
 with open(sys.argv[1], "w") as fh:
+    fh.write("encoding call /surface_encoder/encode timeout=300\n")
     # The raster lines run along y at x = -40, -12, 17, 45, 73, 102, 130 mm (7 passes; the arm
     # reaches x = 0.56-0.73 m), y = -130-130 mm; the paint steps at y = 0.
     for name, a, b in (("across", (-0.03, 0.05), (0.12, 0.05)), ("diagonal", (-0.02, -0.08), (0.11, 0.08)),
                        ("between_lines", (0.031, -0.09), (0.031, 0.09))):
-        pa, pb = part.point(xc + a[0], yc + a[1]), part.point(xc + b[0], yc + b[1])
-        fh.write(name + " " + " ".join(f"{v:.5f}" for v in (*pa, *pb)) + "\n")
-with open(sys.argv[2], "w") as fh:
+        fh.write(f"{name} grind {ends(a, b)}\n")
     # The band: passes along +y at x = 75 mm, then every 15 mm towards -x (the left of +y) over
-    # w, across both halves; and its box (world) for the removal figures.
-    pa, pb = part.point(xc + 0.075, yc - 0.12), part.point(xc + 0.075, yc + 0.12)
-    box = (xc + 0.075 - w, yc - 0.12, xc + 0.075, yc + 0.12)
-    fh.write(" ".join(f"{v:.5f}" for v in (*pa, *pb)) + "\n" + " ".join(f"{v:.5f}" for v in box) + "\n")
+    # w, across both halves.
+    for mode in ("field", "mean"):
+        fh.write(f"coverage_{mode} cover {ends((0.075, -0.12), (0.075, 0.12))} width={w} step_over=0.015 "
+                 f"force={mode}\n")
+with open(sys.argv[2], "w") as fh:
+    fh.write(" ".join(f"{v:.5f}" for v in (xc + 0.075 - w, yc - 0.12, xc + 0.075, yc + 0.12)) + "\n")
 EOF
-while read -r name x0 y0 z0 x1 y1 z1; do
-  say "   grind $name"
-  # grind.sh's stderr goes to the terminal as before and to a file, for the reason if it fails.
-  err="$cell/logs/grind_$name.stderr"
-  if bag=$( { "$s/grind.sh" "$cell" "$x0" "$y0" "$z0" "$x1" "$y1" "$z1" < /dev/null \
-              2>&1 1>&3 3>&- | tee "$err" >&2; } 3>&1 ); then
-    mv "$bag" "$cell/grinds/$name"
-  else
-    failed+=(--failed "$name=$(reason_of "$err")")
-    say "   grind $name did not complete (see $cell/logs/); clearing any controller fault and going on"
-    ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /impedance_controller/reset_fault >&2 ) || true
-  fi
+read -r box_x0 box_y0 box_x1 box_y1 < "$cell/band_box.txt"
+say "   demonstrating $passes passes (one bag each)"
+mkdir -p "$cell/demos"
+"$s/record_demos.sh" "$cell" --passes "$passes" --retries 2 | while read -r bag; do mv "$bag" "$cell/demos/"; echo "   $(basename "$bag")" >&2; done
+[ "$overlap" = 0 ] || start_chamfer_demo
+# One client process runs them all (a process per job spent ~3 s starting up and finding the
+# cell before each); it clears the controller's fault after a failed job and goes on. Its lines
+# 'job NAME: ...' come as things happen: each bag is moved (and a coverage's removal started
+# beside) as soon as its job is done.
+land() {  # land NAME BAG
+  case $1 in
+    coverage_*)
+      local mode=${1#coverage_}
+      mv "$2" "$cell/coverage/$mode"
+      idle_bg geo-dmp removal "$cell/coverage/$mode" --part coated --model "$cell/surface_model.npz" \
+        --box "$box_x0" "$box_y0" "$box_x1" "$box_y1" --out "$cell/removal/$mode" > "$cell/logs/removal_$mode.log" 2>&1 &
+      batch+=($!) ;;
+    *) mv "$2" "$cell/grinds/$1" ;;
+  esac
+}
+declare -A job_bag=()
+reported=()
+( source "$cell/env.sh"; exec geo-dmp grind --jobs "$cell/jobs.txt" --record ) < /dev/null \
+    2> >(tee "$cell/logs/jobs.stderr" >&2) | tee "$cell/logs/jobs.log" | while IFS= read -r line; do
+  if [[ ! $line =~ ^job\ ([A-Za-z0-9_.-]+):\ (.*)$ ]]; then echo "   $line" >&2; continue; fi
+  name=${BASH_REMATCH[1]} what=${BASH_REMATCH[2]}
+  case $what in
+    started)
+      if [[ $name == encoding ]]; then
+        say "   encoding"
+      elif [[ $name == coverage_* ]]; then
+        say "   coverage of a $cov_width m band across both halves, force: ${name#coverage_}"
+      else
+        say "   grind $name"
+      fi ;;
+    "recording to "*) job_bag[$name]=${what#recording to } ;;
+    "done in "*) reported+=("$name"); echo "   $what" >&2; [ -z "${job_bag[$name]:-}" ] || land "$name" "${job_bag[$name]}" ;;
+    "FAILED in "*)
+      reported+=("$name"); failed+=(--failed "$name=${what#*: }")
+      say "   $name did not complete: ${what#*: } (see $cell/logs/); going on" ;;
+    *) echo "   $what" >&2 ;;
+  esac
   collect_chamfer_demo
-done < "$cell/pairs.txt"
-read -r bx0 by0 bz0 bx1 by1 bz1 < <(sed -n 1p "$cell/band.txt")
-read -r box_x0 box_y0 box_x1 box_y1 < <(sed -n 2p "$cell/band.txt")
-for mode in field mean; do
-  say "   coverage of a $cov_width m band across both halves, force: $mode"
-  log="$cell/logs/coverage_$mode.log"
-  # The client records the coverage itself: its log's first line names the bag.
-  if ( source "$cell/env.sh"
-       geo-dmp grind --coverage --step-over 0.015 --start "$bx0" "$by0" "$bz0" --goal "$bx1" "$by1" "$bz1" \
-         --width "$cov_width" --force "$mode" --record < /dev/null > "$log" 2>&1 ); then
-    mv "$(sed -n 's/^recording to //p' "$log" | head -n 1)" "$cell/coverage/$mode"
-    idle_bg geo-dmp removal "$cell/coverage/$mode" --part coated --model "$cell/surface_model.npz" \
-      --box "$box_x0" "$box_y0" "$box_x1" "$box_y1" --out "$cell/removal/$mode" > "$cell/logs/removal_$mode.log" 2>&1 &
-    batch+=($!)
-  else
-    failed+=(--failed "coverage_$mode=$(reason_of "$log")")
-    say "   the $mode coverage did not complete (see $log); going on"
-    ( source "$cell/env.sh"; python -m geo_dmp_ros.tools.call_trigger /impedance_controller/reset_fault >&2 ) || true
-  fi
-  collect_chamfer_demo
-done
+done || true  # a failed job is in failed (the client exits 1)
+# A job the client never reported on (it died, or the cell did): failed, with its last words.
+while read -r name _; do
+  [[ " ${reported[*]} " == *" $name "* ]] || failed+=(--failed "$name=$(reason_of "$cell/logs/jobs.stderr")")
+done < "$cell/jobs.txt"
 "$s/cell_down.sh" "$cell"
 fi
 
@@ -199,32 +214,44 @@ say "3/4 chamfer cell: C-shaped part, pen tool"
 [ -n "$demo_bag" ] || [ -n "$demo_pid" ] || { say "   demonstrating the edge (in lockstep)"; start_chamfer_demo; }
 collect_chamfer_demo --wait
 mkdir -p "$ccell/grinds"
-for method in geo quat; do
-  # A fresh cell for each run: the pass winds the arm 270 degrees about the tool axis, and
-  # the way back to the start would take the short way round into joint 7's limit.
-  run="$ccell/$method"
-  cells+=("$run")
-  say "   reproducing with $method"
-  # The stepper starts (and learns) with the cell: started afterwards, its start-up kept the pass
-  # waiting 3.3 s after the arm was above the edge (demoU5).
-  "$s/cell_up.sh" "$run" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" "${lockstep[@]}" \
-    --with dmp_stepper --with-param "dmp_stepper:method:=$method" --with-param "dmp_stepper:demo_bag:=$demo_bag" \
-    --with-param dmp_stepper:tool_frame:=tool_pen_tcp
-  # The tool records the hover and the pass itself (its output's first line names the bag) and
-  # waits for the stepper's service while the arm moves; its stderr also goes to a file, for the
-  # reason if it fails.
-  ( source "$run/env.sh"
-    if { python -m geo_dmp_ros.tools.reproduce_in_cell --demo-bag "$demo_bag" --stepper /dmp_stepper \
-           --tool-frame tool_pen_tcp --record 2>&1 1>&3 3>&- | tee "$run/reproduce.stderr" >&2; } 3> "$run/reproduce.out"
-    then
-      mv "$(sed -n 's/^recording to //p' "$run/reproduce.out" | head -n 1)" "$ccell/grinds/$method"
-    else
-      say "   $method did not complete the pass"
-    fi
-    sed '/^recording to /d' "$run/reproduce.out" >&2 )
-  [ -d "$ccell/grinds/$method" ] || failed+=(--failed "chamfer_$method=$(reason_of "$run/reproduce.stderr")")
-  "$s/cell_down.sh" "$run"
+run="$ccell/reproductions"
+cells+=("$run")
+# One cell for both methods, reset between them: the pass winds the arm 270 degrees about the
+# tool axis, and the way back to the start would take the short way round into joint 7's limit,
+# so the tool disables the controller, resets the simulation and enables the controller again
+# (a cell of its own per method cost ~9 s more). The stepper starts (and learns) with the cell:
+# started afterwards, its start-up kept the pass waiting 3.3 s after the arm was above the edge
+# (demoU5). Not brought up beside the demonstration's lockstep cell: lockstep keeps the
+# simulation in step, not the recorder, which lost tool_pose samples to that start-up (a gap
+# of 2.4 deg in one recording, demoV3, whose geo reproduction then stalled).
+"$s/cell_up.sh" "$run" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" "${lockstep[@]}" \
+  --with dmp_stepper --with-param dmp_stepper:method:=geo --with-param "dmp_stepper:demo_bag:=$demo_bag" \
+  --with-param dmp_stepper:tool_frame:=tool_pen_tcp
+# The tool records each hover and pass itself ('METHOD: recording to PATH') and says how each
+# ended ('METHOD: reproduced: ...' or 'METHOD: FAILED: ...'); its stderr also goes to a file.
+say "   reproducing with geo"
+declare -A chamfer_bag=()
+( source "$run/env.sh"
+  exec python -m geo_dmp_ros.tools.reproduce_in_cell --demo-bag "$demo_bag" --stepper /dmp_stepper \
+    --methods geo quat --tool-frame tool_pen_tcp --record ) < /dev/null \
+    2> >(tee "$run/reproduce.stderr" >&2) | tee "$run/reproduce.out" | while IFS= read -r line; do
+  case $line in
+    *": recording to "*) chamfer_bag[${line%%: *}]=${line#*: recording to } ;;
+    *": reproduced: "*)
+      echo "   $line" >&2; mv "${chamfer_bag[${line%%: *}]}" "$ccell/grinds/${line%%: *}"
+      [[ $line != geo:* ]] || say "   reproducing with quat" ;;
+    *": FAILED: "*)
+      say "   ${line%%: *} did not complete the pass: ${line#*: FAILED: }"
+      failed+=(--failed "chamfer_${line%%: *}=${line#*: FAILED: }")
+      [[ $line != geo:* ]] || say "   reproducing with quat" ;;
+    *) echo "   $line" >&2 ;;
+  esac
+done || true  # a failed reproduction is in failed (the tool exits 1)
+for method in geo quat; do  # one the tool never reported on (it died, or the cell did)
+  [ -d "$ccell/grinds/$method" ] || [[ " ${failed[*]} " == *" chamfer_$method="* ]] \
+    || failed+=(--failed "chamfer_$method=$(reason_of "$run/reproduce.stderr")")
 done
+"$s/cell_down.sh" "$run"
 
 say "4/4 report -> $out/report"
 if [ "$offline" = 1 ] && ! wait "$offline_pid"; then

@@ -109,3 +109,25 @@ def test_bad_samples_are_refused(tmp_path: Path) -> None:
         read_demo_bag(tmp_path / "nan")
     with pytest.raises(ValueError, match="time_source"):
         read_demo_bag(tmp_path / "nan", time_source="wall")
+
+
+def test_stamp_gaps_find_where_a_recording_lost_messages(tmp_path: Path) -> None:
+    from geo_dmp_ros.io.bag_demo import stamp_gaps
+    from geo_dmp_ros.tools.record_demos import _checked
+
+    whole = _demo()
+    write_demo_bag(tmp_path / "whole", whole)
+    assert stamp_gaps(tmp_path / "whole") == []
+    # Samples 100-149 (0.4 s at 8 ms) and 200-209 (80 ms) lost, as a starved recorder drops them.
+    keep = np.r_[0:100, 150:200, 210:250]
+    holed = Demonstration.from_arrays(whole.t[keep], whole.p[keep], whole.q[keep], whole.fn[keep])
+    write_demo_bag(tmp_path / "holed", holed)
+    gaps = stamp_gaps(tmp_path / "holed", "tool_pose", 0.2)
+    assert len(gaps) == 1 and gaps[0][0] == pytest.approx(99 * 0.008) and gaps[0][1] == pytest.approx(0.408)
+    assert len(stamp_gaps(tmp_path / "holed", "tool_pose", 0.05)) == 2
+    # record_demos fails such a pass (and so retries it), saying where it lost what.
+    assert _checked(str(tmp_path / "whole"), "demonstrated", 0.2).code == 0
+    bad = _checked(str(tmp_path / "holed"), "demonstrated", 0.2)
+    assert bad.code == 1 and "lost tool_pose messages (1 gap(s) over 0.2 s: 408 ms at 0.79 s)" in bad.message
+    with pytest.raises(MissingTopicError):
+        stamp_gaps(tmp_path / "whole", "joint_states")

@@ -1,6 +1,7 @@
 """Coverage of the demonstrated area: the core tiling (geo_dmp_ros.core.coverage), the
 trajectory generator's ``~/plan_coverage`` (a separate process), ``geo-dmp coverage`` and
-``geo-dmp grind --coverage`` in the lockstep cell, each on a ROS_DOMAIN_ID from the fixtures."""
+``geo-dmp grind --coverage`` and ``--jobs`` in the lockstep cell, each on a ROS_DOMAIN_ID from the
+fixtures."""
 from __future__ import annotations
 
 import dataclasses
@@ -382,6 +383,31 @@ def test_grind_coverage_runs_two_passes_in_the_cell(tmp_path, ros_domain) -> Non
             assert np.sign(p.p[-1, 1] - p.p[0, 1]) == dy
             assert np.ptp(p.p[:, 1]) > 0.04
         print(f"grind --coverage took {took:.1f} s:\n{g.stdout}")
+
+        # A jobs file from one process: a service call that fails (the recorder's status while
+        # it does not record), a grind off the support (refused; the controller's fault cleared),
+        # then a short grind, recorded to its own bag: the list goes on after each failure.
+        jobs = tmp_path / "jobs.txt"
+        c, d = part.point(0.63, -0.02), part.point(0.63, 0.02)
+        off = part.point(0.95, 0.4)
+        jobs.write_text(f"status call /demo_recorder/status timeout=10\n"
+                        f"off grind {' '.join(map(str, (*off, *c)))}\nshort grind {' '.join(map(str, (*c, *d)))}\n")
+        j = _sh(ROOT / ".venv/bin/geo-dmp", "grind", "--jobs", jobs, "--record", env=env, timeout=240)
+        assert j.returncode == 1, j.stdout + j.stderr
+        lines = j.stdout.splitlines()
+        assert "job off: started" in lines and "job short: started" in lines, j.stdout
+        assert any(s.startswith("job status: FAILED in") and "not recording" in s for s in lines), j.stdout
+        assert not any(s.startswith("job status: /impedance_controller/") for s in lines), j.stdout
+        assert any(s.startswith("job off: FAILED in") and "plan refused" in s for s in lines), j.stdout
+        assert any(s.startswith("job off: /impedance_controller/reset_fault: ") for s in lines), j.stdout
+        assert any(s.startswith("job short: done in") for s in lines), j.stdout
+        assert lines[-1] == "jobs: 1/3 done; failed: status, off", j.stdout
+        recorded = [s.split("recording to ", 1)[1] for s in lines if s.startswith("job short: recording to ")]
+        assert len(recorded) == 1, j.stdout
+        short = read_demo_passes(Path(recorded[0]))
+        assert len(short) == 1 and np.ptp(short[0].p[:, 1]) > 0.02, [len(p) for p in short]
+        assert np.abs(np.median(short[0].p[:, 0]) - 0.63) < 2e-3
+        print(f"grind --jobs:\n{j.stdout}")
     finally:
         down = _sh(ROOT / "scripts/cell_down.sh", run, timeout=60)
         assert down.returncode == 0, down.stderr

@@ -1,6 +1,7 @@
 """``geo-dmp grind``: ask the cell's ``grind_sequencer`` for a grind from A to B (``~/grind``),
 or for a coverage of the demonstrated area (``--coverage``: ``~/cover``, passes at a step-over
-run in sequence), and follow it to its end (a thin ROS client; Ctrl-C cancels the grind)."""
+run in sequence), or for a list of both from a file (``--jobs``), and follow it to its end (a
+thin ROS client; Ctrl-C cancels the grind)."""
 from __future__ import annotations
 
 import argparse
@@ -31,6 +32,13 @@ def _add(p: argparse.ArgumentParser) -> None:
                    help="record the grind to a bag: the recorder's ~/start before the request, ~/stop after its end "
                         "(in any case); prints 'recording to PATH' first")
     p.add_argument("--recorder", default="/demo_recorder", help="with --record: the demo_recorder node")
+    p.add_argument("--jobs", default=None, metavar="FILE",
+                   help="run the grinds and coverages listed in FILE one after the other from this one process "
+                        "(one per line: NAME grind X0 Y0 Z0 X1 Y1 Z1, or NAME cover [X0 Y0 Z0 X1 Y1 Z1] "
+                        "[width=M] [step_over=M] [force=MODE]); a failed job clears the controller's fault and the "
+                        "next one runs; lines 'job NAME: ...' tell what happens; exit 1 when any failed")
+    p.add_argument("--controller", default="/impedance_controller",
+                   help="with --jobs: the controller whose fault is cleared after a failed job")
     p.add_argument("--force", default=None, metavar="MODE",
                    help="with --coverage: the generator's force_mode for the passes: field (the encoded force), "
                         "mean (one constant force, the field's mean: the baseline) or newtons (default: as set)")
@@ -88,7 +96,42 @@ def _run_coverage(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_jobs(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ..clients.grind_jobs import GrindJob, parse_jobs, run_jobs
+
+    clash = [flag for flag, on in (("--coverage", args.coverage), ("--start", args.start is not None),
+                                   ("--goal", args.goal is not None), ("--no-wait", args.no_wait),
+                                   ("--width", bool(args.width)), ("--step-over", bool(args.step_over)),
+                                   ("--force", args.force is not None)) if on]
+    if clash:
+        raise CliError(f"--jobs takes each job's ends and options from its file, not {', '.join(clash)}")
+    path = Path(args.jobs)
+    try:
+        jobs = parse_jobs(path.read_text(), str(path))
+    except OSError as exc:
+        raise CliError(f"cannot read the jobs file: {exc}") from None
+    except ValueError as exc:
+        raise CliError(str(exc)) from None
+
+    def tell(job: GrindJob, line: str) -> None:
+        print(f"job {job.name}: {line}", flush=True)
+
+    try:
+        results = run_jobs(jobs, frame_id=args.frame, sequencer=args.sequencer, controller=args.controller,
+                           recorder=args.recorder if args.record else None, timeout=args.timeout, on_event=tell)
+    except KeyboardInterrupt:
+        raise CliError("interrupted: the running job was cancelled, the rest not run") from None
+    failed = [r.job.name for r in results if not r.completed]
+    print(f"jobs: {len(results) - len(failed)}/{len(results)} done"
+          + (f"; failed: {', '.join(failed)}" if failed else ""), flush=True)
+    return 1 if failed else 0
+
+
 def _run(args: argparse.Namespace) -> int:
+    if args.jobs is not None:
+        return _run_jobs(args)
     if args.coverage:
         return _run_coverage(args)
     from ..clients.grind_client import request_grind

@@ -28,7 +28,7 @@ from std_msgs.msg import Float64, String
 from std_srvs.srv import Trigger
 
 from ..nodes.conversions import stamp_to_ns
-from ..nodes.grind_motion import call_service, hover_above, plan_request, set_parameter, start_and_wait
+from ..nodes.grind_motion import call_service, hover_above, plan_request, scoped, set_parameter, start_and_wait
 from ..nodes.grind_sequencer import HISTORY
 
 #: How long the sequencer may stay silent (no ``~/progress``, published at 5 Hz while a grind
@@ -166,6 +166,19 @@ def _request(node: Node, sequencer: str, service: str, req: GetPlan.Request, tim
     return answer, _follow_job(node, sequencer, outcomes, stamp_ns, done_timeout, heard, on_update)
 
 
+@contextmanager
+def grind_client_node(name: str) -> Iterator[Node]:
+    """rclpy initialised with Python's own SIGINT handling (Ctrl-C raises KeyboardInterrupt and
+    the context stays up to cancel the running grind) and a node ``name`` for the block."""
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node(name)
+    try:
+        yield node
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
 def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str = "world",
                   sequencer: str = "/grind_sequencer", wait: bool = True, timeout: float = 30.0,
                   done_timeout: float = 900.0, recorder: str | None = None,
@@ -174,27 +187,29 @@ def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str =
     With ``wait``, follow it until it ends (transit, touch-down, pass, lift-off). With
     ``recorder`` (a demo_recorder node, e.g. ``/demo_recorder``), record it to a bag (see
     :func:`recording`; ``on_record(bag path)`` when the recording starts)."""
+    with grind_client_node("geo_dmp_grind_client") as node:
+        return grind_with(node, start, goal, frame_id, sequencer, wait, timeout, done_timeout, recorder, on_record)
+
+
+def grind_with(node: Node, start: Sequence[float], goal: Sequence[float], frame_id: str = "world",
+               sequencer: str = "/grind_sequencer", wait: bool = True, timeout: float = 30.0,
+               done_timeout: float = 900.0, recorder: str | None = None,
+               on_record: Callable[[str], None] | None = None) -> GrindOutcome:
+    """:func:`request_grind` through an existing ``node`` (several jobs from one process)."""
     if recorder is not None and not wait:
         raise ValueError("recording a grind needs wait (the bag would stop before the grind ends)")
-    # Python's own SIGINT handling: Ctrl-C raises KeyboardInterrupt, and the context stays up to cancel.
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("geo_dmp_grind_client")
-    try:
-        with recording(node, recorder, timeout, on_record) as rec:
-            answer, out = _request(node, sequencer, "grind", plan_request(start, goal, frame_id), timeout, wait,
-                                   done_timeout)
-        bag, warning = _recorded(rec)
-        n = len(answer.plan.poses)
-        if not n:
-            return GrindOutcome(False, 0, False, out.get("message", "refused"), 0.0, bag, warning)
-        if not wait:
-            return GrindOutcome(True, n, True, f"accepted by {sequencer}", 0.0)
-        passes = out.get("passes") or [{}]
-        return GrindOutcome(True, n, out.get("state") == "done", f"{out.get('state')}: {out.get('message')}",
-                            float(passes[-1].get("final_progress", 0.0)), bag, warning)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with scoped(node), recording(node, recorder, timeout, on_record) as rec:
+        answer, out = _request(node, sequencer, "grind", plan_request(start, goal, frame_id), timeout, wait,
+                               done_timeout)
+    bag, warning = _recorded(rec)
+    n = len(answer.plan.poses)
+    if not n:
+        return GrindOutcome(False, 0, False, out.get("message", "refused"), 0.0, bag, warning)
+    if not wait:
+        return GrindOutcome(True, n, True, f"accepted by {sequencer}", 0.0)
+    passes = out.get("passes") or [{}]
+    return GrindOutcome(True, n, out.get("state") == "done", f"{out.get('state')}: {out.get('message')}",
+                        float(passes[-1].get("final_progress", 0.0)), bag, warning)
 
 
 @dataclass(frozen=True)
@@ -245,34 +260,42 @@ def request_coverage(step_over: float, start: Sequence[float] | None = None, goa
     ``recorder``, ``on_record``: record the passes to one bag, as :func:`request_grind`."""
     if (start is None) != (goal is None):
         raise ValueError("give both start and goal, or neither")
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("geo_dmp_coverage_client")
-    try:
-        set_parameter(node, generator, "coverage_width", width if start is not None else 0.0, timeout)
-        if force_mode is not None:
-            set_parameter(node, generator, "force_mode", force_mode, timeout)
-        zero = (0.0, 0.0, 0.0)
-        req = plan_request(start if start is not None else zero, goal if goal is not None else zero, frame_id,
-                           step_over)
-        reported = [0]
+    with grind_client_node("geo_dmp_coverage_client") as node:
+        return cover_with(node, step_over, start, goal, width, frame_id, generator, sequencer, timeout, done_timeout,
+                          on_pass, force_mode, recorder, on_record)
 
-        def on_update(o: dict[str, Any]) -> None:
-            for rec in o.get("passes", [])[reported[0]:]:
-                if on_pass is not None:
-                    on_pass(_pass_outcome(rec), int(o.get("planned_passes", 0)))
-            reported[0] = max(reported[0], len(o.get("passes", [])))
 
-        with recording(node, recorder, timeout, on_record) as rec:
-            answer, out = _request(node, sequencer, "cover", req, timeout, True, done_timeout, on_update)
-        bag, warning = _recorded(rec)
-        if not answer.plan.poses:
-            return CoverageOutcome(False, out.get("message", "refused"), 0, bag=bag, recording_warning=warning)
-        return CoverageOutcome(True, out.get("plan_summary", ""), int(out.get("planned_passes", 0)),
-                               [_pass_outcome(r) for r in out.get("passes", [])], out.get("lift_message", ""), bag,
-                               warning)
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+def cover_with(node: Node, step_over: float, start: Sequence[float] | None = None,
+               goal: Sequence[float] | None = None, width: float = 0.0, frame_id: str = "world",
+               generator: str = "/trajectory_generator", sequencer: str = "/grind_sequencer", timeout: float = 30.0,
+               done_timeout: float = 7200.0, on_pass: Callable[[PassOutcome, int], None] | None = None,
+               force_mode: str | None = None, recorder: str | None = None,
+               on_record: Callable[[str], None] | None = None) -> CoverageOutcome:
+    """:func:`request_coverage` through an existing ``node`` (several jobs from one process)."""
+    if (start is None) != (goal is None):
+        raise ValueError("give both start and goal, or neither")
+    set_parameter(node, generator, "coverage_width", width if start is not None else 0.0, timeout)
+    if force_mode is not None:
+        set_parameter(node, generator, "force_mode", force_mode, timeout)
+    zero = (0.0, 0.0, 0.0)
+    req = plan_request(start if start is not None else zero, goal if goal is not None else zero, frame_id,
+                       step_over)
+    reported = [0]
+
+    def on_update(o: dict[str, Any]) -> None:
+        for rec in o.get("passes", [])[reported[0]:]:
+            if on_pass is not None:
+                on_pass(_pass_outcome(rec), int(o.get("planned_passes", 0)))
+        reported[0] = max(reported[0], len(o.get("passes", [])))
+
+    with scoped(node), recording(node, recorder, timeout, on_record) as rec:
+        answer, out = _request(node, sequencer, "cover", req, timeout, True, done_timeout, on_update)
+    bag, warning = _recorded(rec)
+    if not answer.plan.poses:
+        return CoverageOutcome(False, out.get("message", "refused"), 0, bag=bag, recording_warning=warning)
+    return CoverageOutcome(True, out.get("plan_summary", ""), int(out.get("planned_passes", 0)),
+                           [_pass_outcome(r) for r in out.get("passes", [])], out.get("lift_message", ""), bag,
+                           warning)
 
 
 def _recorded(rec: Recording | None) -> tuple[str, str]:
@@ -294,18 +317,85 @@ def reproduce(first_pose: PoseStamped, stepper: str = "/dmp_stepper", tool_frame
     rclpy.init()
     node = rclpy.create_node("geo_dmp_reproduce_client")
     try:
-        with recording(node, recorder, timeout, on_record) as rec:
-            why = hover_above(node, first_pose, tool_frame)
-            if not why:
-                started, message, progress = start_and_wait(node, stepper, True, timeout, done_timeout)
-        bag, warning = _recorded(rec)
-        if why:
-            return GrindOutcome(True, 0, False, why, 0.0, bag, warning)
-        return GrindOutcome(True, 0, started, message, progress, bag, warning)
+        return reproduce_with(node, first_pose, stepper, tool_frame, timeout, done_timeout, recorder, on_record)
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
 
 
-__all__ = ["CoverageOutcome", "GrindOutcome", "PassOutcome", "Recording", "recording", "reproduce",
-           "request_coverage", "request_grind"]
+def reproduce_with(node: Node, first_pose: PoseStamped, stepper: str = "/dmp_stepper",
+                   tool_frame: str = "tool_pen_tcp", timeout: float = 30.0, done_timeout: float = 600.0,
+                   recorder: str | None = None, on_record: Callable[[str], None] | None = None) -> GrindOutcome:
+    """:func:`reproduce` through an existing ``node`` (several reproductions from one process)."""
+    with scoped(node), recording(node, recorder, timeout, on_record) as rec:
+        why = hover_above(node, first_pose, tool_frame)
+        if not why:
+            started, message, progress = start_and_wait(node, stepper, True, timeout, done_timeout)
+    bag, warning = _recorded(rec)
+    if why:
+        return GrindOutcome(True, 0, False, why, 0.0, bag, warning)
+    return GrindOutcome(True, 0, started, message, progress, bag, warning)
+
+
+#: After the simulation's reset, how long the controller is given to read the joints where they
+#: jumped to before it is enabled again (it holds what it measures when enabled), s: ~12 of its
+#: cycles; and how long the jump is waited for at most (none: the arm was already at the start).
+RESET_SETTLE_S = 0.1
+RESET_JUMP_TIMEOUT_S = 2.0
+#: A joint that moved more than this (rad) between two joint_states: the reset has taken effect.
+RESET_JUMP_RAD = 0.01
+
+
+def restart_cell(node: Node, sim: str = "/sim_bridge", controller: str = "/impedance_controller",
+                 timeout: float = 10.0) -> str:
+    """Bring a simulated cell back to its start configuration between two runs, as if it had
+    just come up: the controller disabled (nothing commanded while the simulation jumps), the
+    simulation reset (``sim``/reset), and once ``joint_states`` show the jump (or after
+    :data:`RESET_JUMP_TIMEOUT_S` without one: the arm was at the start already) and
+    :data:`RESET_SETTLE_S` more, the controller enabled again, holding where the arm now is.
+    Returns the controller's answer; raises ValueError when a service refuses, TimeoutError
+    when one does not answer within ``timeout`` (s)."""
+    import numpy as np
+    from sensor_msgs.msg import JointState
+    from std_srvs.srv import SetBool
+
+    from ..nodes.qos import SENSOR
+
+    latest: list[np.ndarray] = []
+
+    def on_joints(m: JointState) -> None:
+        latest[:] = [np.asarray(m.position, dtype=float)]
+
+    def enable(on: bool) -> str:
+        answer = call_service(node, node.create_client(SetBool, f"{controller}/enable"), SetBool.Request(data=on),
+                              timeout)
+        if not answer.success:
+            raise ValueError(f"{controller}/enable {str(on).lower()} refused: {answer.message}")
+        return str(answer.message)
+
+    def spin(seconds: float, until: Callable[[], bool] = lambda: False) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not until():
+            rclpy.spin_once(node, timeout_sec=0.01)
+
+    with scoped(node):
+        node.create_subscription(JointState, "joint_states", on_joints, SENSOR)
+        enable(False)
+        spin(1.0, lambda: bool(latest))
+        before = latest[0] if latest else None
+        answer = call_service(node, node.create_client(Trigger, f"{sim}/reset"), Trigger.Request(), timeout)
+        if not answer.success:
+            raise ValueError(f"{sim}/reset refused: {answer.message}")
+
+        def jumped() -> bool:
+            return (before is not None and bool(latest) and latest[0].shape == before.shape
+                    and float(np.abs(latest[0] - before).max()) > RESET_JUMP_RAD)
+
+        spin(RESET_JUMP_TIMEOUT_S, jumped)
+        spin(RESET_SETTLE_S)
+        return enable(True)
+
+
+__all__ = ["CoverageOutcome", "GrindOutcome", "PassOutcome", "Recording", "cover_with", "grind_client_node",
+           "grind_with", "recording", "reproduce", "reproduce_with", "request_coverage", "request_grind",
+           "restart_cell"]

@@ -116,6 +116,39 @@ def read_demo_passes(path: str | os.PathLike[str] | BagInfo, **kwargs: Any) -> l
         raise ValueError(f"{where}: {exc}") from None
 
 
+def stamp_gaps(path: str | os.PathLike[str] | BagInfo, topic: str = "tool_pose",
+               longer_than: float = 0.2) -> list[tuple[float, float]]:
+    """Where a recorded topic lost messages: its header stamps jump by more than
+    ``longer_than`` (s).
+
+    A lockstep simulation keeps the cell in step, not the recorder: starved of CPU it drops
+    best-effort samples (a recording of the chamfer lost 0.66 s of ``tool_pose`` while another
+    cell started beside it, demoV3), and a demonstration with such a hole teaches the skill a
+    jump.
+
+    Parameters
+    ----------
+    path : str, PathLike or BagInfo
+        The bag (see :func:`~geo_dmp_ros.io.bag_reader.open_bag`).
+    topic : str
+        A stamped topic in it.
+    longer_than : float
+        The largest step between consecutive stamps that is not a gap, s.
+
+    Returns
+    -------
+    list of (float, float)
+        Each gap's start (s after the topic's first stamp) and length (s), in stamp order;
+        empty for a recording without one (or with fewer than two messages).
+    """
+    stamps = np.sort(read_columns(path, {topic: ["stamp"]})[topic]["stamp"].astype(np.int64))
+    if len(stamps) < 2:
+        return []
+    steps = np.diff(stamps) * 1e-9
+    where = np.nonzero(steps > longer_than)[0]
+    return [(float((stamps[i] - stamps[0]) * 1e-9), float(steps[i])) for i in where]
+
+
 def write_demo_bag(
     path: str | os.PathLike[str],
     demo: Demonstration,
