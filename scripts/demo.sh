@@ -66,7 +66,7 @@ batch=()  # PIDs of the offline work running beside the cells
 idle_bg() { if command -v chrt > /dev/null; then exec chrt -i 0 "$@"; else exec nice -n 19 "$@"; fi; }
 cleanup() {
   for c in "${cells[@]}"; do "$s/cell_down.sh" "$c" 2>/dev/null || true; done
-  for p in "${batch[@]}"; do kill "$p" 2>/dev/null || true; done
+  for p in "${batch[@]}" ${quality_pid:-}; do kill "$p" 2>/dev/null || true; done
 }
 trap 'say "interrupted"; cleanup; exit 130' INT TERM
 trap cleanup EXIT
@@ -104,7 +104,10 @@ collect_chamfer_demo() {
   fi
   demo_pid="" demo_bag=$(head -n 1 "$out/chamfer_demo.txt")
   say "   the chamfer's demonstration (lockstep) is done: $(basename "$demo_bag")"
-  idle_bg geo-dmp experiment demo-cuts "$demo_bag" --out "$out/demo_cuts" > "$out/demo_cuts.log" 2>&1 &
+  # Two workers, each with one BLAS thread (its own threads would spread over both cores too):
+  # it runs in what the reproductions leave and is often the main job's last piece of work.
+  OPENBLAS_NUM_THREADS=1 idle_bg geo-dmp experiment demo-cuts "$demo_bag" --out "$out/demo_cuts" --workers 2 \
+    > "$out/demo_cuts.log" 2>&1 &
   batch+=($!)
 }
 
@@ -162,7 +165,9 @@ EOF
 read -r box_x0 box_y0 box_x1 box_y1 < "$cell/band_box.txt"
 say "   demonstrating $passes passes (one bag each)"
 mkdir -p "$cell/demos"
-"$s/record_demos.sh" "$cell" --passes "$passes" --retries 2 | while read -r bag; do mv "$bag" "$cell/demos/"; echo "   $(basename "$bag")" >&2; done
+# (No check for lost tool_pose messages here: the encoder's kernel fits learn no timing, a hole
+# of a host stall does them no harm, and a retried recording would demonstrate the next line.)
+"$s/record_demos.sh" "$cell" --passes "$passes" --retries 2 --max-gap 0 | while read -r bag; do mv "$bag" "$cell/demos/"; echo "   $(basename "$bag")" >&2; done
 [ "$overlap" = 0 ] || start_chamfer_demo
 # One client process runs them all (a process per job spent ~3 s starting up and finding the
 # cell before each); it clears the controller's fault after a failed job and goes on. Its lines
@@ -254,6 +259,14 @@ done
 "$s/cell_down.sh" "$run"
 
 say "4/4 report -> $out/report"
+# The chamfer's quality does not wait for the offline work still running (the demonstration's
+# cuts, often): the cells are down, both cores are free.
+quality_pid=""
+if [ -d "$ccell/grinds/geo" ] && [ -d "$ccell/grinds/quat" ]; then
+  geo-dmp chamfer-quality --geo "$ccell/grinds/geo" --quat "$ccell/grinds/quat" --out "$out/chamfer_quality" \
+    > "$ccell/logs/chamfer_quality.log" 2>&1 &
+  quality_pid=$!
+fi
 if [ "$offline" = 1 ] && ! wait "$offline_pid"; then
   say "   the offline chamfer experiment failed (see $out/chamfer.log)"
 fi
@@ -268,10 +281,9 @@ removal=() quality=() cuts=()
 [ "$surface" = 0 ] || for m in field mean; do
   [ ! -f "$cell/removal/$m/removal.json" ] || removal+=(--removal "coverage_$m=$cell/removal/$m")
 done
-if [ -d "$ccell/grinds/geo" ] && [ -d "$ccell/grinds/quat" ]; then
-  geo-dmp chamfer-quality --geo "$ccell/grinds/geo" --quat "$ccell/grinds/quat" --out "$out/chamfer_quality" \
-    > "$ccell/logs/chamfer_quality.log" 2>&1 && quality=(--chamfer-quality "$out/chamfer_quality") \
-    || say "   chamfer quality failed (see $ccell/logs/chamfer_quality.log)"
+if [ -n "$quality_pid" ]; then
+  if wait "$quality_pid"; then quality=(--chamfer-quality "$out/chamfer_quality")
+  else say "   chamfer quality failed (see $ccell/logs/chamfer_quality.log)"; fi
 fi
 # With --videos, one short video per kind of grind, rendered once every cell is down (the cells
 # ran alone): 320x240, played faster than real time.

@@ -87,3 +87,11 @@ def test_the_report_summarizes_a_cuts_folder(tmp_path):
         "chamfer demonstration cut 0-0.4 s later (2 cuts), nominal max orientation error quat (deg)": "1.11-9.08, median 4.00"}
     with pytest.raises(CliError, match="demo_cuts.json not found"):
         demo_cuts_lines(tmp_path / "elsewhere")
+
+
+def test_workers_give_the_same_results_in_the_same_order(edge):
+    serial = run_demo_cuts(edge, starts=(0.0, 0.16), methods=("geo",))
+    parallel = run_demo_cuts(edge, starts=(0.0, 0.16), methods=("geo",), workers=2)
+    assert parallel == serial
+    with pytest.raises(ValueError, match="workers must be >= 1"):
+        run_demo_cuts(edge, starts=(0.0,), workers=0)

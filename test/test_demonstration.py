@@ -74,6 +74,19 @@ def test_without_still_ends_pins_where_the_motion_begins_whatever_the_wait():
     assert 1.8 < a.duration < 2.0  # (a min-jerk move creeps below 2 mm/s at either end)
 
 
+def test_a_tremor_before_the_tool_sets_off_does_not_move_the_cut():
+    # demoV5: the recording's first samples twitched at 1-4 mm/s (0.03 mm in all), then the arm
+    # stood still until it set off; cut at the first moving sample, it began 64 ms early.
+    clean = _still_then_moving(0.232, 0.05)
+    twitch = clean.p.copy()
+    twitch[1:4, 0] += np.array([1e-5, 3e-5, 1e-5])  # a few hundredths of a millimetre
+    shaken = Demonstration.from_arrays(clean.t, twitch, clean.q, clean.fn)
+    speed = np.linalg.norm(np.diff(shaken.p, axis=0), axis=1) / np.diff(shaken.t)
+    assert speed[:3].max() > 0.002  # moving, by the speed alone
+    a, b = clean.without_still_ends(), shaken.without_still_ends()
+    assert len(a) == len(b) and np.allclose(a.p, b.p, atol=1e-9)
+
+
 def test_without_still_ends_keeps_a_turn_in_place_and_a_recording_that_never_stops():
     t = np.linspace(0.0, 2.0, 251)
     angle = np.where(t > 1.0, 0.5 * (t - 1.0), 0.0)  # still for 1 s, then turns at 0.5 rad/s

@@ -82,6 +82,10 @@ def _add_demo_cuts(p: argparse.ArgumentParser) -> None:
     p.add_argument("--ends", default="0", help="seconds cut off the end, comma-separated (default 0)")
     p.add_argument("--methods", default="geo,quat", help="comma-separated (default geo,quat)")
     p.add_argument("--contact-n", type=float, default=3.0, help="pressing threshold, N (default 3)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="processes to run the cuts in (default 1); with more, set OPENBLAS_NUM_THREADS=1, or each "
+                        "one's BLAS threads spread over every core too (2 workers on 2 cores: 10 s against 19 s, "
+                        "one BLAS thread each)")
 
 
 def _run_demo_cuts(args: argparse.Namespace) -> int:
@@ -98,7 +102,9 @@ def _run_demo_cuts(args: argparse.Namespace) -> int:
         demo = read_demo_bag(src)
     starts, ends = _floats(args.starts, "--starts"), _floats(args.ends, "--ends")
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    results = run_demo_cuts(demo, starts, ends, methods, args.contact_n)
+    if args.workers < 1:
+        raise CliError(f"--workers must be >= 1, got {args.workers}")
+    results = run_demo_cuts(demo, starts, ends, methods, args.contact_n, args.workers)
     print(f"{'method':8s} {'start cut (s)':>13s} {'end cut (s)':>11s} {'ori max (deg)':>13s} {'ori RMS (deg)':>13s} "
           f"{'pos max (mm)':>12s}")
     for r in results:

@@ -30,6 +30,10 @@ MAX_FORCE_EXTRAPOLATION = 0.05
 #: milliseconds.
 STILL_SPEED = 0.002
 STILL_TURN_RATE = 0.02
+#: ... and it has set off once it is STILL_TRAVEL m or STILL_TURN rad from where it stood (a
+#: tremor of a few hundredths of a millimetre is not setting off).
+STILL_TRAVEL = 0.0005
+STILL_TURN = float(np.radians(0.5))
 
 
 def stamps_usable(stamps_ns: ArrayLike) -> bool:
@@ -182,17 +186,21 @@ class Demonstration:
         """Samples [start, stop) as a new demonstration (no copy of validation)."""
         return Demonstration(self.t[start:stop], self.p[start:stop], self.q[start:stop], self.fn[start:stop])
 
-    def without_still_ends(self, min_speed: float = STILL_SPEED,
-                           min_turn_rate: float = STILL_TURN_RATE) -> "Demonstration":
-        """The recording from the last still sample before the tool first moves to the first
-        still sample after it last moves, time from 0.
+    def without_still_ends(self, min_speed: float = STILL_SPEED, min_turn_rate: float = STILL_TURN_RATE,
+                           min_travel: float = STILL_TRAVEL, min_turn: float = STILL_TURN) -> "Demonstration":
+        """The recording from the last still sample before the tool sets off to the first still
+        sample after it comes to rest, time from 0.
 
         A recording begins and ends where someone pressed record, with the tool standing still
         for however long that took. A time-based method (Quat-DMP) learns the wait as part of the
         skill, and its fit moves with it: of three lockstep recordings of one chamfer pass, cut
         0.13-0.23 s before the tool set off, every one moved 1.144 s before its first contact
         once trimmed here, and Quat-DMP's nominal error was 3.92-3.96 deg on all three
-        (docs/chamfer_quality.md, "Where the demonstration is cut").
+        (docs/chamfer_quality.md, "Where the demonstration is cut"). Setting off is the motion
+        that takes the tool ``min_travel`` or ``min_turn`` away from where the recording began
+        (and coming to rest, the last one that brings it to where it ends): a tremor of a few
+        hundredths of a millimetre at the very start of one recording (demoV5) made a cut at
+        the first moving sample 64 ms early, and Quat-DMP learned 2.55 deg instead of 3.8.
 
         Parameters
         ----------
@@ -200,20 +208,35 @@ class Demonstration:
             Moving means faster than this between two samples, m/s, ...
         min_turn_rate : float
             ... or turning faster than this, rad/s.
+        min_travel : float
+            Setting off (coming to rest) is the motion that takes the tool further than this
+            from its first (to its last) position, m, ...
+        min_turn : float
+            ... or turns it more than this from its first (to its last) orientation, rad.
 
         Returns
         -------
         Demonstration
-            The moving part with one still sample either side; the whole recording when the
-            tool never moves or moves from the first sample to the last.
+            The motion with one still sample either side; the whole recording when the tool
+            never goes that far, and from the first sample (to the last) when it never stood
+            still before (after) it.
         """
         dt = np.diff(self.t)
         speed = np.linalg.norm(np.diff(self.p, axis=0), axis=1) / dt
         turn = quat.distance(self.q[1:], self.q[:-1]) / dt
-        moving = np.flatnonzero((speed > min_speed) | (turn > min_turn_rate))
-        if len(moving) == 0:
+        still = np.flatnonzero(~((speed > min_speed) | (turn > min_turn_rate)))  # steps i -> i + 1
+
+        def away(p0: NDArray[np.float64], q0: NDArray[np.float64]) -> NDArray[np.bool_]:
+            return (np.linalg.norm(self.p - p0, axis=1) > min_travel) | (quat.distance(self.q, q0) > min_turn)
+
+        left, arrived = np.flatnonzero(away(self.p[0], self.q[0])), np.flatnonzero(away(self.p[-1], self.q[-1]))
+        if len(left) == 0 or len(arrived) == 0:
             return self
-        piece = self.slice(int(moving[0]), int(moving[-1]) + 2)
+        before = still[still < left[0]]  # the last still step before the tool had gone
+        after = still[still >= arrived[-1]]  # the first still step once it was there
+        start = int(before[-1]) + 1 if len(before) else 0
+        end = int(after[0]) if len(after) else len(self) - 1
+        piece = self.slice(start, end + 1)
         return Demonstration(piece.t - piece.t[0], piece.p, piece.q, piece.fn)
 
     def contact_segments(self, fn_min: float = PASS_FORCE, min_duration: float = PASS_MIN_S,

@@ -16,6 +16,7 @@ maximum orientation error between 1.1 and 9.1 deg and Geo-DMP's between 1.16 and
 from __future__ import annotations
 
 import statistics
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Sequence
 
@@ -70,7 +71,8 @@ def cut(demo: Demonstration, start_s: float, end_s: float) -> Demonstration:
 
 
 def run_demo_cuts(demo: Demonstration, starts: Sequence[float], ends: Sequence[float] = (0.0,),
-                  methods: Sequence[str] = ("geo", "quat"), contact_n: float = 3.0) -> list[CutResult]:
+                  methods: Sequence[str] = ("geo", "quat"), contact_n: float = 3.0,
+                  workers: int = 1) -> list[CutResult]:
     """Every method on every (start, end) cut (see the module's text).
 
     Parameters
@@ -83,6 +85,10 @@ def run_demo_cuts(demo: Demonstration, starts: Sequence[float], ends: Sequence[f
         Of :data:`geo_dmp_ros.core.skill.METHODS`.
     contact_n : float
         Pressing threshold, N, for the demonstration's path and the set-points measured.
+    workers : int
+        Processes to fit and roll out in (each cut and method is independent; the results come
+        in the same order whatever the number). The main job uses 2: the cuts are its last
+        piece of work once the cells are down.
 
     Raises
     ------
@@ -95,21 +101,27 @@ def run_demo_cuts(demo: Demonstration, starts: Sequence[float], ends: Sequence[f
     pressing = demo.fn > contact_n
     if int(pressing.sum()) < 2:
         raise ValueError(f"the demonstration never presses with more than {contact_n:g} N")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
     path = Demonstration(demo.t[pressing], demo.p[pressing], demo.q[pressing], demo.fn[pressing])
-    out = []
-    for a in starts:
-        for b in ends:
-            piece = cut(demo, float(a), float(b))
-            for method in methods:
-                sp = closed_loop(fit_skill(piece, method), dt=0.001).setpoints
-                press = sp.fn > contact_n
-                if not press.any():
-                    raise ValueError(f"{method} on the cut ({a:g} s, {b:g} s) never commands {contact_n:g} N")
-                err = path_errors(path, sp.p[press], sp.q[press], sp.fn[press])
-                out.append(CutResult(method, float(a), float(b), float(err.orientation_deg.max()),
-                                     float(np.sqrt(np.mean(err.orientation_deg ** 2))),
-                                     float(err.position_mm.max())))
-    return out
+    runs = [(cut(demo, float(a), float(b)), path, method, float(a), float(b), contact_n)
+            for a in starts for b in ends for method in methods]
+    if workers == 1 or len(runs) == 1:
+        return [_run_one(*run) for run in runs]
+    with ProcessPoolExecutor(max_workers=min(workers, len(runs))) as pool:
+        return list(pool.map(_run_one, *zip(*runs)))
+
+
+def _run_one(piece: Demonstration, path: Demonstration, method: str, start_s: float, end_s: float,
+             contact_n: float) -> CutResult:
+    """``method`` fitted to one cut ``piece`` and rolled out, against the pressing ``path``."""
+    sp = closed_loop(fit_skill(piece, method), dt=0.001).setpoints
+    press = sp.fn > contact_n
+    if not press.any():
+        raise ValueError(f"{method} on the cut ({start_s:g} s, {end_s:g} s) never commands {contact_n:g} N")
+    err = path_errors(path, sp.p[press], sp.q[press], sp.fn[press])
+    return CutResult(method, start_s, end_s, float(err.orientation_deg.max()),
+                     float(np.sqrt(np.mean(err.orientation_deg ** 2))), float(err.position_mm.max()))
 
 
 def spread(results: Sequence[CutResult]) -> dict[str, dict[str, float]]:

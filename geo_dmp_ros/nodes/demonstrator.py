@@ -349,6 +349,12 @@ class Demonstrator(Node):
                 demo = DemoPass(demo.part, demo.pattern, demo.index, (move or cm.hold(hover_p, hover_q),),
                                 f"{what} above the start of {demo.description}", demo.travel_height)
                 move = None
+            elif move is None:
+                # Already above (after ~/prepare): held there until at rest before setting off, as
+                # the controller restarts its hold just below. Without it one recording opened
+                # with the arm settling at 1-4 mm/s, 0.09 mm off the set-point (demoV5), its
+                # trimmed start moved 5 cycles and Quat-DMP learned another timing.
+                move = cm.hold(hover_p, hover_q)
             self._reset_controller()
             player = PassPlayer(demo, move, contact_timeout=self.contact_timeout)
             ok, msg = self._play(player)

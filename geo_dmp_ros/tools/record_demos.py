@@ -10,7 +10,10 @@ process: a process per pass spent ~3 s starting Python and discovering the cell 
 pass (20 s of the main job's seven). A failed pass is given up, or with ``--retries``, its bag
 deleted (only a finished one, with its metadata.yaml) and the pass demonstrated again. A pass
 whose recording lost ``tool_pose`` messages (stamps further apart than ``--max-gap``, default
-0.2 s: a recorder starved of CPU drops best-effort samples, lockstep or not) counts as failed.
+0.2 s: a recorder starved of CPU drops best-effort samples, lockstep or not) counts as failed;
+the demonstrator counts it as done, though, so its retry demonstrates the demonstrator's next
+line (the same one for a single-line pattern such as the chamfer): for several lines, where
+holes do no harm (the encoder's fits learn no timing), pass ``--max-gap 0``.
 
 Prints each bag's path on stdout as soon as its pass is done (one a line, flushed: a pipeline can
 move it away while the next pass records); progress and failures go to stderr. Exit codes: 0 every
