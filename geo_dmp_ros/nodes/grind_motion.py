@@ -67,7 +67,7 @@ def lockstep_from_env() -> bool:
 def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float = 0.02,
                 tol: float = 0.002, timeout: float = 60.0, speed: float = 0.12, turn_rate: float = 0.5,
                 rate_hz: float = 100.0, lift: float = 0.03, touch_speed: float = 0.005,
-                standoff: float = 0.001, slow_zone: float = 0.005, descent_speed: float = 0.04,
+                standoff: float = 0.001, slow_zone: float = 0.005, descent_speed: float = 0.02,
                 priority: int = 40, controller: str = "/impedance_controller", lockstep: bool | None = None,
                 cancel: Cancel = None) -> str:
     """Bring the tool, with zero force, just above the pass's first pose: up to a safe height,
@@ -91,8 +91,9 @@ def hover_above(node: Node, pose: PoseStamped, tool_frame: str, clearance: float
     hover = p - clearance * z_tool
     touch = p - standoff * z_tool
     # Down at descent_speed while clear of the slow zone: at touch_speed all the way the last
-    # 19 mm took 3.8 s of every approach. (In the air 0.12 m/s and 0.04 m/s down, against the
-    # controller's 0.5 m/s limit: at 0.08 and 0.02 a coverage's transit took 2.9 s, demoV1.)
+    # 19 mm took 3.8 s of every approach. (In the air 0.12 m/s, against the controller's 0.5 m/s
+    # limit; at 0.08 a coverage's transit took 2.9 s, demoV1. Down at 0.04 m/s, two lockstep
+    # grinds' touch-downs differed by 0.025 mm in one of three runs of test_lockstep: 0.02.)
     descent = ([(p - (standoff + slow_zone) * z_tool, q, descent_speed)] if clearance > standoff + slow_zone
                else [])
 
