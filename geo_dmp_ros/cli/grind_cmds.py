@@ -85,14 +85,10 @@ def _run_coverage(args: argparse.Namespace) -> int:
     _warn(out.recording_warning)
     if not out.planned:
         raise CliError(f"coverage refused: {out.message}")
-    done = sum(p.completed for p in out.passes)
-    print(f"coverage: {done}/{out.planned_passes} passes done in {sum(p.seconds for p in out.passes):.1f} s; "
-          f"lifted off: {'yes' if not out.lift_message else 'no (' + out.lift_message + ')'}; plan: {out.message}")
+    print(f"coverage: {out.summary(timed=True)}")
     if not out.completed:
-        failed = next((p for p in out.passes if not p.completed), None)
-        why = (f"pass {failed.index + 1} failed: {failed.message}" if failed is not None
-               else f"the tool was not lifted off: {out.lift_message}")
-        raise CliError(f"the coverage did not run to its end ({done}/{out.planned_passes} passes): {why}")
+        done = sum(p.completed for p in out.passes)
+        raise CliError(f"the coverage did not run to its end ({done}/{out.planned_passes} passes): {out.why_not}")
     return 0
 
 

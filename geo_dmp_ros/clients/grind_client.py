@@ -244,6 +244,27 @@ class CoverageOutcome:
         return (self.planned and len(self.passes) == self.planned_passes and all(p.completed for p in self.passes)
                 and not self.lift_message)
 
+    def summary(self, timed: bool = False) -> str:
+        """Passes done of those planned (``timed``: and their seconds), whether the tool was
+        lifted off, and the plan."""
+        done = sum(p.completed for p in self.passes)
+        took = f" in {sum(p.seconds for p in self.passes):.1f} s" if timed else ""
+        lifted = "yes" if not self.lift_message else f"no ({self.lift_message})"
+        return f"{done}/{self.planned_passes} passes done{took}; lifted off: {lifted}; plan: {self.message}"
+
+    @property
+    def why_not(self) -> str:
+        """Why the coverage did not run to its end ("" when it did): the first failed pass, or
+        the lift-off."""
+        if self.completed:
+            return ""
+        failed = next((p for p in self.passes if not p.completed), None)
+        if failed is not None:
+            return f"pass {failed.index + 1} failed: {failed.message}"
+        if self.lift_message:
+            return f"the tool was not lifted off: {self.lift_message}"
+        return f"{len(self.passes)} of {self.planned_passes} passes ran"
+
 
 def request_coverage(step_over: float, start: Sequence[float] | None = None, goal: Sequence[float] | None = None,
                      width: float = 0.0, frame_id: str = "world", generator: str = "/trajectory_generator",

@@ -166,9 +166,7 @@ def run_jobs(jobs: Sequence[GrindJob], *, frame_id: str = "world", sequencer: st
     of its own. ``on_event(job, line)`` tells what happens as it happens: ``started``,
     ``recording to BAG``, each coverage pass, and the result (``done in S s: ...`` or
     ``FAILED in S s: ...``). Ctrl-C cancels the running job and raises KeyboardInterrupt."""
-    from std_srvs.srv import Trigger
-
-    from ..nodes.grind_motion import call_service, scoped
+    from ..tools.call_trigger import call
     from .grind_client import PassOutcome, grind_client_node
 
     def tell(job: GrindJob, line: str) -> None:
@@ -196,13 +194,7 @@ def run_jobs(jobs: Sequence[GrindJob], *, frame_id: str = "world", sequencer: st
             seconds = time.monotonic() - t0
             reset = ""
             if not completed and job.kind != "call":  # a grind's failure may have left the controller in a fault
-                try:
-                    with scoped(node):
-                        answer = call_service(node, node.create_client(Trigger, f"{controller}/reset_fault"),
-                                              Trigger.Request(), timeout)
-                    reset = answer.message
-                except TimeoutError as exc:
-                    reset = str(exc)
+                reset = call(node, f"{controller}/reset_fault", timeout)[1]
             result = JobResult(job, completed, message, bag, seconds, reset)
             results.append(result)
             tell(job, f"{'done' if completed else 'FAILED'} in {seconds:.1f} s: {message}")
@@ -214,15 +206,12 @@ def run_jobs(jobs: Sequence[GrindJob], *, frame_id: str = "world", sequencer: st
 def _run_one(node, job: GrindJob, frame_id: str, sequencer: str, generator: str, recorder: str | None,
              timeout: float, on_record: Callable, on_pass: Callable) -> tuple[bool, str, str]:
     """(completed, message, bag) of one job, run through ``node``."""
-    from std_srvs.srv import Trigger
-
-    from ..nodes.grind_motion import call_service, scoped
+    from ..tools.call_trigger import call
     from .grind_client import cover_with, grind_with
 
     if job.kind == "call":
-        with scoped(node):
-            answer = call_service(node, node.create_client(Trigger, job.service), Trigger.Request(), job.timeout)
-        return bool(answer.success), f"{job.service}: {answer.message}", ""
+        code, message = call(node, job.service, job.timeout)
+        return code == 0, f"{job.service}: {message}", ""
     if job.kind == "grind":
         g = grind_with(node, job.start, job.goal, frame_id, sequencer, True, timeout, recorder=recorder,
                        on_record=on_record)
@@ -234,12 +223,7 @@ def _run_one(node, job: GrindJob, frame_id: str, sequencer: str, generator: str,
                    on_pass=on_pass, force_mode=job.force, recorder=recorder, on_record=on_record)
     if not c.planned:
         return False, f"coverage refused: {c.message}", c.bag
-    done = sum(p.completed for p in c.passes)
-    lifted = "yes" if not c.lift_message else f"no ({c.lift_message})"
-    message = f"{done}/{c.planned_passes} passes done; lifted off: {lifted}; plan: {c.message}"
-    if not c.completed:
-        failed = next((p for p in c.passes if not p.completed), None)
-        message = (f"pass {failed.index + 1} failed: {failed.message}; " if failed is not None else "") + message
+    message = (f"{c.why_not}; " if not c.completed else "") + c.summary()
     if c.recording_warning:
         message += f"; warning: {c.recording_warning}"
     return c.completed, message, c.bag

@@ -198,9 +198,9 @@ class Demonstration:
         once trimmed here, and Quat-DMP's nominal error was 3.92-3.96 deg on all three
         (docs/chamfer_quality.md, "Where the demonstration is cut"). Setting off is the motion
         that takes the tool ``min_travel`` or ``min_turn`` away from where the recording began
-        (and coming to rest, the last one that brings it to where it ends): a tremor of a few
-        hundredths of a millimetre at the very start of one recording (demoV5) made a cut at
-        the first moving sample 64 ms early, and Quat-DMP learned 2.55 deg instead of 3.8.
+        (and coming to rest, the last one that brings it to where it ends): an arm still
+        settling when the recording begins twitches past the speed threshold a few
+        hundredths of a millimetre, and a cut at that first moving sample lands cycles early.
 
         Parameters
         ----------

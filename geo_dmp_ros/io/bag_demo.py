@@ -122,9 +122,8 @@ def stamp_gaps(path: str | os.PathLike[str] | BagInfo, topic: str = "tool_pose",
     ``longer_than`` (s).
 
     A lockstep simulation keeps the cell in step, not the recorder: starved of CPU it drops
-    best-effort samples (a recording of the chamfer lost 0.66 s of ``tool_pose`` while another
-    cell started beside it, demoV3), and a demonstration with such a hole teaches the skill a
-    jump.
+    best-effort samples (a chamfer recording made while another cell started beside it lost
+    0.66 s of ``tool_pose``), and a demonstration with such a hole teaches the skill a jump.
 
     Parameters
     ----------

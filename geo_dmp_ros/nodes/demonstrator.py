@@ -338,23 +338,18 @@ class Demonstrator(Node):
             if not prepare_only and fn is None:
                 return False, "no ft_sensor/wrench: is the sim_bridge running?"
             hover_p, hover_q = demo.hover_pose
-            move = cm.transfer(p, q, hover_p, hover_q, demo.travel_height, float(self._config["speed"]))  # type: ignore[arg-type]
+            transfer = cm.transfer(p, q, hover_p, hover_q, demo.travel_height, float(self._config["speed"]))  # type: ignore[arg-type]
+            # Already above (within 1 mm): held at the hover pose itself until at rest, as after a
+            # move: the arm may still be converging (on the start-up pose too), and the controller
+            # restarts its hold just below. So a recording started after ~/prepare opens with the
+            # tool still, and the pass sets off from rest (a settling arm shifts where the
+            # recording's motion begins, which Quat-DMP learns as timing).
+            move = transfer or cm.hold(hover_p, hover_q)
             if prepare_only:
-                # Already above (within 1 mm): held at the hover pose itself until at rest, as after
-                # a move (the arm may still be converging, on the start-up pose too), so a
-                # recording started next opens with the tool still and the pass sets off from
-                # there. Held where it was, the pass's first set-point stepped up to 1 mm and the
-                # arm's response opened the recording moving, 64 ms before the descent.
-                what = "moved" if move is not None else "already"
-                demo = DemoPass(demo.part, demo.pattern, demo.index, (move or cm.hold(hover_p, hover_q),),
+                what = "moved" if transfer is not None else "already"
+                demo = DemoPass(demo.part, demo.pattern, demo.index, (move,),
                                 f"{what} above the start of {demo.description}", demo.travel_height)
                 move = None
-            elif move is None:
-                # Already above (after ~/prepare): held there until at rest before setting off, as
-                # the controller restarts its hold just below. Without it one recording opened
-                # with the arm settling at 1-4 mm/s, 0.09 mm off the set-point (demoV5), its
-                # trimmed start moved 5 cycles and Quat-DMP learned another timing.
-                move = cm.hold(hover_p, hover_q)
             self._reset_controller()
             player = PassPlayer(demo, move, contact_timeout=self.contact_timeout)
             ok, msg = self._play(player)
