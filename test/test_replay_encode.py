@@ -75,6 +75,9 @@ def test_replayed_bags_encode_the_same_model_as_the_bag_files(encoder, module_ro
     assert res.success, res.message + read_log(tmp / "enc.log")
     captured = res.message
     assert res.message.startswith("captured 3 passes") and "header times" in res.message, res.message
+    # The model below is the files' only if the capture has every message (a lost wrench moves
+    # the force field): the writers' sequence numbers say so.
+    assert "(none lost on the way)" in res.message, res.message
     res = probe.call("/surface_encoder/encode", timeout=180)
     assert res.success and "encoded 3 demonstrations" in res.message, res.message + read_log(tmp / "enc.log")
 

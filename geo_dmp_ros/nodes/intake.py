@@ -63,7 +63,15 @@ class RawIntake:
 
     def drain(self, limit: int = 10_000) -> list[bytes]:
         """Every waiting message, oldest first (at most ``limit``)."""
-        out: list[bytes] = []
+        return [data for data, _info in self.drain_info(limit)]
+
+    def drain_info(self, limit: int = 10_000) -> list[tuple[bytes, dict[str, Any]]]:
+        """Every waiting message with its rmw message info, oldest first (at most ``limit``).
+
+        The info is rclpy's dict: ``source_timestamp`` and ``received_timestamp`` (ns, system
+        clock), ``publication_sequence_number`` (the writer's count, 1 first: a gap is a message
+        lost on the way; None where the middleware does not tell)."""
+        out: list[tuple[bytes, dict[str, Any]]] = []
         handle = self.subscription.handle
         take, msg_type = handle.take_message, self.msg_type
         with handle:
@@ -71,7 +79,7 @@ class RawIntake:
                 taken = take(msg_type, True)
                 if taken is None:
                     break
-                out.append(taken[0])
+                out.append((taken[0], taken[1]))
         return out
 
     def latest(self) -> bytes | None:
