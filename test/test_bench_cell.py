@@ -36,10 +36,9 @@ def test_bench_cell_smoke(tmp_path: Path, ros_domain: int) -> None:
     out = tmp_path / "bench_cell.json"
     work = tmp_path / "work"
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    # Half the demonstration's pace: at full pace the reproduced chamfer pass re-lands after the
-    # demonstration's force dip (~40 % of the path) and the controller faults (no contact within
-    # 30 mm), even on a quiet machine; at half pace it gets through.
-    r = subprocess.run([GEO_DMP, "bench", "cell", "--variants", "new", "--domains", str(ros_domain), "--speed", "0.5",
+    # The demonstration's pace (the pass 23 s, the bench 35 s on a quiet machine; at half pace, which
+    # an older controller needed to get past the demonstration's force dip, 60 s and 110 s in the suite).
+    r = subprocess.run([GEO_DMP, "bench", "cell", "--variants", "new", "--domains", str(ros_domain), "--speed", "1.0",
                         "--lockstep", "--out", str(out), "--work", str(work)],
                        capture_output=True, text=True, timeout=600, env=env)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]

@@ -108,7 +108,7 @@ def test_bad_messages_never_reach_a_joint_command(cell) -> None:
     # Nothing moved the arm towards the bad targets, and it still presses with the good force.
     p_now, _ = probe.tool()
     assert np.linalg.norm(p_now - p) < 3e-3
-    assert abs(probe.fn_recent() - f) < 2.0
+    assert abs(probe.fn_fresh() - f) < 2.0
     st = probe.state()
     assert st["state"] == "running", st
     assert expected <= set(st["rejected"]), expected - set(st["rejected"])
@@ -202,7 +202,7 @@ def test_setpoint_stream_stop_while_pressing_retracts_and_reset_restores(cell) -
     # Latched: set-points coming back do not move the arm until the fault is cleared.
     grinder.hold_stream()
     probe.spin_for(0.5)
-    assert probe.state()["state"] == "fault" and probe.fn_recent() < 1.0
+    assert probe.state()["state"] == "fault" and probe.fn_fresh() < 1.0
     probe.stream(None)
     res = probe.reset_fault()
     assert res.success and "set-point stream lost" in res.message
@@ -251,7 +251,7 @@ def test_controller_sigkill_while_pressing_and_restart(cell) -> None:
     probe, grinder, ctl, bridge = cell["probe"], cell["grinder"], cell["ctl"], cell["bridge"]
     _press(cell)
     p_pressed, _ = probe.tool()
-    assert probe.fn_recent() > 0.5 * grinder.fn
+    assert probe.fn_fresh() > 0.5 * grinder.fn
     t_kill = time.monotonic()
     ctl.kill()  # SIGKILL while pressing
     probe.spin_for(1.0)
@@ -263,7 +263,7 @@ def test_controller_sigkill_while_pressing_and_restart(cell) -> None:
     p_held, _ = probe.tool()
     assert np.linalg.norm(p_held - p_pressed) < 3e-3, (p_held, p_pressed)
     probe.spin_for(0.5)
-    assert np.linalg.norm(probe.tool()[0] - p_held) < 5e-4 and probe.fn_recent(0.05) < 1.0
+    assert np.linalg.norm(probe.tool()[0] - p_held) < 5e-4 and probe.fn_fresh(0.05) < 1.0
     probe.stream(None)
     n_cmd = len(probe.cmds)
     ctl.start()

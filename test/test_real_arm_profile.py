@@ -2,7 +2,11 @@
 lbr_fri_ros2_stack's (``config/profiles/lbr_fri_ros2_stack.yaml``: ``/lbr/...`` topics,
 ``lbr_A1`` ... ``lbr_A7``, Float64MultiArray commands, a wrench estimated from joint torques in
 ``lbr_link_ee`` at 100 Hz, the controller at 100 Hz in its force-estimate mode), each in a
-lockstep cell of its own (on a ROS_DOMAIN_ID of its own), side by side. The lbr grind must come
+lockstep cell of its own (on a ROS_DOMAIN_ID of its own), side by side, both at low priority
+(``--low-priority``: niceness 19, no SCHED_FIFO): two lockstep cells with real-time loops keep both
+cores busy at SCHED_FIFO, and the processes at normal priority (the grind client, the pytest
+process) got the 5 % the kernel leaves them; one grind client heard nothing from its sequencer
+for 10 s and gave up (CI, 2026-12-21). Lockstep makes the result the same either way. The lbr grind must come
 within 2.5x of the default's force error and 1.5x of its orientation error (lockstep: the same on
 any load). The default's drive interpolates the 125 Hz commands (sim_bridge command_ramp), which
 took its force error from 0.40 to 0.29 N; the lbr path's 100 Hz loop on a 10 Hz estimate stays at
@@ -49,7 +53,7 @@ def _grind_in(profile: str, run: Path, domain: int) -> dict:
     """Bring a lockstep cell up with ``profile`` on ``domain``, encode the shipped passes, grind, measure."""
     extra = [] if profile == "default" else ["--profile", profile]
     up = _sh(domain, ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", domain,
-             "--record-topics", TOPICS[profile], "--lockstep", *extra)
+             "--record-topics", TOPICS[profile], "--lockstep", "--low-priority", *extra)
     try:
         assert up.returncode == 0, up.stderr
         start_grinding_nodes(run, lambda *a, **kw: _sh(domain, *a, **kw), BAGS)

@@ -125,6 +125,13 @@ class CellProbe:
         vals = [f for t, f in self.fn[-2000:] if t >= t_end]
         return float(np.mean(vals)) if vals else float("nan")
 
+    def fn_fresh(self, seconds: float = 0.2, timeout: float = 10.0) -> float:
+        """:meth:`fn_recent` once a reading has come within the last ``seconds``, spinning up
+        to ``timeout`` s for one (nan if none came): on a loaded machine this process may be
+        behind the 1 kHz stream when it asks, which says nothing about the cell."""
+        self.wait_until(lambda: np.isfinite(self.fn_recent(seconds)), timeout)
+        return self.fn_recent(seconds)
+
     def tool(self) -> tuple[np.ndarray, np.ndarray]:
         """Latest ground-truth TCP pose (p (3,), rot (3, 3))."""
         _, p, r = self.truth[-1]

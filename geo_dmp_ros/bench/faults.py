@@ -226,7 +226,7 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
         rows.append(FaultResult(name, survived, lost, None if detect is None else detect * 1e3,
                                 None if safe is None else safe * 1e3,
                                 {"fault": st[1]["reason"] if st else "", "lifted_mm": lifted * 1e3,
-                                 "fn_after": probe.fn_recent()}))
+                                 "fn_after": probe.fn_fresh()}))
         log(f"  {name}: detected {_ms(detect)} ms, safe {_ms(safe)} ms, lifted {lifted * 1e3:.1f} mm")
 
     try:
@@ -248,7 +248,7 @@ def run_fault_bench(domain_id: int, log: Callable[[str], None] = print) -> tuple
             probe.stream(lambda t: good)
             probe.spin_for(0.3)
             ok, why = command_stream_ok(probe.cmds[n_cmd:], max_step)
-            f_after = probe.fn_recent()
+            f_after = probe.fn_fresh()
             survived = ok and probe.state().get("state") == "running" and abs(f_after - good[2]) < 2.0
             extra = {"rejected": probe.state().get("rejected")} if with_rejected else {}
             rows.append(FaultResult(name, survived, f"nothing: {k} rejected and counted", None, None,

@@ -123,7 +123,7 @@ def _follow_job(node: Node, sequencer: str, outcomes: list[dict[str, Any]], stam
             now = time.monotonic()
             if now > end:
                 raise TimeoutError(f"the grind did not end within {done_timeout:.0f} s")
-            if now - heard[0] > SEQUENCER_SILENCE_S:
+            if now - heard[0] > SEQUENCER_SILENCE_S and not _heard_in_backlog(node, heard):
                 raise TimeoutError(f"{sequencer} went silent: no progress for {SEQUENCER_SILENCE_S:.0f} s "
                                    f"(killed or hung?)")
             rclpy.spin_once(node, timeout_sec=0.1)
@@ -131,6 +131,18 @@ def _follow_job(node: Node, sequencer: str, outcomes: list[dict[str, Any]], stam
         res = call_service(node, node.create_client(Trigger, f"{sequencer}/cancel"), Trigger.Request(), 10.0)
         print(f"interrupted: {res.message}", flush=True)
         raise
+
+
+def _heard_in_backlog(node: Node, heard: list[float], most: int = 200) -> bool:
+    """Serve what already waits for ``node`` (up to ``most`` callbacks) and say whether the
+    sequencer's progress was among it: a client starved for seconds on a loaded machine finds
+    the progress it missed queued, which is not the sequencer's silence."""
+    before = heard[0]
+    for _ in range(most):
+        rclpy.spin_once(node, timeout_sec=0.0)
+        if heard[0] != before:
+            return True
+    return False
 
 
 def _request(node: Node, sequencer: str, service: str, req: GetPlan.Request, timeout: float, wait: bool,
