@@ -112,6 +112,11 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path, ros_
         state = json.loads(status.stdout)
         assert state["state"] == "idle" and state["demonstrations"] == 1
         assert "line 2/5" in state["next"] and "line 1/5" in state["last"]
+        # A rejected recording's retry (record_demos) plays the same line again.
+        again = subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/demonstrator/repeat"],
+                               capture_output=True, text=True, timeout=60,
+                               env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain)))
+        assert again.returncode == 0 and "line 1/5" in again.stdout and "again" in again.stdout, again
     finally:
         down = _script("cell_down.sh", str(run))
     assert down.returncode == 0, down.stderr
@@ -242,6 +247,8 @@ def test_the_demonstrator_validates_parameter_changes_and_needs_feedback(ros_dom
         # Nothing publishes tool_pose on this domain: the demonstration is refused, with why.
         resp = node._on_demonstrate(Trigger.Request(), Trigger.Response())
         assert not resp.success and "no tool_pose" in resp.message
+        resp = node._on_repeat(Trigger.Request(), Trigger.Response())
+        assert not resp.success and "nothing to repeat" in resp.message
     finally:
         if node is not None:
             node.destroy_node()

@@ -28,6 +28,8 @@ Services (std_srvs/Trigger)
 - ``~/prepare``: only move (in the air) to the hover pose above the next pass's start and wait
   there until the tool is at rest, so a recording started afterwards holds the approach, the
   pass and the lift alone, and opens with the tool still.
+- ``~/repeat``: the next demonstration plays the last successful one again (its recording was
+  rejected, say), instead of walking on; refused while a pass plays or before the first.
 - ``~/status``: the node's status as on the topic below, asked for.
 
 Publishes ``~/status`` (the one status convention, :mod:`.status`; JSON on change, reliable,
@@ -153,6 +155,7 @@ class Demonstrator(Node):
         self.pub_wrench = self.create_publisher(WrenchStamped, "grind/desired_wrench", qos)
         self.create_service(Trigger, "~/demonstrate", self._on_demonstrate, callback_group=services)
         self.create_service(Trigger, "~/prepare", self._on_prepare, callback_group=services)
+        self.create_service(Trigger, "~/repeat", self._on_repeat, callback_group=services)
         self.create_service(Trigger, "~/status", self._on_status, callback_group=services)
         self._status_pub = StatusPublisher(self)
         self._enable = (self.create_client(SetBool, enable_service, callback_group=services)
@@ -303,6 +306,22 @@ class Demonstrator(Node):
 
     def _on_prepare(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
         resp.success, resp.message = self._run(prepare_only=True)
+        return resp
+
+    def _on_repeat(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
+        with self._config_lock:
+            if not self._busy.acquire(blocking=False):
+                resp.success, resp.message = False, f"busy ({self._state})"
+                return resp
+            try:
+                if self._count == 0:
+                    resp.success, resp.message = False, "nothing to repeat: no pass demonstrated since the walk started"
+                else:
+                    self._count -= 1
+                    resp.success, resp.message = True, f"next: {self._make_pass(0).description} again"
+            finally:
+                self._busy.release()
+        self._publish_status()
         return resp
 
     def _status(self) -> Status:

@@ -11,9 +11,9 @@ pass (20 s of the main job's seven). A failed pass is given up, or with ``--retr
 deleted (only a finished one, with its metadata.yaml) and the pass demonstrated again. A pass
 whose recording lost ``tool_pose`` messages (stamps further apart than ``--max-gap``, default
 0.2 s: a recorder starved of CPU drops best-effort samples, lockstep or not) counts as failed;
-the demonstrator counts it as done, though, so its retry demonstrates the demonstrator's next
-line (the same one for a single-line pattern such as the chamfer): for several lines, where
-holes do no harm (the encoder's fits learn no timing), pass ``--max-gap 0``.
+the demonstrator counted it as done, so before its retry ``/demonstrator/repeat`` has it play the
+same line again. Where holes do no harm (the encoder's kernel fits learn no timing), pass
+``--max-gap 0``.
 
 Prints each bag's path on stdout as soon as its pass is done (one a line, flushed: a pipeline can
 move it away while the next pass records); progress and failures go to stderr. Exit codes: 0 every
@@ -36,6 +36,7 @@ from .client_node import client_node
 
 PREPARE = "/demonstrator/prepare"
 DEMONSTRATE = "/demonstrator/demonstrate"
+REPEAT = "/demonstrator/repeat"
 RECORDER_START = "/demo_recorder/start"
 RECORDER_STOP = "/demo_recorder/stop"
 # The recorder answers at once; one that has gone deaf (seen after a 2 s host stall) must not
@@ -53,6 +54,7 @@ class PassResult:
     code: int
     bag: str | None
     message: str
+    demonstrated: bool = False  # the demonstrator played the pass (and walked on to the next line)
 
 
 def record_pass(node: Any, timeout: float, max_gap: float = 0.0) -> PassResult:
@@ -69,9 +71,13 @@ def record_pass(node: Any, timeout: float, max_gap: float = 0.0) -> PassResult:
     finally:
         stop_code, stop_msg = call(node, RECORDER_STOP, RECORDER_TIMEOUT_S)
     if not stop_code:
-        return PassResult(code, bag, msg) if code or max_gap <= 0.0 else _checked(bag, msg, max_gap)
-    unconfirmed = f"the recorder did not confirm the stop: {stop_msg}"
-    return PassResult(code or stop_code, bag, f"demonstrated, but {unconfirmed}" if code == 0 else f"{msg}; {unconfirmed}")
+        result = PassResult(code, bag, msg) if code or max_gap <= 0.0 else _checked(bag, msg, max_gap)
+    else:
+        unconfirmed = f"the recorder did not confirm the stop: {stop_msg}"
+        result = PassResult(code or stop_code, bag,
+                            f"demonstrated, but {unconfirmed}" if code == 0 else f"{msg}; {unconfirmed}")
+    result.demonstrated = code == 0
+    return result
 
 
 def _checked(bag: str, msg: str, max_gap: float) -> PassResult:
@@ -115,6 +121,11 @@ def record(node: Any, passes: int, retries: int, timeout: float, max_gap: float 
                     print(f"record_demos: its bag is kept: {result.bag}", file=sys.stderr, flush=True)
                 return result.code
             delete_finished_bag(result.bag)
+            if result.demonstrated:  # the demonstrator walked on: the same line again
+                code, said = call(node, REPEAT, RECORDER_TIMEOUT_S)
+                if code:
+                    print(f"record_demos: {REPEAT} failed: {said}", file=sys.stderr, flush=True)
+                    return code
             print(f"record_demos: retrying pass {i} ({attempt + 1}/{retries})", file=sys.stderr, flush=True)
     return 0
 
