@@ -17,6 +17,7 @@
     tool_frame: tool_disc_tcp
     contact_timeout: 4.0       # s, longest wait for the force after touching
     feedback_timeout: 0.5      # s: feedback older than this counts as missing
+    first_feedback_timeout: 10.0  # s: the wait for feedback while none has come since start-up
     enable_service: impedance_controller/enable  # called with true before each pass ("" = never)
     lockstep: false            # true: paced by the controller's tool_pose (simulated time)
     thread_priority: 50        # SCHED_FIFO priority of the process while a pass plays [0, 99] (0 = normal)

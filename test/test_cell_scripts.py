@@ -230,7 +230,8 @@ def test_the_demonstrator_validates_parameter_changes_and_needs_feedback(ros_dom
 
     from geo_dmp_ros.nodes.demonstrator import Demonstrator
 
-    rclpy.init(args=None, domain_id=ros_domain)
+    # Nothing publishes here: a short first wait for the feedback that never comes.
+    rclpy.init(args=["--ros-args", "-p", "first_feedback_timeout:=1.0"], domain_id=ros_domain)
     node = None
     try:
         node = Demonstrator()

@@ -49,6 +49,9 @@ walk at ``pass_index``)
 - ``rate`` (double Hz, 125), ``world_frame`` (world), ``tool_frame`` (tool_disc_tcp)
 - ``contact_timeout`` (double s, 4.0): longest wait for the force after touching
 - ``feedback_timeout`` (double s, 0.5): feedback older than this counts as missing
+- ``first_feedback_timeout`` (double s, 10.0): how long a demonstration waits for feedback while
+  none has come since start-up (the subscriptions match the cell's publishers in seconds on a
+  busy machine)
 - ``enable_service`` (string, ``impedance_controller/enable``): called with true before each
   pass (clears a controller FAULT; the controller then holds the current pose); empty = never
 - ``thread_priority`` (int 0-99, 50): SCHED_FIFO priority of the whole process while a pass is
@@ -111,6 +114,7 @@ class Demonstrator(Node):
         self.tool_frame = str(p("tool_frame", "tool_disc_tcp").value)
         self.contact_timeout = float(p("contact_timeout", 4.0).value)
         self.feedback_timeout = float(p("feedback_timeout", 0.5).value)
+        self.first_feedback_timeout = float(p("first_feedback_timeout", 10.0).value)
         enable_service = str(p("enable_service", "impedance_controller/enable").value)
         # Lockstep: paced by the controller's tool_pose (one set-point per control cycle, stamped
         # and timed in simulated time) instead of the wall clock.
@@ -118,8 +122,8 @@ class Demonstrator(Node):
         self.thread_priority = checked_priority(p("thread_priority", 50).value)
         if not 10.0 <= self.rate <= 1000.0:
             raise ValueError(f"rate must be in [10, 1000] Hz, got {self.rate}")
-        if not self.contact_timeout > 0 or not self.feedback_timeout > 0:
-            raise ValueError("contact_timeout and feedback_timeout must be > 0 s")
+        if not self.contact_timeout > 0 or not self.feedback_timeout > 0 or not self.first_feedback_timeout > 0:
+            raise ValueError("contact_timeout, feedback_timeout and first_feedback_timeout must be > 0 s")
         self._config = self._read_config({})
         self._check_config(self._config)  # bad parameters stop the node at start-up
         self._pending_config: dict[str, object] | None = None  # stored while a demonstration ran
@@ -350,10 +354,9 @@ class Demonstrator(Node):
                 demo = self._make_pass(0)
             except ValueError as exc:
                 return False, f"cannot demonstrate: {exc}"
-            fn, p, q = self._wait_feedback()
+            fn, p, q, waited = self._wait_feedback()
             if p is None or q is None:
-                return False, (f"no tool_pose for {self.feedback_timeout:g} s: is the impedance_controller "
-                               "running?")
+                return False, f"no tool_pose for {waited:.1f} s: is the impedance_controller running?"
             if not prepare_only and fn is None:
                 return False, "no ft_sensor/wrench: is the sim_bridge running?"
             hover_p, hover_q = demo.hover_pose
@@ -385,12 +388,17 @@ class Demonstrator(Node):
             self._finish()
             self._publish_status()
 
-    def _wait_feedback(self) -> tuple[float | None, np.ndarray | None, np.ndarray | None]:
-        deadline = time.monotonic() + self.feedback_timeout
+    def _wait_feedback(self) -> tuple[float | None, np.ndarray | None, np.ndarray | None, float]:
+        """The feedback, waited for up to ``feedback_timeout``, or ``first_feedback_timeout`` while
+        none has ever come (the first call after start-up: on a busy machine the subscriptions
+        took over 0.5 s to match the cell's publishers); (fn, p, q, seconds waited)."""
+        t0 = time.monotonic()
+        never = self._pose is None or self._fn is None
+        deadline = t0 + (max(self.feedback_timeout, self.first_feedback_timeout) if never else self.feedback_timeout)
         while True:
             fn, p, q = self._feedback()
             if (p is not None and fn is not None) or time.monotonic() > deadline or self._stop.is_set():
-                return fn, p, q
+                return fn, p, q, time.monotonic() - t0
             time.sleep(0.01)
 
     def _reset_controller(self) -> None:
