@@ -70,6 +70,11 @@ def _press(cell, attempts: int = 4) -> None:
     pytest.fail(f"could not press: fn {probe.fn_recent():.1f} N, {probe.state()}")
 
 
+def _diag_values(cell) -> dict[str, str]:
+    """The controller's latest diagnostics as key -> value."""
+    return {kv.key: kv.value for kv in cell["diags"][-1].status[0].values}
+
+
 def test_bad_messages_never_reach_a_joint_command(cell) -> None:
     probe, grinder = cell["probe"], cell["grinder"]
     _press(cell)
@@ -87,6 +92,8 @@ def test_bad_messages_never_reach_a_joint_command(cell) -> None:
     expected = {"grind/desired_pose." + r for r in ("nonfinite", "quaternion", "frame", "stale_stamp", "jump",
                                                     "workspace")}
     expected |= {"grind/desired_wrench." + r for r in ("frame", "stale_stamp", "force_range", "nonfinite")}
+    # The counters (on diagnostics) are the cell's since it started: this test's are the increase.
+    before = _diag_values(cell) if cell["diags"] else {}
     n_cmd = len(probe.cmds)
     t_start = time.monotonic()
     k = 0
@@ -115,12 +122,16 @@ def test_bad_messages_never_reach_a_joint_command(cell) -> None:
     # The counters are on diagnostics (about 1 Hz).
     n_diag = len(cell["diags"])
     assert probe.wait_until(lambda: len(cell["diags"]) > n_diag, 15.0)
-    values = {kv.key: kv.value for kv in cell["diags"][-1].status[0].values}
+    values = _diag_values(cell)
     assert values["state"] in ("running", "fault") and "events.setpoint_lost_retracts" in values
+
+    def added(key: str) -> int:
+        return int(values.get(key, 0)) - int(before.get(key, 0))
+
     # (best-effort streams may drop some under load: the counts are of what arrived)
-    assert 0 < int(values["rejected.grind/desired_pose.nonfinite"]) <= 2 * (k // len(bad) + 1)
-    assert 0 < int(values["rejected.grind/desired_wrench.force_range"]) <= 3 * (k // len(bad) + 1)
-    assert int(values["rejected_total"]) >= len(expected)
+    assert 0 < added("rejected.grind/desired_pose.nonfinite") <= 2 * (k // len(bad) + 1)
+    assert 0 < added("rejected.grind/desired_wrench.force_range") <= 3 * (k // len(bad) + 1)
+    assert added("rejected_total") >= len(expected)
 
 
 def test_out_of_range_parameters_are_refused(cell) -> None:
