@@ -117,6 +117,15 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path, ros_
                                capture_output=True, text=True, timeout=60,
                                env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain)))
         assert again.returncode == 0 and "line 1/5" in again.stdout and "again" in again.stdout, again
+        # Every recording rejected (tool_pose comes every 8 ms, a gap over 5 ms is a loss): the
+        # retry plays the same line, so after two tries the walk has done line 1 once, not 1 and 2.
+        rejected = _script("record_demos.sh", str(run), "--passes", "1", "--retries", "1", "--max-gap", "0.005",
+                           "--timeout", "60")
+        assert rejected.returncode == 1 and rejected.stderr.count("lost tool_pose messages") == 2, rejected.stderr
+        state = json.loads(subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger",
+                                           "/demonstrator/status"], capture_output=True, text=True, timeout=60,
+                                          env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))).stdout)
+        assert state["demonstrations"] == 1 and "line 1/5" in state["last"] and "line 2/5" in state["next"], state
     finally:
         down = _script("cell_down.sh", str(run))
     assert down.returncode == 0, down.stderr
