@@ -165,8 +165,8 @@ EOF
 read -r box_x0 box_y0 box_x1 box_y1 < "$cell/band_box.txt"
 say "   demonstrating $passes passes (one bag each)"
 mkdir -p "$cell/demos"
-# (No check for lost tool_pose messages here: the encoder's kernel fits learn no timing, a hole
-# of a host stall does them no harm, and a retried recording would demonstrate the next line.)
+# (No check for lost tool_pose messages here: the encoder's kernel fits learn no timing, and a
+# hole of a host stall does them no harm, so a retry would only cost a pass's time.)
 "$s/record_demos.sh" "$cell" --passes "$passes" --retries 2 --max-gap 0 | while read -r bag; do mv "$bag" "$cell/demos/"; echo "   $(basename "$bag")" >&2; done
 [ "$overlap" = 0 ] || start_chamfer_demo
 # One client process runs them all (a process per job spent ~3 s starting up and finding the

@@ -75,6 +75,12 @@ def _logs(run_dir: Path) -> str:
 
 
 @pytest.mark.cell
+def _trigger(service: str, domain: int) -> subprocess.CompletedProcess:
+    """``service`` (std_srvs/Trigger) called on ``domain`` by ``tools.call_trigger``, as a user calls it."""
+    return subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", service], capture_output=True,
+                          text=True, timeout=60, env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
+
+
 def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path, ros_domain: int) -> None:
     run = tmp_path / "run"
     part = FREEFORM_PARTS["gentle"]
@@ -105,26 +111,20 @@ def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path, ros_
         bags = rec.stdout.split()
         assert len(bags) == 1 and Path(bags[0]).parent == run / "bags"
         assert "line" in rec.stderr and "whole pass" in rec.stderr  # the pass durations
-        status = subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/demonstrator/status"],
-                                capture_output=True, text=True, timeout=60,
-                                env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain)))
+        status = _trigger("/demonstrator/status", ros_domain)
         assert status.returncode == 0, status.stderr
         state = json.loads(status.stdout)
         assert state["state"] == "idle" and state["demonstrations"] == 1
         assert "line 2/5" in state["next"] and "line 1/5" in state["last"]
         # A rejected recording's retry (record_demos) plays the same line again.
-        again = subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/demonstrator/repeat"],
-                               capture_output=True, text=True, timeout=60,
-                               env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain)))
+        again = _trigger("/demonstrator/repeat", ros_domain)
         assert again.returncode == 0 and "line 1/5" in again.stdout and "again" in again.stdout, again
         # Every recording rejected (tool_pose comes every 8 ms, a gap over 5 ms is a loss): the
         # retry plays the same line, so after two tries the walk has done line 1 once, not 1 and 2.
         rejected = _script("record_demos.sh", str(run), "--passes", "1", "--retries", "1", "--max-gap", "0.005",
                            "--timeout", "60")
         assert rejected.returncode == 1 and rejected.stderr.count("lost tool_pose messages") == 2, rejected.stderr
-        state = json.loads(subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger",
-                                           "/demonstrator/status"], capture_output=True, text=True, timeout=60,
-                                          env=dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))).stdout)
+        state = json.loads(_trigger("/demonstrator/status", ros_domain).stdout)
         assert state["demonstrations"] == 1 and "line 1/5" in state["last"] and "line 2/5" in state["next"], state
     finally:
         down = _script("cell_down.sh", str(run))

@@ -87,8 +87,8 @@ def _run_coverage(args: argparse.Namespace) -> int:
         raise CliError(f"coverage refused: {out.message}")
     print(f"coverage: {out.summary(timed=True)}")
     if not out.completed:
-        done = sum(p.completed for p in out.passes)
-        raise CliError(f"the coverage did not run to its end ({done}/{out.planned_passes} passes): {out.why_not}")
+        raise CliError(f"the coverage did not run to its end ({out.passes_done}/{out.planned_passes} passes): "
+                       f"{out.why_not}")
     return 0
 
 

@@ -256,10 +256,15 @@ class CoverageOutcome:
         return (self.planned and len(self.passes) == self.planned_passes and all(p.completed for p in self.passes)
                 and not self.lift_message)
 
+    @property
+    def passes_done(self) -> int:
+        """Passes that ran to their end."""
+        return sum(p.completed for p in self.passes)
+
     def summary(self, timed: bool = False) -> str:
         """Passes done of those planned (``timed``: and their seconds), whether the tool was
         lifted off, and the plan."""
-        done = sum(p.completed for p in self.passes)
+        done = self.passes_done
         took = f" in {sum(p.seconds for p in self.passes):.1f} s" if timed else ""
         lifted = "yes" if not self.lift_message else f"no ({self.lift_message})"
         return f"{done}/{self.planned_passes} passes done{took}; lifted off: {lifted}; plan: {self.message}"

@@ -151,11 +151,6 @@ class DemoCapture:
         times = "header" if header else "receive"
         return passes, f"{len(passes)} passes from {got} ({times} times)"
 
-    @property
-    def lost(self) -> dict[str, int]:
-        """Messages lost on the way so far, by topic (gaps in the writers' sequence numbers)."""
-        return dict(self._streams.lost)
-
     def _take(self) -> None:
         """Take and decode every waiting message (the timer's callback, and once at the stop)."""
         if not self._intakes:

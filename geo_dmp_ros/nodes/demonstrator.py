@@ -313,19 +313,19 @@ class Demonstrator(Node):
         return resp
 
     def _on_repeat(self, _req: Trigger.Request, resp: Trigger.Response) -> Trigger.Response:
-        with self._config_lock:
+        with self._config_lock:  # as _run: not during a parameter change, nor a demonstration
             if not self._busy.acquire(blocking=False):
                 resp.success, resp.message = False, f"busy ({self._state})"
                 return resp
-            try:
-                if self._count == 0:
-                    resp.success, resp.message = False, "nothing to repeat: no pass demonstrated since the walk started"
-                else:
-                    self._count -= 1
-                    resp.success, resp.message = True, f"next: {self._make_pass(0).description} again"
-            finally:
-                self._busy.release()
-        self._publish_status()
+        try:
+            if self._count == 0:
+                resp.success, resp.message = False, "nothing to repeat: no pass demonstrated since the walk started"
+            else:
+                self._count -= 1
+                resp.success, resp.message = True, f"next: {self._make_pass(0).description} again"
+        finally:
+            self._finish()
+            self._publish_status()
         return resp
 
     def _status(self) -> Status:
