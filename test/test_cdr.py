@@ -71,6 +71,35 @@ def test_joint_state_reader_takes_any_names_and_lengths() -> None:
     assert cdr.read_joint_state(serialize_message(msg)) == (0, 0, ["b", "a_long_name"], (1.0, 2.0), ())
 
 
+def test_joint_state_reader_remembers_a_layout_and_follows_a_new_one() -> None:
+    reader = cdr.JointStateReader()
+    pos, vel, eff = tuple(0.1 * i for i in range(7)), tuple(-0.2 * i for i in range(7)), tuple(range(7))
+    writer = cdr.JointStateWriter(NAMES)
+    first = reader(writer.pack(1, 2, pos, vel, [float(e) for e in eff]))
+    assert first == (1, 2, NAMES, pos, vel)
+    # The same layout: other stamp and values, read through the remembered layout (same names list).
+    pos2 = tuple(-v for v in pos)
+    again = reader(writer.pack(3, 4, pos2, vel, [0.0] * 7))
+    assert again == (3, 4, NAMES, pos2, vel) and again[2] is first[2]
+    # Same size and names, the velocities moved into the efforts: the velocity count tells.
+    swapped = JointState(name=NAMES, position=list(pos), velocity=[], effort=list(vel) + [0.0] * 7)
+    swapped.header.stamp.sec = 5
+    data = cdr.JointStateWriter(NAMES).pack(5, 0, pos, vel, [0.0] * 7)
+    other = serialize_message(swapped)[:len(data)]
+    assert len(other) == len(data)
+    assert reader(other) == cdr.read_joint_state(other) == (5, 0, NAMES, pos, ())
+    # Other names, a frame, fewer joints, empty: each parsed in full, then remembered.
+    msg = JointState(name=["b", "a_long_name"], position=[1.0, 2.0], velocity=[3.0, 4.0])
+    msg.header.frame_id = "base"
+    for _ in range(2):  # parsed, then read through its layout
+        assert reader(serialize_message(msg)) == (0, 0, ["b", "a_long_name"], (1.0, 2.0), (3.0, 4.0))
+    assert reader(cdr.empty_joint_state(7, 8)) == (7, 8, [], (), ())
+    assert reader(writer.pack(9, 9, pos)) == (9, 9, NAMES, pos, ())
+    with pytest.raises(ValueError):
+        reader(writer.pack(0, 0, pos)[:-5] + b"\x07\x00")
+    assert reader(writer.pack(9, 10, pos2)) == (9, 10, NAMES, pos2, ())  # the layout survived
+
+
 def test_empty_joint_state() -> None:
     msg = JointState()
     msg.header.stamp.sec, msg.header.stamp.nanosec = 5, 8_000_000

@@ -410,6 +410,8 @@ def test_desired_pose_checks() -> None:
     turned = quat.multiply(Q, quat.from_axis_angle([0, 0, 1], np.deg2rad(25)))
     assert _reason(ok, POS, turned, "world", 0.0, NOW, "world", P, last) == "jump"
     assert ok(POS, -Q, "world", 0.0, NOW, "world", P, last)[1] @ Q > 0  # same rotation, other sign
+    assert _reason(ok, POS[:2], Q, "world", 0.0, NOW, "world", P) == "malformed"
+    assert _reason(ok, POS, Q[:3], "world", 0.0, NOW, "world", P) == "malformed"
 
 
 def test_desired_and_measured_wrench_checks() -> None:

@@ -70,3 +70,24 @@ def test_validation_errors_name_the_problem():
         quat.as_quaternions([np.nan, 0, 0, 1])
     with pytest.raises(ValueError, match="not a unit quaternion"):
         quat.as_quaternions([2.0, 0, 0, 0])
+
+
+def test_one_quaternion_and_one_matrix_take_the_same_values_as_a_batch() -> None:
+    # to_matrix, from_matrix and as_quaternions have float fast paths for a single input (the
+    # controller's every cycle): they must agree with the broadcasting code to rounding.
+    rng = np.random.default_rng(7)
+    qs = rng.normal(size=(200, 4))
+    qs /= np.linalg.norm(qs, axis=1, keepdims=True)
+    qs[:4] = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, -1]]  # each Shepperd branch, 180 deg
+    mats = quat.to_matrix(qs)
+    batch = quat.from_matrix(mats)
+    for q, m, b in zip(qs, mats, batch):
+        assert np.allclose(quat.to_matrix(q), m, rtol=0, atol=1e-15)
+        assert np.allclose(quat.from_matrix(m), b, rtol=0, atol=1e-15) and quat.from_matrix(m)[0] >= 0
+        assert np.allclose(quat.as_quaternions(q * 1.0005), quat.as_quaternions(q[None] * 1.0005)[0],
+                           rtol=0, atol=1e-15)
+    assert np.allclose(np.abs(np.sum(batch * qs, axis=1)), 1.0)  # the same rotations
+    with pytest.raises(ValueError, match="NaN"):
+        quat.as_quaternions([np.nan, 0, 0, 1])
+    with pytest.raises(ValueError, match="not a unit quaternion"):
+        quat.as_quaternions([1.1, 0, 0, 0])

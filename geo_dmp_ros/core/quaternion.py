@@ -10,6 +10,8 @@ about unit axis n, ``log(q) = theta/2 * n``. ``exp`` is its inverse. The SO(3) d
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -43,6 +45,13 @@ def as_quaternions(q: ArrayLike, name: str = "quaternion", tol: float = 1e-3) ->
         If the shape is not (..., 4), a value is not finite, or a norm is off by more than tol.
     """
     arr = np.asarray(q, dtype=float)
+    if arr.shape == (4,):  # one quaternion (the controller's every cycle): the same, in floats
+        norm = math.sqrt(float(arr @ arr))
+        if not math.isfinite(norm):
+            raise ValueError(f"{name}: contains NaN or inf")
+        if abs(norm - 1.0) > tol:
+            raise ValueError(f"{name}: not a unit quaternion (norm {norm:.6g} at index (), tolerance {tol})")
+        return arr / norm
     if arr.shape[-1:] != (4,):
         raise ValueError(f"{name}: expected shape (..., 4) in (w, x, y, z) order, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -227,6 +236,11 @@ def from_axis_angle(axis: ArrayLike, angle: ArrayLike) -> Array:
 def to_matrix(q: ArrayLike) -> Array:
     """Rotation matrices, shape (..., 4) -> (..., 3, 3)."""
     arr = np.asarray(q, dtype=float)
+    if arr.shape == (4,):  # one quaternion (the controller's every cycle): the same, in floats
+        w, x, y, z = arr.tolist()
+        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
     w, x, y, z = np.moveaxis(arr, -1, 0)
     return np.stack(
         [
@@ -244,27 +258,33 @@ def from_matrix(m: ArrayLike) -> Array:
     Uses the largest-diagonal branch (Shepperd) so it is accurate near 180 degrees.
     """
     mat = np.asarray(m, dtype=float)
-    flat = mat.reshape(-1, 3, 3)
-    out = np.empty((len(flat), 4))
-    for i, r in enumerate(flat):
-        tr = np.trace(r)
-        cand = np.array([tr, r[0, 0], r[1, 1], r[2, 2]])
-        k = int(np.argmax(cand))
-        if k == 0:
-            s = 2.0 * np.sqrt(max(1.0 + tr, 0.0))
-            q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
-        elif k == 1:
-            s = 2.0 * np.sqrt(max(1.0 + r[0, 0] - r[1, 1] - r[2, 2], 0.0))
-            q = [(r[2, 1] - r[1, 2]) / s, 0.25 * s, (r[0, 1] + r[1, 0]) / s, (r[0, 2] + r[2, 0]) / s]
-        elif k == 2:
-            s = 2.0 * np.sqrt(max(1.0 + r[1, 1] - r[0, 0] - r[2, 2], 0.0))
-            q = [(r[0, 2] - r[2, 0]) / s, (r[0, 1] + r[1, 0]) / s, 0.25 * s, (r[1, 2] + r[2, 1]) / s]
-        else:
-            s = 2.0 * np.sqrt(max(1.0 + r[2, 2] - r[0, 0] - r[1, 1], 0.0))
-            q = [(r[1, 0] - r[0, 1]) / s, (r[0, 2] + r[2, 0]) / s, (r[1, 2] + r[2, 1]) / s, 0.25 * s]
-        qq = np.asarray(q)
-        out[i] = qq / np.linalg.norm(qq)
+    if mat.shape == (3, 3):  # one matrix (the controller's every cycle)
+        q = _shepperd(mat.tolist())
+        return np.array([-v for v in q] if q[0] < 0.0 else q)
+    out = np.array([_shepperd(r) for r in mat.reshape(-1, 3, 3).tolist()]).reshape(-1, 4)
     return canonical(out).reshape(mat.shape[:-2] + (4,))
+
+
+def _shepperd(r: list[list[float]]) -> list[float]:
+    """Unit quaternion (either sign) of one rotation matrix (nested lists): the branch of the
+    largest of the trace and the diagonal."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = r
+    tr = r00 + r11 + r22
+    k = max(range(4), key=(tr, r00, r11, r22).__getitem__)  # the first largest, as argmax
+    if k == 0:
+        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
+        q = [0.25 * s, (r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s]
+    elif k == 1:
+        s = 2.0 * math.sqrt(max(1.0 + r00 - r11 - r22, 0.0))
+        q = [(r21 - r12) / s, 0.25 * s, (r01 + r10) / s, (r02 + r20) / s]
+    elif k == 2:
+        s = 2.0 * math.sqrt(max(1.0 + r11 - r00 - r22, 0.0))
+        q = [(r02 - r20) / s, (r01 + r10) / s, 0.25 * s, (r12 + r21) / s]
+    else:
+        s = 2.0 * math.sqrt(max(1.0 + r22 - r00 - r11, 0.0))
+        q = [(r10 - r01) / s, (r02 + r20) / s, (r12 + r21) / s, 0.25 * s]
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return [v / norm for v in q]
 
 
 def rotate(q: ArrayLike, v: ArrayLike) -> Array:

@@ -354,6 +354,7 @@ class ImpedanceController(Node):
             group = IntakeGroup()
             batch = best_effort(64)
             self._in_joints = RawIntake(self, JointState, prof.joint_states_topic, batch, group)
+            self._read_joints = cdr.JointStateReader()
             self._in_wrench = RawIntake(self, WrenchStamped, prof.wrench_topic, batch, group)
             self._in_pose = RawIntake(self, PoseStamped, "grind/desired_pose", batch, group)
             self._in_force = RawIntake(self, WrenchStamped, "grind/desired_wrench", batch, group)
@@ -462,8 +463,10 @@ class ImpedanceController(Node):
         self._publish_status()
 
     def _joints_in(self, stamp_ns: int, names: Sequence[str], position: Sequence[float],
-                   velocity: Sequence[float], t: float) -> bool:
-        """Accept a joint state; True when its stamp says a cycle is due."""
+                   velocity: Sequence[float], t: float, now: float) -> bool:
+        """Accept a joint state; True when its stamp says a cycle is due. ``t`` is the
+        watchdogs' time of its arrival, ``now`` the :meth:`_now` its stamp is checked against
+        (read once per batch: the clock costs more than the check)."""
         try:
             try:
                 q = self.profile.model_order(names, position)
@@ -471,8 +474,8 @@ class ImpedanceController(Node):
                 raise safety.Rejected("nonfinite" if "NaN" in str(exc) else "malformed", str(exc)) from None
             if self.lockstep:
                 self._sim_now, self._sim_seen = stamp_ns * 1e-9, time.monotonic()
-                t = self._sim_now
-            safety.check_stamp(stamp_ns * 1e-9, self._now(), self.supervisor.params.max_stamp_age)
+                t = now = self._sim_now
+            safety.check_stamp(stamp_ns * 1e-9, now, self.supervisor.params.max_stamp_age)
         except safety.Rejected as rej:
             self._reject("joint_states", rej)
             return False
@@ -486,11 +489,11 @@ class ImpedanceController(Node):
             self._tick_stamp_ns = stamp_ns
         return due
 
-    def _wrench_in(self, stamp_ns: int, frame: str, wrench: Sequence[float], t: float) -> None:
+    def _wrench_in(self, stamp_ns: int, frame: str, wrench: Sequence[float], t: float, now: float) -> None:
         if self.lockstep and self._sim_seen == -math.inf:
             return  # no simulated time yet to check its stamp against
         try:
-            w = safety.check_measured_wrench(wrench, frame, stamp_ns * 1e-9, self._now(),
+            w = safety.check_measured_wrench(wrench, frame, stamp_ns * 1e-9, now,
                                              self.sensor_frame, self.supervisor.params)
         except safety.Rejected as rej:
             self._reject("ft_sensor/wrench", rej)
@@ -504,11 +507,11 @@ class ImpedanceController(Node):
         self.supervisor.on_wrench(stamp_ns * 1e-9 if self.lockstep else t)
 
     def _desired_pose_in(self, stamp_ns: int, frame: str, p: Sequence[float], q_wxyz: Sequence[float],
-                         t: float) -> None:
+                         t: float, now: float) -> None:
         sp = self.supervisor.params
         stamp = stamp_ns * 1e-9
         try:
-            pp, qq = safety.check_desired_pose(p, q_wxyz, frame, stamp, self._now(), self.world_frame, sp,
+            pp, qq = safety.check_desired_pose(p, q_wxyz, frame, stamp, now, self.world_frame, sp,
                                                self._last_pose)
             t_s = stamp if stamp != 0.0 else t
             speed = self._speed.speed_if(t_s, pp)
@@ -525,9 +528,9 @@ class ImpedanceController(Node):
         self._stamp_ns["pose"] = max(self._stamp_ns["pose"], stamp_ns)
         self.supervisor.on_desired_pose(t)
 
-    def _desired_wrench_in(self, stamp_ns: int, frame: str, wrench: Sequence[float], t: float) -> None:
+    def _desired_wrench_in(self, stamp_ns: int, frame: str, wrench: Sequence[float], t: float, now: float) -> None:
         try:
-            fn = safety.check_desired_force(wrench, frame, stamp_ns * 1e-9, self._now(), self.tool_frames,
+            fn = safety.check_desired_force(wrench, frame, stamp_ns * 1e-9, now, self.tool_frames,
                                             self.controller.params.max_force, self.supervisor.params)
         except safety.Rejected as rej:
             self._reject("grind/desired_wrench", rej)
@@ -539,20 +542,21 @@ class ImpedanceController(Node):
     # -- legacy_io: one executor callback per message -------------------------------------------
     def _on_joints_msg(self, msg: JointState) -> None:
         if self._joints_in(conv.stamp_to_ns(msg.header.stamp), msg.name, msg.position, msg.velocity,
-                           time.monotonic()):
+                           time.monotonic(), self._now()):
             self._tick()
 
     def _on_wrench_msg(self, msg: WrenchStamped) -> None:
         self._wrench_in(conv.stamp_to_ns(msg.header.stamp), msg.header.frame_id,
-                        conv.wrench_from_msg(msg.wrench), time.monotonic())
+                        conv.wrench_from_msg(msg.wrench), time.monotonic(), self._now())
 
     def _on_desired_pose_msg(self, msg: PoseStamped) -> None:
         p, q = conv.pose_from_msg(msg.pose)
-        self._desired_pose_in(conv.stamp_to_ns(msg.header.stamp), msg.header.frame_id, p, q, time.monotonic())
+        self._desired_pose_in(conv.stamp_to_ns(msg.header.stamp), msg.header.frame_id, p, q, time.monotonic(),
+                              self._now())
 
     def _on_desired_wrench_msg(self, msg: WrenchStamped) -> None:
         self._desired_wrench_in(conv.stamp_to_ns(msg.header.stamp), msg.header.frame_id,
-                                conv.wrench_from_msg(msg.wrench), time.monotonic())
+                                conv.wrench_from_msg(msg.wrench), time.monotonic(), self._now())
 
     def _on_timer(self) -> None:
         if self.tick_source == "timer":
@@ -596,13 +600,15 @@ class ImpedanceController(Node):
         now = time.monotonic()
         due = False
         if ready:
-            for data in self._in_joints.drain():
+            batch = self._in_joints.drain()
+            stamps_now = self._now()  # after the take: every stamp taken is before it
+            for data in batch:
                 try:
-                    sec, nsec, names, pos, vel = cdr.read_joint_state(data)
+                    sec, nsec, names, pos, vel = self._read_joints(data)
                 except ValueError as exc:
                     self._reject("joint_states", safety.Rejected("malformed", str(exc)))
                     continue
-                due = self._joints_in(sec * 1_000_000_000 + nsec, names, pos, vel, now) or due
+                due = self._joints_in(sec * 1_000_000_000 + nsec, names, pos, vel, now, stamps_now) or due
         if self.tick_source == "timer":
             due = now - self._last_tick >= 1.0 / self.rate - 2e-4
         if due:
@@ -623,18 +629,19 @@ class ImpedanceController(Node):
 
     def _take_batch(self, now: float) -> None:
         """Everything that came since the last cycle, oldest first."""
-        for stamp_ns, frame, w in self._decoded(self._in_wrench, cdr.read_wrench, "ft_sensor/wrench"):
-            self._wrench_in(stamp_ns, frame, w, now)
+        wrenches, poses, forces = self._in_wrench.drain(), self._in_pose.drain(), self._in_force.drain()
+        stamps_now = self._now()  # after the takes: every stamp taken is before it
+        for stamp_ns, frame, w in self._decoded(wrenches, cdr.read_wrench, "ft_sensor/wrench"):
+            self._wrench_in(stamp_ns, frame, w, now, stamps_now)
         t_sp = self._sim_now if self.lockstep else now
-        for stamp_ns, frame, (px, py, pz, qx, qy, qz, qw) in self._decoded(self._in_pose, cdr.read_pose,
-                                                                          "grind/desired_pose"):
-            self._desired_pose_in(stamp_ns, frame, (px, py, pz), (qw, qx, qy, qz), t_sp)
-        for stamp_ns, frame, w in self._decoded(self._in_force, cdr.read_wrench, "grind/desired_wrench"):
-            self._desired_wrench_in(stamp_ns, frame, w, t_sp)
+        for stamp_ns, frame, (px, py, pz, qx, qy, qz, qw) in self._decoded(poses, cdr.read_pose, "grind/desired_pose"):
+            self._desired_pose_in(stamp_ns, frame, (px, py, pz), (qw, qx, qy, qz), t_sp, stamps_now)
+        for stamp_ns, frame, w in self._decoded(forces, cdr.read_wrench, "grind/desired_wrench"):
+            self._desired_wrench_in(stamp_ns, frame, w, t_sp, stamps_now)
 
-    def _decoded(self, intake: RawIntake, read: Callable[[bytes], tuple], topic: str) -> Iterator[tuple]:
-        """(stamp ns, frame, values) of each waiting message; a malformed one is rejected."""
-        for data in intake.drain():
+    def _decoded(self, batch: list[bytes], read: Callable[[bytes], tuple], topic: str) -> Iterator[tuple]:
+        """(stamp ns, frame, values) of each message of a batch; a malformed one is rejected."""
+        for data in batch:
             try:
                 sec, nsec, frame, values = read(data)
             except ValueError as exc:

@@ -179,32 +179,41 @@ def check_desired_pose(p: ArrayLike, q_wxyz: ArrayLike, frame_id: str, stamp: fl
     Rejected
         With reason nonfinite, quaternion, frame, stale_stamp, workspace or jump.
     """
+    # In floats, not numpy: this runs for every set-point (1 kHz), and numpy's per-call
+    # overhead on 3- and 4-vectors made it the controller's costliest check.
     pp = np.asarray(p, float)
     qq = np.asarray(q_wxyz, float)
-    if not (np.isfinite(pp).all() and np.isfinite(qq).all()):
+    if pp.shape != (3,) or qq.shape != (4,):
+        raise Rejected("malformed", f"desired pose: expected a position (3,) and a quaternion (4,), "
+                                    f"got shapes {pp.shape} and {qq.shape}")
+    x, y, z = pp.tolist()
+    qw, qx, qy, qz = qq.tolist()
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(norm)):
         raise Rejected("nonfinite", f"desired pose contains NaN or inf: p {pp.tolist()}, q {qq.tolist()}")
-    norm = float(np.sqrt(qq @ qq))
     if abs(norm - 1.0) > params.quaternion_tol:
         raise Rejected("quaternion", f"desired orientation has norm {norm:.6g}, expected 1 within {params.quaternion_tol}")
-    qq = qq / norm
+    qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
     check_frame(frame_id, (world_frame,), "desired pose")
     check_stamp(stamp, now, params.max_stamp_age)
-    if not ((pp >= params.workspace_min).all() and (pp <= params.workspace_max).all()):
+    (x0, y0, z0), (x1, y1, z1) = params.workspace_min.tolist(), params.workspace_max.tolist()
+    if not (x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1):
         raise Rejected("workspace", f"desired position {np.round(pp, 4).tolist()} m outside the workspace box "
                                     f"{params.workspace_min.tolist()} .. {params.workspace_max.tolist()}")
     if last is not None:
-        dist = float(np.linalg.norm(pp - last[0]))
+        (lx, ly, lz), (lw, la, lb, lc) = last[0].tolist(), last[1].tolist()
+        dist = math.sqrt((x - lx) ** 2 + (y - ly) ** 2 + (z - lz) ** 2)
         if dist > params.max_jump:
             raise Rejected("jump", f"desired position jumps {dist * 1e3:.1f} mm from the last accepted one "
                                    f"(limit {params.max_jump * 1e3:.0f} mm)")
-        dot = float(qq @ last[1])
+        dot = qw * lw + qx * la + qy * lb + qz * lc
         if dot < 0:
-            qq, dot = -qq, -dot
+            qw, qx, qy, qz, dot = -qw, -qx, -qy, -qz, -dot
         angle = 2.0 * math.acos(min(dot, 1.0))
         if angle > params.max_jump_angle:
             raise Rejected("jump", f"desired orientation turns {math.degrees(angle):.1f} deg from the last accepted "
                                    f"one (limit {math.degrees(params.max_jump_angle):.0f} deg)")
-    return pp.copy(), qq
+    return np.array([x, y, z]), np.array([qw, qx, qy, qz])
 
 
 def check_desired_force(wrench: ArrayLike, frame_id: str, stamp: float, now: float,
@@ -344,7 +353,8 @@ class SpeedMonitor:
         span = t - t0
         if span < self.window * 0.5 or span <= 0:
             return None
-        return float(np.linalg.norm(p - p0)) / span
+        dx, dy, dz = p[0] - p0[0], p[1] - p0[1], p[2] - p0[2]
+        return math.sqrt(dx * dx + dy * dy + dz * dz) / span
 
     def add(self, t: float, p: Array) -> None:
         """Record an accepted sample."""
