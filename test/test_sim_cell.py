@@ -64,6 +64,8 @@ def test_torque_limits_hold(gentle: Cell) -> None:
     assert st.saturated
     assert np.all(np.abs(st.tau) <= gentle.robot.tau_max + 1e-9)
     assert np.abs(st.tau[5]) == pytest.approx(40.0)
+    q, qd, tau = gentle.joint_lists()  # what the bridge publishes: the state's values
+    assert q == st.q.tolist() and qd == st.qd.tolist() and tau == st.tau.tolist()
 
 
 def test_step_refuses_unsafe_set_points(gentle: Cell) -> None:

@@ -241,8 +241,11 @@ class SimBridge(Node):
     def _take_commands(self) -> int:
         """Physics thread: apply the waiting commands in order; the newest stamp (ns) taken, -1
         if none."""
+        first = self._in_cmd.take()
+        if first is None:
+            return -1  # the usual case: commands come at the controller's rate, steps at 1 kHz
         newest = -1
-        for data in self._in_cmd.drain():
+        for data in [first, *self._in_cmd.drain()]:
             try:
                 if self._cmd_type is JointState:
                     sec, nsec, names, pos, _vel = cdr.read_joint_state(data)
@@ -380,13 +383,13 @@ class SimBridge(Node):
     def _publish(self, n: int) -> None:
         stamp_ns = self._stamp_ns()
         cell = self.cell
-        st = cell.state
         pose_due = n % self.pose_divider == 0
         state_due = n % self.state_divider == 0
         wrench = self._driver_wrench(state_due)
         if self.legacy_io:
             stamp = conv.stamp_from_ns(stamp_ns)
             if state_due:
+                st = cell.state
                 conv.joint_state(self.profile.joint_names, st.q, stamp, st.qd, st.tau, self._js)
                 self.pub_js.publish(self._js)
                 conv.wrench_stamped(wrench, self.profile.wrench_frame, stamp, self._w)
@@ -400,7 +403,7 @@ class SimBridge(Node):
             return
         sec, nsec = divmod(stamp_ns, 1_000_000_000)
         if state_due:
-            self.pub_js.publish(self._js_writer.pack(sec, nsec, st.q.tolist(), st.qd.tolist(), st.tau.tolist()))
+            self.pub_js.publish(self._js_writer.pack(sec, nsec, *cell.joint_lists()))
             self.pub_w.publish(self._w_writer.pack(sec, nsec, wrench))
         if pose_due:
             p, q = cell.tool_pose()

@@ -234,6 +234,11 @@ class Cell:
         """Joint velocities (7,), rad/s."""
         return self.data.qvel[self._dadr].copy()
 
+    def joint_lists(self) -> tuple[list[float], list[float], list[float]]:
+        """Joint positions (rad), velocities (rad/s) and the last step's torques (N m), 7 each,
+        as lists: what a driver publishes every step, without :attr:`state`'s copies."""
+        return self.data.qpos[:7].tolist(), self.data.qvel[:7].tolist(), self._tau.tolist()
+
     @property
     def state(self) -> CellState:
         return CellState(self.t, self.q, self.qd, self._tau.copy(), self._q_set.copy(), self._saturated)
@@ -255,17 +260,19 @@ class Cell:
         subtree; at rest that balances the load's weight and the environment, so the
         environment's share is minus the reading minus the weight.
         """
+        # In floats, not numpy on 3-vectors: this runs every physics step (1 kHz).
         d = self.data
         raw = d.sensordata
+        fx, fy, fz = raw[self._f_adr:self._f_adr + 3].tolist()
+        tx, ty, tz = raw[self._t_adr:self._t_adr + 3].tolist()
         # Load weight in the sensor frame: R^T (m g) with g along -z world is m g_z R[2, :].
-        weight = (self._load_mass * self.model.opt.gravity[2]) * d.xmat[self._sensor_body, 6:9]
-        c = self._load_com
-        # The weight's moment about the sensor origin, c x w written out (np.cross is slow).
-        moment = np.array([c[1] * weight[2] - c[2] * weight[1], c[2] * weight[0] - c[0] * weight[2],
-                           c[0] * weight[1] - c[1] * weight[0]])
-        out = np.empty(6)
-        out[:3] = -raw[self._f_adr:self._f_adr + 3] - weight
-        out[3:] = -raw[self._t_adr:self._t_adr + 3] - moment
+        mg = float(self._load_mass * self.model.opt.gravity[2])
+        r20, r21, r22 = d.xmat[self._sensor_body, 6:9].tolist()
+        wx, wy, wz = mg * r20, mg * r21, mg * r22
+        cx, cy, cz = self._load_com.tolist()
+        # The weight's moment about the sensor origin, c x w.
+        out = np.array([-fx - wx, -fy - wy, -fz - wz, -tx - (cy * wz - cz * wy), -ty - (cz * wx - cx * wz),
+                        -tz - (cx * wy - cy * wx)])
         if self.ft_noise != (0.0, 0.0):
             out = out + np.concatenate([self._rng.normal(0.0, self.ft_noise[0], 3),
                                         self._rng.normal(0.0, self.ft_noise[1], 3)])
