@@ -50,7 +50,7 @@ def as_quaternions(q: ArrayLike, name: str = "quaternion", tol: float = 1e-3) ->
         if not math.isfinite(norm):
             raise ValueError(f"{name}: contains NaN or inf")
         if abs(norm - 1.0) > tol:
-            raise ValueError(f"{name}: not a unit quaternion (norm {norm:.6g} at index (), tolerance {tol})")
+            raise ValueError(f"{name}: not a unit quaternion (norm {norm:.6g}, tolerance {tol})")
         return arr / norm
     if arr.shape[-1:] != (4,):
         raise ValueError(f"{name}: expected shape (..., 4) in (w, x, y, z) order, got {arr.shape}")
