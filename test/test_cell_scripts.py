@@ -74,13 +74,13 @@ def _logs(run_dir: Path) -> str:
     return "\n".join(out)
 
 
-@pytest.mark.cell
 def _trigger(service: str, domain: int) -> subprocess.CompletedProcess:
     """``service`` (std_srvs/Trigger) called on ``domain`` by ``tools.call_trigger``, as a user calls it."""
     return subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", service], capture_output=True,
                           text=True, timeout=60, env=dict(os.environ, ROS_DOMAIN_ID=str(domain)))
 
 
+@pytest.mark.cell
 def test_one_demonstrated_pass_is_recorded_through_the_cell(tmp_path: Path, ros_domain: int) -> None:
     run = tmp_path / "run"
     part = FREEFORM_PARTS["gentle"]

@@ -237,19 +237,15 @@ def to_matrix(q: ArrayLike) -> Array:
     """Rotation matrices, shape (..., 4) -> (..., 3, 3)."""
     arr = np.asarray(q, dtype=float)
     if arr.shape == (4,):  # one quaternion (the controller's every cycle): the same, in floats
-        w, x, y, z = arr.tolist()
-        return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-    w, x, y, z = np.moveaxis(arr, -1, 0)
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=-2,
-    )
+        return np.array(_matrix_rows(*arr.tolist()))
+    return np.stack([np.stack(row, -1) for row in _matrix_rows(*np.moveaxis(arr, -1, 0))], axis=-2)
+
+
+def _matrix_rows(w, x, y, z):  # floats or arrays alike
+    """The rotation matrix of (w, x, y, z), as three rows of three entries."""
+    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
 
 
 def from_matrix(m: ArrayLike) -> Array:

@@ -112,7 +112,10 @@ class Cell:
         self._tool_geom = m.geom("tool_tip").id
         self._tool_bodies = self._subtree(self._sensor_body)
         # What the sensor carries (its tool side and the tool), for the bias compensation.
-        self._load_mass, self._load_com = self._sensor_load()
+        mass, com = self._sensor_load()
+        # As wrench() uses them every step: the load's m g_z (N) and its centre of mass (m), floats.
+        self._load_mg = float(mass * self.model.opt.gravity[2])
+        self._load_com_xyz: tuple[float, float, float] = tuple(com.tolist())
         self._q_set = DEFAULT_POSTURE.copy()
         self._tau = np.zeros(7)
         self._saturated = False
@@ -237,7 +240,7 @@ class Cell:
     def joint_lists(self) -> tuple[list[float], list[float], list[float]]:
         """Joint positions (rad), velocities (rad/s) and the last step's torques (N m), 7 each,
         as lists: what a driver publishes every step, without :attr:`state`'s copies."""
-        return self.data.qpos[:7].tolist(), self.data.qvel[:7].tolist(), self._tau.tolist()
+        return self.data.qpos[self._qslice].tolist(), self.data.qvel[self._dslice].tolist(), self._tau.tolist()
 
     @property
     def state(self) -> CellState:
@@ -266,10 +269,10 @@ class Cell:
         fx, fy, fz = raw[self._f_adr:self._f_adr + 3].tolist()
         tx, ty, tz = raw[self._t_adr:self._t_adr + 3].tolist()
         # Load weight in the sensor frame: R^T (m g) with g along -z world is m g_z R[2, :].
-        mg = float(self._load_mass * self.model.opt.gravity[2])
+        mg = self._load_mg
         r20, r21, r22 = d.xmat[self._sensor_body, 6:9].tolist()
         wx, wy, wz = mg * r20, mg * r21, mg * r22
-        cx, cy, cz = self._load_com.tolist()
+        cx, cy, cz = self._load_com_xyz
         # The weight's moment about the sensor origin, c x w.
         out = np.array([-fx - wx, -fy - wy, -fz - wz, -tx - (cy * wz - cz * wy), -ty - (cz * wx - cx * wz),
                         -tz - (cx * wy - cy * wx)])
