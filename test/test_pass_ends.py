@@ -239,9 +239,9 @@ def test_a_stalled_progress_ends_the_pass_unloaded(stepper) -> None:
 @pytest.mark.parametrize("stepper", [{}], indirect=True)
 def test_a_stepper_frozen_for_a_second_resumes_instead_of_jumping_ahead(stepper) -> None:
     """SIGSTOP the stepper for 1 s mid-pass (as a SIGKILLed DDS participant once froze it for
-    2 s): the 60 mm/s pass resumes near where it was (a late tick makes up at most
-    MAX_CATCHUP_S) and completes, instead of catching up 60 mm at once, which its own
-    set-point gate refuses (max_jump)."""
+    2 s): the 60 mm/s pass resumes where it was (a late tick makes up no time) and
+    completes, instead of catching up 60 mm at once, which its own set-point gate refuses
+    (max_jump)."""
     import signal
 
     proc, probe = stepper

@@ -23,11 +23,13 @@ dedicated thread sleeping to *absolute* deadlines streams ``grind/desired_pose``
   part in 2 s), so it is for study only.
 
 Timing: the period is ``1/rate_hz``; deadline k is ``t0 + k * period`` (``time.monotonic_ns``).
-A late tick publishes at once; if whole periods were missed they are skipped (counted, and the
-geo progress advances by the elapsed time, at most :data:`MAX_CATCHUP_S` of it), so a stall never
-turns into a burst; a longer stall (a process frozen for seconds: seen when a SIGKILLed DDS
-participant stalled shared memory for 2 s) resumes near where the pass was instead of jumping
-ahead by the clock, which the set-point gate would refuse (the arm did not move meanwhile).
+A late tick publishes at once; whole missed periods are skipped and counted, not made up: the
+next set-point is one period on from the last, so a stall never turns into a burst or a jump. The
+stream's time is its ticks, not the clock: while it stalled the arm held its last set-point (and
+when the whole machine stalled, the simulation stood still too), so where the pass goes on is
+where it was. Making up the stalled time instead moved the set-point ahead at once: a 120 ms stall
+of the whole cell made up 50 ms at 20 mm/s (the old ``MAX_CATCHUP_S``), and the jolt took the
+measured force from 20 N to 6 N (test_host_stall).
 
 Policy
     * Everything takes effect at the next ``~/start``: a reference (or bag, CSV, ``method``)
@@ -67,9 +69,10 @@ Policy
         takes 0.5 s; 3 s is well above those, and still far below the client's 600 s. The
         slowest legitimate feed, the chamfer's 17 mm/s at the pass ends at ``speed`` 0.01, makes
         0.5 mm in 3 s, well above the epsilon. The check runs every :data:`STALL_CHECK_PERIODS`
-        (50) periods after the set-point is computed: one integer countdown per period, a clock
-        read and two float comparisons per check. A stream thread descheduled for a while does
-        not look stalled: the progress then advances by the elapsed time. The time-based
+        (50) periods after the set-point is computed: one integer countdown per period, two
+        float comparisons per check. The bound counts the stream's own periods (in lockstep its
+        simulated time), not the wall clock: a stream thread descheduled for a while does not
+        look stalled, since the arm waited for it. The time-based
         baselines' progress is their clock, which always advances, so for them only the
         controller ends a pass early.
     * SIGTERM and Ctrl-C shut down through ``destroy_node``, so a running pass also ends with
@@ -181,9 +184,6 @@ from .status import StatusPublisher
 STEPPER_METHODS: tuple[str, ...] = ("geo", "quat", "riemannian")
 #: Periods for which the final zero-force set-point is repeated.
 FINAL_PERIODS = 5
-#: The most time a late tick makes up, s: after a longer stall the pass resumes near where it
-#: was (its progress follows the path, and the arm was held), not where the clock would put it.
-MAX_CATCHUP_S = 0.05
 #: A measured orientation further than this from unit norm is ignored.
 MEASURED_NORM_TOL = 1e-2
 #: tool_pose: best effort (matches any publisher), only the newest sample is kept.
@@ -786,8 +786,7 @@ class DmpStepper(Node):
         max_force, neg_tol = run.max_force, run.neg_tol
         stop = run.stop
         mono, wall, sleep = time.monotonic_ns, time.time_ns, time.sleep
-        progress, done, periods, k, late_max = 0.0, False, 1, 0, 0
-        catchup = max(1, int(MAX_CATCHUP_S * 1e9) // period_ns)  # periods a late tick may make up
+        progress, done, k, late_max = 0.0, False, 0, 0
         outcome = ""
         # Lockstep: set-points are stamped in simulated time, one control cycle ahead of the
         # newest tool_pose (the controller's cycle at stamp T asks for those up to T + its period).
@@ -816,7 +815,7 @@ class DmpStepper(Node):
         gc.collect()
         gc.freeze()  # the long-lived objects leave the collector's view: short gen-2 pauses
         t0 = mono()
-        t_anchor = stamp if lockstep else t0
+        t_anchor = stamp if lockstep else 0
         while not outcome:
             emit(stamp if lockstep else wall(), row, fn)
             run.published += 1
@@ -845,9 +844,9 @@ class DmpStepper(Node):
             else:
                 m = take_measured()
             if m is None:
-                nxt, progress, done = advance((row[0], row[1], row[2]), (row[3], row[4], row[5], row[6]), periods)
+                nxt, progress, done = advance((row[0], row[1], row[2]), (row[3], row[4], row[5], row[6]), 1)
             else:
-                nxt, progress, done = advance(m[0], m[1], periods)
+                nxt, progress, done = advance(m[0], m[1], 1)
             fn, bad = check_setpoint(nxt, (row[0], row[1], row[2]), max_force, neg_tol, max_jump2)
             if bad:
                 outcome = "fault: set-point refused: " + bad
@@ -856,7 +855,7 @@ class DmpStepper(Node):
             check -= 1
             if not check:
                 check = STALL_CHECK_PERIODS
-                now = stamp if lockstep else mono()
+                now = stamp if lockstep else run.published * period_ns  # the stream's own time
                 if progress - anchor > stall_eps:
                     anchor, t_anchor = progress, now
                 elif now - t_anchor > stall_ns:
@@ -871,15 +870,13 @@ class DmpStepper(Node):
             now = mono()
             if now < deadline:
                 sleep((deadline - now) * 1e-9)
-                periods = 1
-            else:
+            else:  # late: publish at once, skip (and count) the whole periods missed
                 late = now - deadline
                 if late > late_max:
                     late_max = late
                 skip = late // period_ns
                 k += skip
                 run.missed += skip
-                periods = 1 + min(skip, catchup)
         elapsed = (mono() - t0) * 1e-9
         run.seconds = elapsed
         run.progress = progress

@@ -1,0 +1,124 @@
+"""A stall of the whole machine mid-pass (as this VM's host causes now and then) leaves the grind alone.
+
+A real-time cell (each node its own process) reproduces a demonstrated pass with the 1 kHz
+stepper and the 125 Hz controller; while it presses, every node of the cell is frozen at once
+(SIGSTOP, then SIGCONT 150 ms later), as when the host deschedules the whole VM. The simulation
+stood still meanwhile, so the pass must go on where it was: the first set-point after the freeze
+is one period on from the last (the stepper does not make up the stalled time, which jolted the
+arm: 50 ms of feed at once took the force from 20 N to 6 N), nothing faults, and the measured
+force stays with the commanded one through the resumption (no worse than elsewhere in the pass).
+"""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geo_dmp_ros.experiments.cell_report import moving_average, pass_window, read_streams
+
+pytestmark = pytest.mark.cell
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "bags" / "curved_raster" / "pass_3"
+TOPICS = "ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
+FREEZE_S = 0.15
+
+
+def sh(*args, timeout=180, env=None):
+    env = dict(env or os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
+    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def freeze(pids: list[int], seconds: float) -> float:
+    """SIGSTOP every process, SIGCONT them ``seconds`` later; how long the first was stopped, s."""
+    t0 = time.monotonic()
+    for pid in pids:
+        os.kill(pid, signal.SIGSTOP)
+    try:
+        time.sleep(max(0.0, seconds - (time.monotonic() - t0)))
+    finally:
+        for pid in pids:
+            os.kill(pid, signal.SIGCONT)
+    return time.monotonic() - t0
+
+
+def wait_for_line(path: Path, text: str, timeout: float) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if path.is_file() and text in path.read_text():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
+def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(tmp_path, ros_domain):
+    run = tmp_path / "cell"
+    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", ros_domain,
+            "--record-topics", TOPICS, "--with", "dmp_stepper", "--with-param", f"dmp_stepper:demo_bag:={DEMO}",
+            "--with-param", "dmp_stepper:tool_frame:=tool_disc_tcp", timeout=240)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    py = [sys.executable, "-m"]
+    grind = None
+    try:
+        assert up.returncode == 0, up.stderr
+        pids = [int(p.read_text()) for p in sorted((run / "pids").glob("*.pid"))]
+        assert len(pids) >= 6, pids
+        rec = sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/start", "--timeout", "10", env=env)
+        assert rec.returncode == 0, rec.stderr
+        bag = Path(rec.stdout.strip().splitlines()[-1])
+        grind = subprocess.Popen([*py, "geo_dmp_ros.tools.reproduce_in_cell", "--demo-bag", str(DEMO),
+                                  "--stepper", "/dmp_stepper", "--tool-frame", "tool_disc_tcp"],
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        stepper_log = run / "logs" / "dmp_stepper.log"
+        assert wait_for_line(stepper_log, "running: pass", 120.0), stepper_log.read_text()[-2000:]
+        time.sleep(6.0)  # mid-pass, pressing steadily (this demonstration: 20-26 N from 3 s to 9 s in)
+        frozen = freeze(pids, FREEZE_S)
+        out, err = grind.communicate(timeout=300)
+        stop = sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/stop", "--timeout", "10", env=env)
+        assert grind.returncode == 0, err + out
+        assert stop.returncode == 0, stop.stderr
+        assert "geo pass complete" in stepper_log.read_text(), stepper_log.read_text()[-2000:]
+        controller_log = (run / "logs" / "impedance_controller.log").read_text()
+        assert "state fault" not in controller_log and "sensor_fault" not in controller_log, controller_log[-2000:]
+    finally:
+        if grind is not None and grind.poll() is None:
+            grind.kill()
+            grind.communicate()
+        down = sh(ROOT / "scripts/cell_down.sh", run, timeout=60)
+        assert down.returncode == 0, down.stderr
+    print(f"froze the cell for {frozen * 1e3:.0f} ms")
+
+    s = read_streams(bag)
+    window = pass_window(s)
+    assert window is not None
+    # The freeze: the longest silence of the set-point stream while pressing.
+    inside = np.flatnonzero((s.t_des > window[0]) & (s.t_des < window[1]))
+    gaps = np.diff(s.t_des[inside])
+    i = int(np.argmax(gaps))
+    before, after = inside[i], inside[i + 1]
+    t_resume = s.t_des[after]
+    print(f"set-point gap {gaps[i] * 1e3:.0f} ms at t = {s.t_des[before]:.3f} s")
+    assert gaps[i] >= 0.8 * FREEZE_S, "the freeze did not fall inside the pass"
+    # One period on, not the stalled time made up: at this pass's feed (<= 30 mm/s) one 1 ms
+    # period is <= 0.03 mm; 50 ms made up would be ~1 mm. (The first set-point after a stall was
+    # computed before it; a make-up shows in the next ones.)
+    steps = np.linalg.norm(np.diff(s.p_des[before:after + 10], axis=0), axis=1)
+    typical = float(np.median(np.linalg.norm(np.diff(s.p_des[inside], axis=0), axis=1)))
+    print(f"largest set-point step across the freeze {steps.max() * 1e3:.3f} mm (typical {typical * 1e3:.3f} mm)")
+    assert steps.max() < 0.1e-3, steps
+    # The measured force (25 ms centred mean) stays with the commanded one through the
+    # resumption: no further off than the pass's own worst while pressing steadily elsewhere
+    # (3-9 s into it: this demonstration's force steps; 7 N here). Made-up time: 11.5 N.
+    err = np.abs(moving_average(s.t_wrench, s.fn) - np.interp(s.t_wrench, s.t_des_wrench, s.fn_des))
+    near = (s.t_wrench >= t_resume - 0.05) & (s.t_wrench <= t_resume + 0.3)
+    steady = (s.t_wrench > window[0] + 3.0) & (s.t_wrench < window[0] + 9.0) & ~near
+    assert near.any() and steady.any()
+    print(f"force error: max {err[near].max():.2f} N around the resumption, {err[steady].max():.2f} N elsewhere")
+    assert err[near].max() <= err[steady].max() + 1.0
