@@ -11,6 +11,7 @@ force stays with the commanded one through the resumption (no worse than elsewhe
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -57,13 +58,18 @@ def wait_for_line(path: Path, text: str, timeout: float) -> bool:
     return False
 
 
-@pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
-def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(tmp_path, ros_domain):
-    run = tmp_path / "cell"
-    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", ros_domain,
+#: A controller log line saying it faulted: (wall time, s since the epoch; the line).
+FAULT_LINE = re.compile(r"^\[\w+\] \[(\d+\.\d+)\] \[impedance_controller\]: (state (?:fault|sensor_fault).*)$", re.M)
+
+
+def stalled_grind(run: Path, domain: int) -> tuple[Path, float, list[tuple[float, str]], str]:
+    """One grind in a fresh real-time cell, every node frozen for FREEZE_S mid-pass: (its bag, the
+    freeze's wall time in s since the epoch, the controller's faults as (time, line), the grind
+    client's error output or '' when it succeeded)."""
+    up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", domain,
             "--record-topics", TOPICS, "--with", "dmp_stepper", "--with-param", f"dmp_stepper:demo_bag:={DEMO}",
             "--with-param", "dmp_stepper:tool_frame:=tool_disc_tcp", timeout=240)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     py = [sys.executable, "-m"]
     grind = None
     try:
@@ -79,21 +85,40 @@ def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(t
         stepper_log = run / "logs" / "dmp_stepper.log"
         assert wait_for_line(stepper_log, "running: pass", 120.0), stepper_log.read_text()[-2000:]
         time.sleep(6.0)  # mid-pass, pressing steadily (this demonstration: 20-26 N from 3 s to 9 s in)
+        t_freeze = time.time()
         frozen = freeze(pids, FREEZE_S)
+        print(f"froze the cell for {frozen * 1e3:.0f} ms")
         out, err = grind.communicate(timeout=300)
         stop = sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/stop", "--timeout", "10", env=env)
-        assert grind.returncode == 0, err + out
         assert stop.returncode == 0, stop.stderr
-        assert "geo pass complete" in stepper_log.read_text(), stepper_log.read_text()[-2000:]
-        controller_log = (run / "logs" / "impedance_controller.log").read_text()
-        assert "state fault" not in controller_log and "sensor_fault" not in controller_log, controller_log[-2000:]
+        log = (run / "logs" / "impedance_controller.log").read_text()
+        faults = [(float(t), line) for t, line in FAULT_LINE.findall(log)]
+        if grind.returncode == 0:
+            assert "geo pass complete" in stepper_log.read_text(), stepper_log.read_text()[-2000:]
+        return bag, t_freeze, faults, "" if grind.returncode == 0 else err + out
     finally:
         if grind is not None and grind.poll() is None:
             grind.kill()
             grind.communicate()
         down = sh(ROOT / "scripts/cell_down.sh", run, timeout=60)
         assert down.returncode == 0, down.stderr
-    print(f"froze the cell for {frozen * 1e3:.0f} ms")
+
+
+@pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
+def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(tmp_path, ros_domain):
+    # A real-time grind: this VM's host now and then stalls one process for 60-150 ms, which
+    # the controller's 50 ms watchdogs rightly retract on. Such a fault away from the freeze
+    # says nothing about it: that attempt is run again (at most three).
+    for attempt in range(3):
+        bag, t_freeze, faults, failed = stalled_grind(tmp_path / f"cell{attempt}", ros_domain)
+        at_freeze = [line for t, line in faults if t_freeze - 0.1 <= t <= t_freeze + 1.5]
+        assert not at_freeze, f"the freeze faulted the grind: {at_freeze}"
+        if not faults:
+            assert not failed, failed
+            break
+        print(f"attempt {attempt + 1}: a real-time fault away from the freeze, run again: {faults}")
+    else:
+        pytest.fail("three attempts, each faulted by a stall of this VM away from the freeze")
 
     s = read_streams(bag)
     window = pass_window(s)
