@@ -425,6 +425,10 @@ class Demonstrator(Node):
             period = 1.0 / self.rate
             pose_msg, wrench_msg = PoseStamped(), WrenchStamped()
             nxt = time.monotonic()
+            # Real time: the player's clock advances one period per cycle, so a stall of this
+            # process (or of the whole machine, the simulation standing still with it) is not made
+            # up by a jump of the hand: the craftsman goes on where he was.
+            clock = nxt
             period_ns = int(round(1e9 / self.rate))
             cycle_ns = -1
             origin_ns: int | None = None  # lockstep: the pass's first cycle, the player's time 0
@@ -452,7 +456,7 @@ class Demonstrator(Node):
                     now = (cycle_ns + period_ns - origin_ns) * 1e-9
                     stamp = conv.stamp_from_ns(cycle_ns + period_ns)
                 else:
-                    now = time.monotonic()
+                    now = clock
                     stamp = self.get_clock().now().to_msg()
                 cmd = player.step(now, fn, p)
                 segment = player.segment or "idle"
@@ -473,6 +477,7 @@ class Demonstrator(Node):
                 if self.lockstep:
                     continue
                 nxt += period
+                clock += period
                 delay = nxt - time.monotonic()
                 if delay > 0:
                     time.sleep(delay)

@@ -209,9 +209,11 @@ def _follow(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], fra
                     rclpy.spin_once(node, timeout_sec=next_publish - now)
                     continue
                 next_publish = now + dt
-                # Advance by the time that passed, but never more than 0.1 s of it at once: after a
-                # stall of this process the target still moves smoothly.
-                elapsed, last = min(now - last, 0.1), now
+                # Advance by the time that passed, but never more than two periods of it: a stall
+                # of this process (or of the whole machine, the simulation standing still with it)
+                # is not made up by a jump of the target (0.1 s at the touch-down's 5 mm/s: 0.5 mm
+                # deeper at once).
+                elapsed, last = min(now - last, 2.0 * dt), now
                 stamp = node.get_clock().now().to_msg()
             if legs:
                 goal_p, goal_q, leg_speed = legs[0]
