@@ -14,26 +14,25 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from std_msgs.msg import Float64
 
+from bag_ros_helpers import Probe
+from cell_grind import DEMO, REPRODUCE, ROOT, TOPICS, cell_env, sh, start_recording, stop_recording
 from geo_dmp_ros.experiments.cell_report import moving_average, pass_window, read_streams
 
 pytestmark = pytest.mark.cell
 
-ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "bags" / "curved_raster" / "pass_3"
-TOPICS = "ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
 FREEZE_S = 0.15
-
-
-def sh(*args, timeout=180, env=None):
-    env = dict(env or os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
-    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=env)
+#: Where the pass is frozen, as the stepper's progress (fraction of the path): this
+#: demonstration presses steadily, 20-26 N, from 3 s to 9 s into its ~14 s pass.
+FREEZE_AT = 0.4
+#: A controller log line saying it faulted: (wall time, s since the epoch; the line).
+FAULT_LINE = re.compile(r"^\[\w+\] \[(\d+\.\d+)\] \[impedance_controller\]: (state (?:fault|sensor_fault).*)$", re.M)
 
 
 def freeze(pids: list[int], seconds: float) -> float:
@@ -42,61 +41,46 @@ def freeze(pids: list[int], seconds: float) -> float:
     for pid in pids:
         os.kill(pid, signal.SIGSTOP)
     try:
-        time.sleep(max(0.0, seconds - (time.monotonic() - t0)))
+        time.sleep(max(0.0, seconds - (time.monotonic() - t0)))  # the stall itself, not a wait
     finally:
         for pid in pids:
             os.kill(pid, signal.SIGCONT)
     return time.monotonic() - t0
 
 
-def wait_for_line(path: Path, text: str, timeout: float) -> bool:
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if path.is_file() and text in path.read_text():
-            return True
-        time.sleep(0.05)
-    return False
-
-
-#: A controller log line saying it faulted: (wall time, s since the epoch; the line).
-FAULT_LINE = re.compile(r"^\[\w+\] \[(\d+\.\d+)\] \[impedance_controller\]: (state (?:fault|sensor_fault).*)$", re.M)
-
-
 def stalled_grind(run: Path, domain: int) -> tuple[Path, float, list[tuple[float, str]], str]:
-    """One grind in a fresh real-time cell, every node frozen for FREEZE_S mid-pass: (its bag, the
-    freeze's wall time in s since the epoch, the controller's faults as (time, line), the grind
-    client's error output or '' when it succeeded)."""
+    """One grind in a fresh real-time cell, every node frozen for FREEZE_S once the pass is at
+    FREEZE_AT: (its bag, the freeze's wall time in s since the epoch, the controller's faults as
+    (time, line), the grind client's error output or '' when it succeeded)."""
     up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", domain,
             "--record-topics", TOPICS, "--with", "dmp_stepper", "--with-param", f"dmp_stepper:demo_bag:={DEMO}",
             "--with-param", "dmp_stepper:tool_frame:=tool_disc_tcp", timeout=240)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    py = [sys.executable, "-m"]
-    grind = None
+    env = cell_env(domain)
+    grind, probe = None, None
     try:
         assert up.returncode == 0, up.stderr
         pids = [int(p.read_text()) for p in sorted((run / "pids").glob("*.pid"))]
         assert len(pids) >= 6, pids
-        rec = sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/start", "--timeout", "10", env=env)
-        assert rec.returncode == 0, rec.stderr
-        bag = Path(rec.stdout.strip().splitlines()[-1])
-        grind = subprocess.Popen([*py, "geo_dmp_ros.tools.reproduce_in_cell", "--demo-bag", str(DEMO),
-                                  "--stepper", "/dmp_stepper", "--tool-frame", "tool_disc_tcp"],
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-        stepper_log = run / "logs" / "dmp_stepper.log"
-        assert wait_for_line(stepper_log, "running: pass", 120.0), stepper_log.read_text()[-2000:]
-        time.sleep(6.0)  # mid-pass, pressing steadily (this demonstration: 20-26 N from 3 s to 9 s in)
+        probe = Probe(domain, "host_stall_probe")
+        progress: list[float] = []
+        probe.node.create_subscription(Float64, "grind/progress", lambda m: progress.append(m.data), 10)
+        bag = start_recording(env)
+        grind = subprocess.Popen(REPRODUCE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        assert probe.spin_until(lambda: bool(progress) and progress[-1] >= FREEZE_AT, 120.0), progress[-3:]
         t_freeze = time.time()
         frozen = freeze(pids, FREEZE_S)
-        print(f"froze the cell for {frozen * 1e3:.0f} ms")
+        print(f"froze the cell for {frozen * 1e3:.0f} ms at progress {progress[-1]:.3f}")
         out, err = grind.communicate(timeout=300)
-        stop = sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/stop", "--timeout", "10", env=env)
-        assert stop.returncode == 0, stop.stderr
+        stop_recording(env)
         log = (run / "logs" / "impedance_controller.log").read_text()
         faults = [(float(t), line) for t, line in FAULT_LINE.findall(log)]
         if grind.returncode == 0:
-            assert "geo pass complete" in stepper_log.read_text(), stepper_log.read_text()[-2000:]
+            stepper_log = (run / "logs" / "dmp_stepper.log").read_text()
+            assert "geo pass complete" in stepper_log, stepper_log[-2000:]
         return bag, t_freeze, faults, "" if grind.returncode == 0 else err + out
     finally:
+        if probe is not None:
+            probe.close()
         if grind is not None and grind.poll() is None:
             grind.kill()
             grind.communicate()
@@ -129,7 +113,7 @@ def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(t
     i = int(np.argmax(gaps))
     before, after = inside[i], inside[i + 1]
     t_resume = s.t_des[after]
-    print(f"set-point gap {gaps[i] * 1e3:.0f} ms at t = {s.t_des[before]:.3f} s")
+    print(f"set-point gap {gaps[i] * 1e3:.0f} ms at {s.t_des[before] - window[0]:.2f} s into the pass")
     assert gaps[i] >= 0.8 * FREEZE_S, "the freeze did not fall inside the pass"
     # One period on, not the stalled time made up: at this pass's feed (<= 30 mm/s) one 1 ms
     # period is <= 0.03 mm; 50 ms made up would be ~1 mm. (The first set-point after a stall was

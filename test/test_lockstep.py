@@ -17,19 +17,12 @@ from pathlib import Path
 
 import pytest
 
+from cell_grind import DEMO, PY, REPRODUCE, ROOT, TOPICS, cell_env, sh, start_recording, stop_recording
 from geo_dmp_ros.experiments.cell_report import grind_metrics
 
 pytestmark = pytest.mark.cell
 
-ROOT = Path(__file__).resolve().parents[1]
-DEMO = ROOT / "bags" / "curved_raster" / "pass_3"
-TOPICS = "ft_sensor/wrench,tool_pose,sim/tool_pose,grind/desired_pose,grind/desired_wrench,joint_commands,clock"
 HOG = "import time\nend = time.time() + 600\nwhile time.time() < end:\n    pass\n"
-
-
-def sh(*args, timeout=180, env=None):
-    env = dict(env or os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
-    return subprocess.run([str(a) for a in args], capture_output=True, text=True, timeout=timeout, env=env)
 
 
 def lockstep_grind(run: Path, domain: int) -> dict:
@@ -42,19 +35,13 @@ def lockstep_grind(run: Path, domain: int) -> dict:
         started = sh(ROOT / "scripts/start_node.sh", run, "dmp_stepper", "-p", f"demo_bag:={DEMO}",
                      "-p", "tool_frame:=tool_disc_tcp")
         assert started.returncode == 0, started.stderr
-        env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                   GEO_DMP_LOCKSTEP="1")
-        py = [sys.executable, "-m"]
-        assert sh(*py, "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services", "/dmp_stepper/start",
+        env = cell_env(domain, lockstep=True)
+        assert sh(*PY, "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services", "/dmp_stepper/start",
                   env=env, timeout=120).returncode == 0
-        rec = sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/start", "--timeout", "10", env=env)
-        assert rec.returncode == 0, rec.stderr
-        bag = Path(rec.stdout.strip().splitlines()[-1])
-        grind = sh(*py, "geo_dmp_ros.tools.reproduce_in_cell", "--demo-bag", DEMO, "--stepper", "/dmp_stepper",
-                   "--tool-frame", "tool_disc_tcp", env=env, timeout=400)
-        stop = sh(*py, "geo_dmp_ros.tools.call_trigger", "/demo_recorder/stop", "--timeout", "10", env=env)
+        bag = start_recording(env)
+        grind = sh(*REPRODUCE, env=env, timeout=400)
+        stop_recording(env)
         assert grind.returncode == 0, grind.stderr + grind.stdout
-        assert stop.returncode == 0, stop.stderr
         log = (run / "logs" / "dmp_stepper.log").read_text()
         assert "geo pass complete" in log and " 0 missed periods" in log, log[-2000:]  # nothing is late in lockstep
     finally:

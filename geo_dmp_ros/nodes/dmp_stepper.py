@@ -29,7 +29,8 @@ stream's time is its ticks, not the clock: while it stalled the arm held its las
 when the whole machine stalled, the simulation stood still too), so where the pass goes on is
 where it was. Making up the stalled time instead moved the set-point ahead at once: a 120 ms stall
 of the whole cell made up 50 ms at 20 mm/s (the old ``MAX_CATCHUP_S``), and the jolt took the
-measured force from 20 N to 6 N (test_host_stall).
+measured force from 20 N to 6 N on the coated part (test_host_stall checks the step on the curved
+one).
 
 Policy
     * Everything takes effect at the next ``~/start``: a reference (or bag, CSV, ``method``)
@@ -855,11 +856,11 @@ class DmpStepper(Node):
             check -= 1
             if not check:
                 check = STALL_CHECK_PERIODS
-                now = stamp if lockstep else run.published * period_ns  # the stream's own time
+                t_stream = stamp if lockstep else run.published * period_ns  # the stream's own time
                 if progress - anchor > stall_eps:
-                    anchor, t_anchor = progress, now
-                elif now - t_anchor > stall_ns:
-                    outcome = (f"fault: progress stalled at {progress:.3f} for {(now - t_anchor) * 1e-9:.1f} s "
+                    anchor, t_anchor = progress, t_stream
+                elif t_stream - t_anchor > stall_ns:
+                    outcome = (f"fault: progress stalled at {progress:.3f} for {(t_stream - t_anchor) * 1e-9:.1f} s "
                                f"(less than {STALL_EPSILON_M * 1e3:g} mm of path; stall_timeout "
                                f"{run.stall_timeout:g} s): the measured tool_pose does not follow the set-points")
                     break
