@@ -53,7 +53,9 @@ Policy
         a limit, "no contact within 30 mm", ...) or ``sensor_fault`` on its latched JSON
         status (``controller_status_topic``): ``the controller faulted: <its reason> (state
         fault on /impedance_controller/status)``. The subscription's callback (executor
-        thread, one JSON string per controller state change) sets the pass's stop event, which
+        thread, one JSON string per controller state change; a fault replayed from the
+        controller's history, published before this node subscribed, is no news:
+        :class:`~.controller_status.ControllerFaultWatch`) sets the pass's stop event, which
         the loop checks every period anyway: nothing is added per set-point, and the pass ends
         within a period of the callback. ``sensor_lost`` does not end a pass: the controller
         carries on when its sensors are back within its ``sensor_recovery`` (0.5 s) and
@@ -163,7 +165,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Float64, String
+from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from ..core.demonstration import Demonstration
@@ -171,7 +173,7 @@ from ..core.setpoint_stream import P3, Q4, GeoSource, Row, TimeSource, check_set
 from ..core.skill import SynchronizedSkill, TimeIndexedSkill, fit_skill
 from . import cdr
 from . import conversions as conv
-from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
+from .controller_status import ControllerFaultWatch
 from .intake import SubscriptionWaiter
 from .parameters import Pending
 from .qos import LATEST, SENSOR, best_effort
@@ -322,7 +324,6 @@ class DmpStepper(Node):
         self._state = "idle"
         self._measured: tuple[P3, Q4] | None = None
         self._executor_tid = 0
-        self._controller_fault = ""  # the controller's latest fault, "" while it reports none (executor thread)
 
         self.pub_status = StatusPublisher(self)
         self.pub_pose = self.create_publisher(PoseStamped, "grind/desired_pose", SENSOR)
@@ -351,8 +352,8 @@ class DmpStepper(Node):
 
         self.create_subscription(PointCloud2, "grind/reference", self._on_reference, REFERENCE_QOS)
         ctl_topic = str(self.get_parameter("controller_status_topic").value)
-        self._controller_sub = (self.create_subscription(String, ctl_topic, self._on_controller_status,
-                                                         CONTROLLER_STATUS_QOS) if ctl_topic else None)
+        self._controller = (ControllerFaultWatch(self, ctl_topic, on_news=self._on_controller_news)
+                            if ctl_topic else None)
         # tool_pose is taken by the stream thread itself, once per period, from a subscription of
         # a companion node that no executor spins: an rclpy executor spends ~0.3 ms of Python
         # (and of the GIL) per message, which at a 1 kHz tool_pose starves the stream.
@@ -561,32 +562,30 @@ class DmpStepper(Node):
                         "in lockstep?)")
             self._feedback_waiter.wait(min(left, 0.02))
 
-    def _on_controller_status(self, msg: String) -> None:
-        """The controller's JSON status (executor thread, once per controller state change): keep
-        its latest fault and, if a pass runs, end it (the loop checks ``run.stop`` every period)."""
-        fault = controller_fault(msg.data)
-        if fault is None:
-            return
-        state, why = fault
+    def _on_controller_news(self, state: str, reason: str) -> None:
+        """A status the controller published while this node watched (executor thread, once per
+        controller state change; ``state`` "" when it is not a fault): a fault ends a running
+        pass (the loop checks ``run.stop`` every period). A fault from before this node
+        subscribed is no news: it refuses the next start (:meth:`_controller_in_fault`)."""
         if not state:
-            self._controller_fault = ""
             return
-        assert self._controller_sub is not None
-        self._controller_fault = f"{why} (state {state} on {self._controller_sub.topic_name})"
+        assert self._controller is not None
         with self._cv:
             run = self._run if self._streaming else None
         if run is not None and not run.stop.is_set():
-            run.controller_fault = self._controller_fault
+            run.controller_fault = f"{reason} (state {state} on {self._controller.subscription.topic_name})"
             run.stopped_by = "the controller's fault"
             run.stop.set()
 
     def _controller_in_fault(self) -> str:
         """The controller's fault if it reports one and is still there, else ""."""
-        if not self._controller_fault or self._controller_sub is None:
+        if self._controller is None:
             return ""
-        if self.count_publishers(self._controller_sub.topic_name) == 0:
-            return ""  # latched by a controller that is gone: a new one publishes its own state
-        return self._controller_fault
+        state, reason = self._controller.fault_state()
+        topic = self._controller.subscription.topic_name
+        if not state or self.count_publishers(topic) == 0:
+            return ""  # (a fault latched by a controller that is gone: a new one publishes its own state)
+        return f"{reason} (state {state} on {topic})"
 
     # -- learning -------------------------------------------------------------------------------
 

@@ -27,7 +27,7 @@ from std_srvs.srv import Trigger
 
 from ..core import quaternion as quat
 from .conversions import pose_from_msg, pose_stamped, stamp_from_ns, stamp_to_ns, wrench_stamped
-from .controller_status import CONTROLLER_STATUS_QOS, controller_fault
+from .controller_status import ControllerFaultWatch
 from .qos import SENSOR
 from .realtime import promote_threads, restore_threads
 from .status import STATUS_QOS, Status, status_collector
@@ -150,19 +150,18 @@ def _follow(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], fra
         measured.append(pose_from_msg(m.pose))
         stamps.append(stamp_to_ns(m.header.stamp))
 
-    faults: list[str] = []
-
-    def on_status(m: String) -> None:
-        fault = controller_fault(m.data)
-        if fault is None:
-            return
-        if fault[0]:
-            faults.append(f"{fault[0]}: {fault[1]}")
-        else:
-            faults.clear()
-
     node.create_subscription(PoseStamped, "tool_pose", on_pose, SENSOR)
-    node.create_subscription(String, f"{controller}/status", on_status, CONTROLLER_STATUS_QOS)
+    watch = ControllerFaultWatch(node, f"{controller}/status")
+
+    def in_fault() -> str:
+        """Why the approach cannot go on ("" while it can)."""
+        fault = watch.fault()
+        if not fault:
+            return ""
+        if watch.predates:
+            return f"the controller is in a fault ({fault}): clear it with {controller}/reset_fault first"
+        return f"the controller went into a fault on the way to {what} ({fault})"
+
     end = time.monotonic() + timeout
     while not measured and time.monotonic() < end and not cancel():
         rclpy.spin_once(node, timeout_sec=0.05)
@@ -170,8 +169,8 @@ def _follow(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], fra
         return CANCELLED
     if not measured:
         return f"no tool_pose within {timeout:.0f} s (is the controller up?)"
-    if faults:
-        return f"the controller is in a fault ({faults[-1]}): clear it with {controller}/reset_fault first"
+    if why := in_fault():
+        return why
     target_p, target_q = measured[-1]
     legs = make_legs(target_p, target_q)
     touch = legs[-1][0]
@@ -229,8 +228,8 @@ def _follow(node: Node, make_legs: Callable[[np.ndarray, np.ndarray], Legs], fra
                     legs.pop(0)
             pub_pose.publish(pose_stamped(target_p, target_q, frame, stamp))
             pub_wrench.publish(wrench_stamped(np.zeros(6), tool_frame, stamp))
-            if faults:
-                return f"the controller went into a fault on the way to {what} ({faults[-1]})"
+            if why := in_fault():
+                return why
             # (In lockstep the pose of the cycle just served, so the approach ends on the same cycle
             # however late this process reads.)
             here = measured[seen - 1] if lockstep else measured[-1]
@@ -288,20 +287,13 @@ def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_t
     progress = [0.0]
     heard = [time.monotonic()]
     status: list[Status] = []
-    ctl_fault: list[str] = []  # the controller's latest fault ("state: reason"), empty while none
 
     def on_progress(m: Float64) -> None:
         progress[0], heard[0] = m.data, time.monotonic()
 
-    def on_controller(m: String) -> None:
-        fault = controller_fault(m.data)
-        if fault is not None:
-            ctl_fault[:] = [f"{fault[0]}: {fault[1]}"] if fault[0] else []
-
     node.create_subscription(Float64, "grind/progress", on_progress, SENSOR)
     node.create_subscription(String, f"{stepper}/status", status_collector(status), STATUS_QOS)
-    if controller:
-        node.create_subscription(String, f"{controller}/status", on_controller, CONTROLLER_STATUS_QOS)
+    watch = ControllerFaultWatch(node, f"{controller}/status") if controller else None
     client = node.create_client(Trigger, f"{stepper}/start")
     deadline = time.monotonic() + timeout
     while True:
@@ -336,6 +328,7 @@ def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_t
             return ended[-1].state != "fault", ended[-1].text, progress[0]
         # The controller faulted (retract, sensors): the stepper should end the pass and say so
         # (above); without its word within fault_grace, say what is known.
+        ctl_fault = watch.fault() if watch is not None else ""
         if not ctl_fault:
             ctl_since = None
             continue
@@ -351,7 +344,7 @@ def _start_and_wait(node: Node, stepper: str, wait: bool, timeout: float, done_t
         else:
             stepper_said = (f"{stepper} still streams (grind/progress {quiet:.2f} s ago) and has not ended "
                             f"the pass: call {stepper}/stop")
-        return False, (f"the controller faulted during the pass ({ctl_fault[-1]} on {controller}/status) "
+        return False, (f"the controller faulted during the pass ({ctl_fault} on {controller}/status) "
                        f"at progress {progress[0]:.3f}; {stepper_said}"), progress[0]
     # Let the stepper publish its final zero-force set-point before the caller moves on.
     end = time.monotonic() + 0.3
