@@ -344,3 +344,26 @@ def test_contact_lost_while_pressing_is_counted_in_simulated_time(slow, slow_bag
     # 100 ms of bag time below 1 N mid-pass, at RTF 0.95: 95 ms of simulated time.
     assert contact_lost_s(dipped) == pytest.approx(0.095, abs=0.002)
     assert contact_lost_s(dipped, settle_s=4.0) == 0.0  # inside the settle window: not counted
+
+
+def test_the_report_draws_several_grinds_figures_in_forked_processes(slow_bag, tmp_path) -> None:
+    """Two grinds: the CLI (one thread) draws their figures on two processes; each PNG is the
+    figure of its own grind (the same bag twice, under two names)."""
+    import shutil
+    import subprocess
+    import sys
+
+    from PIL import Image
+
+    bags = [tmp_path / "first", tmp_path / "second"]
+    for b in bags:
+        shutil.copytree(slow_bag, b)
+    out = tmp_path / "report"
+    run = subprocess.run([sys.executable, "-m", "geo_dmp_ros.cli.main", "report", "--out", str(out),
+                          "--grinds", *map(str, bags)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    pngs = [np.asarray(Image.open(out / f"{b.name}.png").convert("L"), float) for b in bags]
+    assert pngs[0].shape == pngs[1].shape == (800, 1100)
+    # The same data, so the same figure but for its title (the name, at the top).
+    differs = np.abs(pngs[0] - pngs[1]) > 0
+    assert differs.any() and not differs[60:].any()

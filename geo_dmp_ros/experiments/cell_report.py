@@ -494,6 +494,91 @@ def removal_table(removal: dict[str, dict[str, Any]], out_dir: Path) -> list[str
     return lines
 
 
+def grind_figure(path: Path, name: str, m: dict[str, Any], s: Streams) -> None:
+    """One grind's figure (tool path, force, errors in contact, set-point periods) to ``path`` (PNG)."""
+    from .plotting import pyplot
+
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8))
+    ax = axes[0, 0]
+    ax.plot(s.p_des[:, 0], s.p_des[:, 1], lw=1, label="commanded")
+    ax.plot(s.p[:, 0], s.p[:, 1], lw=1, label="executed (ground truth)")
+    ax.set_aspect("equal")
+    ax.set_title("tool path, top view (m)")
+    ax.legend(fontsize=8)
+    ax = axes[0, 1]
+    for k, (a, b) in enumerate(contact_intervals(s.t_wrench, grinding_mask(s.t_wrench, s, 3.0))):
+        ax.axvspan(a, b, color="tab:green", alpha=0.12, lw=0, label="grinding (fn > 3 N, commanded)" if k == 0 else None)
+    smooth = moving_average(s.t_wrench, s.fn)
+    ax.plot(s.t_wrench, s.fn, lw=0.3, color="tab:blue", alpha=0.3, label="measured, raw (1 kHz)")
+    ax.plot(s.t_wrench, smooth, lw=1.0, color="tab:blue",
+            label=f"measured, {FORCE_FILTER_S * 1e3:g} ms centred mean")
+    ax.plot(s.t_des_wrench, s.fn_des, lw=1.2, color="tab:orange", label="commanded")
+    top = max([1.0] + [float(np.max(v)) for v in (smooth, s.fn_des) if len(v)])
+    ax.set_ylim(top=1.45 * top)  # room for the legend above the curves
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("N")
+    ax.legend(fontsize=7, loc="upper left", ncol=2)
+    ax.set_title("normal force")
+    ax = axes[1, 0]
+    contact = grinding_mask(s.t_pose, s, 3.0)
+    if m["part"] == "chamfer":
+        pe, oe = _chamfer_errors(CHAMFER_PART, s.p, s.q)
+    else:
+        pe, oe = _freeform_errors(get_freeform_part(m["part"]), s.p, s.q)
+    ax.plot(s.t_pose[contact], pe[contact], ".", ms=1, label="position error (mm)")
+    ax.plot(s.t_pose[contact], oe[contact], ".", ms=1, label="orientation error (deg)")
+    lateral = deviation_from_setpoints(s, contact)["lateral"]
+    if len(lateral):
+        ax.plot(s.t_pose[contact], lateral * 1e3, ".", ms=1, label="lateral deviation from the set-points (mm)")
+    ax.set_xlabel("t (s)")
+    ax.legend(fontsize=8)
+    ax.set_title("errors in contact: against the design model;\nlateral: against the set-points")
+    ax = axes[1, 1]
+    if len(s.t_des) > 2:
+        ax.hist(np.diff(s.t_des) * 1e3, bins=80, log=True)
+    ax.set_xlabel("set-point period (ms)")
+    ax.set_title("stepper period histogram")
+    fig.suptitle(name)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+#: Processes that draw the report's figures at once (the main job writes its report with the cells
+#: down: ~1.2 s a figure, most of it matplotlib's layout).
+FIGURE_WORKERS = 2
+_FIGURE_JOBS: list[tuple[Path, str, dict[str, Any], Streams]] = []
+
+
+def _draw_job(index: int) -> None:
+    grind_figure(*_FIGURE_JOBS[index])
+
+
+def draw_figures(jobs: list[tuple[Path, str, dict[str, Any], Streams]]) -> None:
+    """:func:`grind_figure` for each (path, name, metrics, streams), on up to
+    :data:`FIGURE_WORKERS` forked processes (each inherits the streams: nothing is pickled but
+    the index); in this process when one figure or one CPU, or when other threads run here (a
+    lock one of them holds would stay locked in the forked children: a report written inside a
+    test process that also spins ROS)."""
+    import threading
+
+    workers = min(len(jobs), FIGURE_WORKERS, os.cpu_count() or 1)
+    if workers <= 1 or threading.active_count() > 1:
+        for job in jobs:
+            grind_figure(*job)
+        return
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    _FIGURE_JOBS[:] = jobs
+    try:
+        with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("fork")) as pool:
+            list(pool.map(_draw_job, range(len(jobs))))
+    finally:
+        _FIGURE_JOBS.clear()
+
+
 def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], Streams]], extra: dict[str, Any] | None = None,
                  failed: dict[str, str] | None = None, removal: dict[str, dict[str, Any]] | None = None,
                  chamfer_quality: str | None = None, videos: dict[str, Path] | None = None) -> Path:
@@ -502,10 +587,6 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
     ``removal`` maps names to ``geo-dmp removal`` results (paint removed, putty worn);
     ``chamfer_quality`` is the markdown of ``geo-dmp chamfer-quality``, included as it is;
     ``videos`` maps names to MP4 files (``geo-dmp video``), linked relative to the report."""
-    from .plotting import pyplot
-
-    plt = pyplot()
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     failed = dict(failed or {})
@@ -583,49 +664,5 @@ def write_report(out_dir: str | Path, results: list[tuple[str, dict[str, Any], S
                                                  "removal": {n: {k: v for k, v in r.items() if k != "inputs"}
                                                              for n, r in (removal or {}).items()},
                                                  **(extra or {})}, indent=2, default=float))
-    for name, m, s in results:
-        fig, axes = plt.subplots(2, 2, figsize=(11, 8))
-        ax = axes[0, 0]
-        ax.plot(s.p_des[:, 0], s.p_des[:, 1], lw=1, label="commanded")
-        ax.plot(s.p[:, 0], s.p[:, 1], lw=1, label="executed (ground truth)")
-        ax.set_aspect("equal")
-        ax.set_title("tool path, top view (m)")
-        ax.legend(fontsize=8)
-        ax = axes[0, 1]
-        for k, (a, b) in enumerate(contact_intervals(s.t_wrench, grinding_mask(s.t_wrench, s, 3.0))):
-            ax.axvspan(a, b, color="tab:green", alpha=0.12, lw=0, label="grinding (fn > 3 N, commanded)" if k == 0 else None)
-        smooth = moving_average(s.t_wrench, s.fn)
-        ax.plot(s.t_wrench, s.fn, lw=0.3, color="tab:blue", alpha=0.3, label="measured, raw (1 kHz)")
-        ax.plot(s.t_wrench, smooth, lw=1.0, color="tab:blue",
-                label=f"measured, {FORCE_FILTER_S * 1e3:g} ms centred mean")
-        ax.plot(s.t_des_wrench, s.fn_des, lw=1.2, color="tab:orange", label="commanded")
-        top = max([1.0] + [float(np.max(v)) for v in (smooth, s.fn_des) if len(v)])
-        ax.set_ylim(top=1.45 * top)  # room for the legend above the curves
-        ax.set_xlabel("t (s)")
-        ax.set_ylabel("N")
-        ax.legend(fontsize=7, loc="upper left", ncol=2)
-        ax.set_title("normal force")
-        ax = axes[1, 0]
-        contact = grinding_mask(s.t_pose, s, 3.0)
-        if m["part"] == "chamfer":
-            pe, oe = _chamfer_errors(CHAMFER_PART, s.p, s.q)
-        else:
-            pe, oe = _freeform_errors(get_freeform_part(m["part"]), s.p, s.q)
-        ax.plot(s.t_pose[contact], pe[contact], ".", ms=1, label="position error (mm)")
-        ax.plot(s.t_pose[contact], oe[contact], ".", ms=1, label="orientation error (deg)")
-        lateral = deviation_from_setpoints(s, contact)["lateral"]
-        if len(lateral):
-            ax.plot(s.t_pose[contact], lateral * 1e3, ".", ms=1, label="lateral deviation from the set-points (mm)")
-        ax.set_xlabel("t (s)")
-        ax.legend(fontsize=8)
-        ax.set_title("errors in contact: against the design model; lateral: against the set-points")
-        ax = axes[1, 1]
-        if len(s.t_des) > 2:
-            ax.hist(np.diff(s.t_des) * 1e3, bins=80, log=True)
-        ax.set_xlabel("set-point period (ms)")
-        ax.set_title("stepper period histogram")
-        fig.suptitle(name)
-        fig.tight_layout()
-        fig.savefig(out / f"{name}.png", dpi=100)
-        plt.close(fig)
+    draw_figures([(out / f"{name}.png", name, m, st) for name, m, st in results])
     return out / "report.md"

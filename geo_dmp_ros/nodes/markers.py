@@ -11,6 +11,8 @@ All in one frame (``world``); lifetime 0 (until replaced).
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point
@@ -19,8 +21,10 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from ..core import quaternion as quat
-from ..core.surface_mesh import SurfaceMesh
 from .conversions import stamp_from_ns
+
+if TYPE_CHECKING:  # (a hint only: the controller, which draws the tool, need not import scipy)
+    from ..core.surface_mesh import SurfaceMesh
 
 #: Force arrow length per newton, m/N (20 N: a 10 cm arrow).
 FORCE_ARROW_SCALE = 0.005
