@@ -182,11 +182,17 @@ def test_limits_trip_a_safe_retract(cell) -> None:
     p, q, f = grinder.p_surface.copy(), grinder.q, grinder.fn
     x = r0[:, 0]
     n_cmd = len(probe.cmds)
-    # 8 mm a set-point (1 m/s at the stream's 125 Hz), by count and not by time: timed, a stall
+    # 8 mm a set-point stamped 8 ms apart (1 m/s), by count and not by time, both: timed, a stall
     # of this process made the whole 40 mm one step whose stamps said under 0.5 m/s, and the arm
-    # went after it until the force tripped (78 N, in the suite).
-    steps = itertools.count(1)
-    probe.stream(lambda t: (p + min(next(steps) * 0.008, 0.04) * x, q, f))
+    # went after it until the force tripped (78 N, in the suite); stamped when sent, stalls of
+    # 16 ms and more between the sends did the same (86 N, in the suite).
+    steps, t0 = itertools.count(1), time.time_ns()
+
+    def runaway(_t: float) -> tuple[np.ndarray, np.ndarray, float, int]:
+        k = next(steps)
+        return p + min(k * 0.008, 0.04) * x, q, f, t0 + k * 8_000_000
+
+    probe.stream(runaway)
     _retracted(probe, p0, r0[:, 2], "max_cartesian_speed")
     probe.stream(None)
     ok, why = command_stream_ok(probe.cmds[n_cmd:], MAX_STEP)

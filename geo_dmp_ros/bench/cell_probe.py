@@ -30,8 +30,9 @@ from ..nodes.spinning import spin_for, spin_until
 
 CONTROLLER = "impedance_controller"
 
-#: A set-point: (position (3,) m, quaternion wxyz (4,), desired normal force N), or None = send nothing.
-Setpoint = tuple[np.ndarray, np.ndarray, float]
+#: A set-point: (position (3,) m, quaternion wxyz (4,), desired normal force N), or None = send
+#: nothing; a fourth element, when there, is its header stamp (ns; default: the wall clock when sent).
+Setpoint = tuple[np.ndarray, np.ndarray, float] | tuple[np.ndarray, np.ndarray, float, int]
 
 
 def _param_value(value: Any) -> ParameterValue:
@@ -174,7 +175,7 @@ class CellProbe:
             if fn is not None:
                 sp = fn(time.monotonic() - t0)
                 if sp is not None:
-                    self.publish(sp[0], sp[1], sp[2])
+                    self.publish(sp[0], sp[1], sp[2], stamp_ns=sp[3] if len(sp) > 3 else None)
             nxt += period
             delay = nxt - time.monotonic()
             if delay > 0:
