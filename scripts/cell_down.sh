@@ -22,6 +22,13 @@ alive() {  # the PIDs of the PID files still running
     if running "$(cat "$f")" "$(basename "$f" .pid)"; then cat "$f"; else rm -f "$f"; fi
   done
 }
+names() {  # the nodes of the PID files still running, by name
+  local f out=()
+  for f in "$pid_dir"/*.pid; do
+    [ -f "$f" ] && running "$(cat "$f")" "$(basename "$f" .pid)" && out+=("$(basename "$f" .pid)")
+  done
+  echo "${out[*]}"
+}
 wait_gone() {  # wait_gone SECONDS: until no node runs; fails on timeout
   local end=$(( $(date +%s%N) + $1 * 1000000000 ))
   while [ -n "$(alive)" ]; do
@@ -35,7 +42,7 @@ pids=$(alive)
 for sig in INT TERM KILL; do
   pids=$(alive)
   [ -n "$pids" ] || break
-  [ "$sig" = INT ] || echo "cell_down: sending SIG$sig to $(echo $pids)" >&2
+  [ "$sig" = INT ] || echo "cell_down: sending SIG$sig to $(echo $pids) ($(names))" >&2
   kill -s "$sig" $pids 2>/dev/null || true
   case $sig in INT) wait_gone 5 ;; TERM) wait_gone 3 ;; KILL) wait_gone 2 ;; esac || true
 done

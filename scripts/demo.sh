@@ -231,10 +231,16 @@ cells+=("$run")
 # of 2.4 deg in one recording, demoV3, whose geo reproduction then stalled).
 "$s/cell_up.sh" "$run" --part chamfer --tool pen --domain "$domain" --record-topics "$topics" "${lockstep[@]}" \
   --with dmp_stepper --with-param dmp_stepper:method:=geo --with-param "dmp_stepper:demo_bag:=$demo_bag" \
-  --with-param dmp_stepper:tool_frame:=tool_pen_tcp
+  --with-param dmp_stepper:tool_frame:=tool_pen_tcp &
+up_pid=$!
+# The tool starts beside the cell's start-up, once its env.sh is written, and waits for the
+# stepper's services: started after it, its Python start-up and its discovery of the cell's
+# nodes took 6 s before the first hover (demoC1).
+while [ ! -s "$run/env.sh" ] && kill -0 "$up_pid" 2> /dev/null; do sleep 0.1; done
+[ -s "$run/env.sh" ] || { wait "$up_pid" || true; say "   the chamfer cell did not come up"; exit 1; }
 # The tool records each hover and pass itself ('METHOD: recording to PATH') and says how each
 # ended ('METHOD: reproduced: ...' or 'METHOD: FAILED: ...'); its stderr also goes to a file.
-say "   reproducing with geo"
+say "   reproducing with geo (the cell coming up)"
 declare -A chamfer_bag=()
 ( source "$run/env.sh"
   exec python -m geo_dmp_ros.tools.reproduce_in_cell --demo-bag "$demo_bag" --stepper /dmp_stepper \
@@ -252,6 +258,7 @@ declare -A chamfer_bag=()
     *) echo "   $line" >&2 ;;
   esac
 done || true  # a failed reproduction is in failed (the tool exits 1)
+wait "$up_pid" || { say "   the chamfer cell did not come up (see $run/logs/)"; exit 1; }
 for method in geo quat; do  # one the tool never reported on (it died, or the cell did)
   [ -d "$ccell/grinds/$method" ] || [[ " ${failed[*]} " == *" chamfer_$method="* ]] \
     || failed+=(--failed "chamfer_$method=$(reason_of "$run/reproduce.stderr")")

@@ -89,7 +89,9 @@ def _each_method(args: argparse.Namespace, first: PoseStamped) -> int:
             try:
                 if i:
                     restart_cell(node, args.sim, args.controller)
-                set_parameter(node, args.stepper, "method", method, 30.0)
+                # (60 s: the first call may wait for the cell's start-up, as scripts/demo.sh starts
+                # this beside it; cell_up.sh gives the nodes as long.)
+                set_parameter(node, args.stepper, "method", method, 60.0)
                 out = reproduce_with(node, first, args.stepper, args.tool_frame, done_timeout=args.timeout,
                                      recorder=args.recorder if args.record else None,
                                      on_record=lambda bag, m=method: print(f"{m}: recording to {bag}", flush=True))
