@@ -15,19 +15,14 @@ running() {  # running PID NAME: the process exists, is no zombie, and runs NAME
   st=$(awk '/^State:/ {print $2}' "/proc/$1/status" 2>/dev/null) || return 1
   [ -n "$st" ] && [ "$st" != Z ] && tr '\0' ' ' < "/proc/$1/cmdline" 2>/dev/null | grep -q -- "$2"
 }
-alive() {  # the PIDs of the PID files still running
+alive() {  # the PIDs of the PID files still running (alive names: their nodes' names)
   local f
   for f in "$pid_dir"/*.pid; do
     [ -f "$f" ] || continue
-    if running "$(cat "$f")" "$(basename "$f" .pid)"; then cat "$f"; else rm -f "$f"; fi
+    if running "$(cat "$f")" "$(basename "$f" .pid)"; then
+      if [ "${1:-}" = names ]; then basename "$f" .pid; else cat "$f"; fi
+    else rm -f "$f"; fi
   done
-}
-names() {  # the nodes of the PID files still running, by name
-  local f out=()
-  for f in "$pid_dir"/*.pid; do
-    [ -f "$f" ] && running "$(cat "$f")" "$(basename "$f" .pid)" && out+=("$(basename "$f" .pid)")
-  done
-  echo "${out[*]}"
 }
 wait_gone() {  # wait_gone SECONDS: until no node runs; fails on timeout
   local end=$(( $(date +%s%N) + $1 * 1000000000 ))
@@ -42,7 +37,7 @@ pids=$(alive)
 for sig in INT TERM KILL; do
   pids=$(alive)
   [ -n "$pids" ] || break
-  [ "$sig" = INT ] || echo "cell_down: sending SIG$sig to $(echo $pids) ($(names))" >&2
+  [ "$sig" = INT ] || echo "cell_down: sending SIG$sig to $(echo $pids) ($(echo $(alive names)))" >&2
   kill -s "$sig" $pids 2>/dev/null || true
   case $sig in INT) wait_gone 5 ;; TERM) wait_gone 3 ;; KILL) wait_gone 2 ;; esac || true
 done

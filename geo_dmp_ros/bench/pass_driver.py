@@ -19,7 +19,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from ..nodes.controller_status import CONTROLLER_STATUS_QOS, controller_fault
+from ..nodes.controller_status import ControllerFaultWatch
 from ..nodes.qos import latched
 from ..nodes.status import Status, status_collector
 from .cell_subscriber import SUBSCRIBED, SUBSCRIBER_NODE
@@ -68,18 +68,8 @@ class PassDriver:
         self.alive = alive
         self.stepper, self.recorder, self.controller = stepper, recorder, controller
         self.statuses: list[Status] = []
-        self.controller_fault = ""  # the controller's latest fault ("state: reason"), "" while none
-        self._fault_since = 0.0
         self.node.create_subscription(String, f"/{stepper}/status", status_collector(self.statuses), _LATCHED)
-        self.node.create_subscription(String, f"/{controller}/status", self._on_controller, CONTROLLER_STATUS_QOS)
-
-    def _on_controller(self, msg: String) -> None:
-        fault = controller_fault(msg.data)
-        if fault is None:
-            return
-        if fault[0] and not self.controller_fault:
-            self._fault_since = time.monotonic()
-        self.controller_fault = f"{fault[0]}: {fault[1]}" if fault[0] else ""
+        self._controller_watch = ControllerFaultWatch(self.node, f"/{controller}/status")
 
     def _check_alive(self) -> None:
         dead = self.alive()
@@ -201,8 +191,9 @@ class PassDriver:
                         return True
                 # A stepper that does not watch the controller would wait for a retracted arm
                 # (phase stopping) until the timeout: give it FAULT_GRACE s to end the pass.
-                if self.controller_fault and time.monotonic() - self._fault_since > FAULT_GRACE:
-                    raise PassFailed(f"{self.controller} reported {self.controller_fault!r} and "
+                fault = self._controller_watch.fault()
+                if fault and time.monotonic() - self._controller_watch.since > FAULT_GRACE:
+                    raise PassFailed(f"{self.controller} reported {fault!r} and "
                                      f"{self.stepper} did not end the pass within {FAULT_GRACE:g} s")
                 return False
 

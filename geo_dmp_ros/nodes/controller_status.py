@@ -108,6 +108,11 @@ class ControllerFaultWatch:
         return f"{state}: {reason}" if state else ""
 
     @property
+    def since(self) -> float:
+        """When (``clock`` s) the current status came."""
+        return self._received
+
+    @property
     def heard(self) -> bool:
         """Whether any status has come (the controller's history included)."""
         return self._newest_ns >= 0

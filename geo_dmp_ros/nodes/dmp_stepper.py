@@ -573,7 +573,7 @@ class DmpStepper(Node):
         with self._cv:
             run = self._run if self._streaming else None
         if run is not None and not run.stop.is_set():
-            run.controller_fault = f"{reason} (state {state} on {self._controller.subscription.topic_name})"
+            run.controller_fault = self._controller_said(state, reason)
             run.stopped_by = "the controller's fault"
             run.stop.set()
 
@@ -582,10 +582,14 @@ class DmpStepper(Node):
         if self._controller is None:
             return ""
         state, reason = self._controller.fault_state()
-        topic = self._controller.subscription.topic_name
-        if not state or self.count_publishers(topic) == 0:
+        if not state or self.count_publishers(self._controller.subscription.topic_name) == 0:
             return ""  # (a fault latched by a controller that is gone: a new one publishes its own state)
-        return f"{reason} (state {state} on {topic})"
+        return self._controller_said(state, reason)
+
+    def _controller_said(self, state: str, reason: str) -> str:
+        """A controller fault as this node reports it: "<reason> (state <state> on <topic>)"."""
+        assert self._controller is not None
+        return f"{reason} (state {state} on {self._controller.subscription.topic_name})"
 
     # -- learning -------------------------------------------------------------------------------
 
