@@ -23,9 +23,10 @@ Topics (relative names)
   restart from the measured joints holding the current pose; refused while the sensors are
   stale.
 
-What happens when things go wrong (docs/faults.md): every input is checked at the boundary
-(:mod:`geo_dmp_ros.robot.safety`; rejected messages are counted per topic and reason and
-change nothing), the watchdogs and limits run each cycle (:class:`~geo_dmp_ros.robot.safety.
+What happens when things go wrong (docs/faults.md): every input the cycle uses is checked at
+the boundary (:mod:`geo_dmp_ros.robot.safety`; rejected messages are counted per topic and
+reason and change nothing; of the joint states that came since the last wake-up only the newest
+is read), the watchdogs and limits run each cycle (:class:`~geo_dmp_ros.robot.safety.
 Supervisor`, :mod:`geo_dmp_ros.robot.control_law`), and the last gate before a joint command
 keeps it finite, inside the joint limits and within ``1.5 qd_max / rate`` of the previous one.
 
@@ -463,8 +464,8 @@ class ImpedanceController(Node):
         self._publish_status()
 
     def _joints_in(self, stamp_ns: int, names: Sequence[str], position: Sequence[float],
-                   velocity: Sequence[float], t: float, now: float) -> bool:
-        """Accept a joint state; True when its stamp says a cycle is due. ``t`` is the
+                   velocity: Sequence[float], t: float, now: float) -> tuple[bool, bool]:
+        """Accept a joint state: (accepted, whether its stamp makes a cycle due). ``t`` is the
         watchdogs' time of its arrival, ``now`` the :meth:`_now` its stamp is checked against
         (read once per batch: the clock costs more than the check)."""
         try:
@@ -478,16 +479,16 @@ class ImpedanceController(Node):
             safety.check_stamp(stamp_ns * 1e-9, now, self.supervisor.params.max_stamp_age)
         except safety.Rejected as rej:
             self._reject("joint_states", rej)
-            return False
+            return False, False
         self._q, self._qd = q, _velocities(names, velocity, len(position), self.profile.joint_names)
         self.supervisor.on_joint_state(t)
         if self.tick_source != "joint_states":
-            return False
+            return True, False
         # Lockstep: the cycles are on the simulated time's grid of 1/rate, where the driver waits.
         due = (lockstep_cycle_due if self.lockstep else cycle_due)(stamp_ns, self._tick_stamp_ns, self.rate)
         if due:
             self._tick_stamp_ns = stamp_ns
-        return due
+        return True, due
 
     def _wrench_in(self, stamp_ns: int, frame: str, wrench: Sequence[float], t: float, now: float) -> None:
         if self.lockstep and self._sim_seen == -math.inf:
@@ -542,7 +543,7 @@ class ImpedanceController(Node):
     # -- legacy_io: one executor callback per message -------------------------------------------
     def _on_joints_msg(self, msg: JointState) -> None:
         if self._joints_in(conv.stamp_to_ns(msg.header.stamp), msg.name, msg.position, msg.velocity,
-                           time.monotonic(), self._now()):
+                           time.monotonic(), self._now())[1]:
             self._tick()
 
     def _on_wrench_msg(self, msg: WrenchStamped) -> None:
@@ -602,13 +603,22 @@ class ImpedanceController(Node):
         if ready:
             batch = self._in_joints.drain()
             stamps_now = self._now()  # after the take: every stamp taken is before it
-            for data in batch:
+            # Free running, the newest state is the one the cycle uses and the one whose stamp
+            # says whether a cycle is due: the older ones of the batch are dropped unread
+            # (decoding and checking all eight of a cycle cost about as much as its law), and a
+            # refused newest one falls back to the one before it. Lockstep reads every one: the
+            # cycle is due on the grid's stamp, which need not be the newest before the driver
+            # waits for commands.
+            for data in (batch if self.lockstep else reversed(batch)):
                 try:
                     sec, nsec, names, pos, vel = self._read_joints(data)
                 except ValueError as exc:
                     self._reject("joint_states", safety.Rejected("malformed", str(exc)))
                     continue
-                due = self._joints_in(sec * 1_000_000_000 + nsec, names, pos, vel, now, stamps_now) or due
+                accepted, due_here = self._joints_in(sec * 1_000_000_000 + nsec, names, pos, vel, now, stamps_now)
+                due = due or due_here
+                if accepted and not self.lockstep:
+                    break
         if self.tick_source == "timer":
             due = now - self._last_tick >= 1.0 / self.rate - 2e-4
         if due:
