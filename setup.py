@@ -37,6 +37,8 @@ setup(
         "mujoco==4.0.1",
         "rosbags>=0.10",
         "mcap>=1.2",
+        "zstandard>=0.21",  # MCAP chunk compression (io/mcap_writer.py)
+        "lz4>=4",
         "mcap-ros2-support>=0.5",
         "matplotlib>=3.7",
         "PyYAML>=6",

@@ -13,6 +13,11 @@ hold a chunk back). A SIGKILL therefore loses at most about ``chunk_period`` of 
 is readable with :func:`geo_dmp_ros.io.bag_recover.recover_bag`. ``metadata.yaml`` is written
 only by :meth:`BagWriter.close` (atomically: temporary file, fsync, rename), so its presence
 means the bag was closed completely. ROS-free: the messages arrive already serialized.
+
+The MCAP file is written by :class:`geo_dmp_ros.io.mcap_writer.McapWriter` (about a
+microsecond of Python per message in batches, against about ten in the mcap package's
+``Writer``); a recorder passes what it has queued to :meth:`BagWriter.write_many`, one lock
+acquisition per batch.
 """
 from __future__ import annotations
 
@@ -23,16 +28,16 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import yaml
-from mcap.writer import CompressionType, Writer
 from rosbags.interfaces import Qos
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from .atomic_file import write_text_atomic
+from .mcap_writer import COMPRESSIONS, McapWriter
 
 #: rosbag2 metadata format version written here (Jazzy).
 BAG_VERSION = 9
@@ -40,7 +45,6 @@ BAG_VERSION = 9
 DEFAULT_CHUNK_PERIOD = 0.25
 #: Default size at which a chunk is written out regardless of age, bytes.
 DEFAULT_CHUNK_SIZE = 1024 * 1024
-_COMPRESSION = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}
 _TYPENAME = re.compile(r"^[A-Za-z][\w]*/msg/[A-Za-z][\w]*$")
 
 _TYPESTORE: Typestore | None = None
@@ -77,7 +81,6 @@ class _Topic:
     rihs01: str
     qos: list[Qos]
     serialization_format: str
-    count: int = 0
 
 
 @dataclass
@@ -108,8 +111,8 @@ class BagSummary:
 class BagWriter:
     """Write a rosbag2 v9 bag with MCAP storage from serialized CDR messages.
 
-    Thread-safe: a recorder may call :meth:`write` from several executor threads and
-    :meth:`flush_if_due` from a timer.
+    Thread-safe: a recorder may call :meth:`write` / :meth:`write_many` from several threads
+    and :meth:`flush_if_due` from a timer.
 
     Parameters
     ----------
@@ -149,8 +152,8 @@ class BagWriter:
             raise ValueError(f"chunk_period must be > 0 s, got {chunk_period!r}")
         if not chunk_size > 0:
             raise ValueError(f"chunk_size must be > 0 bytes, got {chunk_size!r}")
-        if compression not in _COMPRESSION:
-            raise ValueError(f"compression must be one of {sorted(_COMPRESSION)}, got {compression!r}")
+        if compression not in COMPRESSIONS:
+            raise ValueError(f"compression must be one of {sorted(COMPRESSIONS)}, got {compression!r}")
         self.path = Path(path)
         if self.path.exists():
             raise FileExistsError(f"{self.path}: exists already, not overwriting")
@@ -162,15 +165,18 @@ class BagWriter:
         self._custom_data = dict(custom_data or {})
         self._lock = threading.Lock()
         self._stream = open(self.mcap_path, "xb")
-        self._writer = Writer(self._stream, chunk_size=int(chunk_size), compression=_COMPRESSION[compression])
-        self._writer.start(profile="ros2", library="geo_dmp_ros bag_writer (mcap-python)")
+        try:
+            self._writer = McapWriter(self._stream, chunk_size=int(chunk_size), compression=compression,
+                                      profile="ros2", library="geo_dmp_ros bag_writer")
+        except BaseException:
+            self._stream.close()
+            raise
         self._schemas: dict[str, int] = {}
         self._topics: dict[str, _Topic] = {}
-        self._by_channel: dict[int, _Topic] = {}
-        self._pending = 0  # messages in the open chunk
-        self._pending_since = 0.0  # monotonic time of the first of them
-        self._start_ns: int | None = None
-        self._end_ns = 0
+        # The open chunk (numbered by the chunks written before it) and the monotonic time its
+        # first message was written.
+        self._timed_chunk = -1
+        self._pending_since = 0.0
         self._closed = False
 
     # -- topics -------------------------------------------------------------------------------
@@ -229,9 +235,7 @@ class BagWriter:
                 schema_id,
                 {"offered_qos_profiles": qos_to_yaml(offered_qos), "topic_type_hash": rihs01},
             )
-            info = _Topic(name, msgtype, channel_id, rihs01, list(offered_qos), serialization_format)
-            self._topics[name] = info
-            self._by_channel[channel_id] = info
+            self._topics[name] = _Topic(name, msgtype, channel_id, rihs01, list(offered_qos), serialization_format)
         return channel_id
 
     def channel_id(self, topic: str) -> int:
@@ -252,7 +256,12 @@ class BagWriter:
     @property
     def counts(self) -> dict[str, int]:
         """Messages written so far per topic."""
-        return {t.name: t.count for t in self._topics.values()}
+        with self._lock:
+            return self._counts_locked()
+
+    def _counts_locked(self) -> dict[str, int]:
+        per_channel = self._writer.statistics().channel_message_counts
+        return {t.name: per_channel.get(t.channel_id, 0) for t in self._topics.values()}
 
     # -- messages -----------------------------------------------------------------------------
 
@@ -275,34 +284,53 @@ class BagWriter:
         log_time_ns : int
             Receive time, nanoseconds since the epoch (rosbag2's ``recv_timestamp``).
         publish_time_ns : int, optional
-            Send time, nanoseconds; defaults to the receive time.
+            Send time, nanoseconds; defaults to the receive time (so does a value <= 0).
         sequence : int
-            Publisher sequence number, if known.
+            Publisher sequence number, if known (stored modulo 2**32).
 
         Raises
         ------
         ValueError
-            On an unknown channel id or a negative time.
+            On an unknown channel id, a negative time, or a closed bag.
         """
-        if log_time_ns < 0:
-            raise ValueError(f"log time must be >= 0 ns, got {log_time_ns}")
-        pub = log_time_ns if publish_time_ns is None or publish_time_ns <= 0 else publish_time_ns
+        self.write_many(((channel_id, data, log_time_ns, publish_time_ns, sequence),))
+
+    def write_many(self, items: Iterable[Sequence[Any]]) -> None:
+        """Append serialized messages, in order, under one lock acquisition.
+
+        Each item is as :meth:`write`'s arguments; the chunk-period rule is checked once per call
+        (a recorder passes what it has queued since its last call).
+
+        Parameters
+        ----------
+        items : iterable of (channel_id, data, log_time_ns, publish_time_ns, sequence)
+            ``data`` bytes-like (copied); times in nanoseconds since the epoch, publish time
+            ``None`` or <= 0 for "same as the log time"; sequence stored modulo 2**32.
+
+        Raises
+        ------
+        ValueError
+            On an unknown channel id, a negative (or 64-bit-overflowing) time, a malformed item,
+            or a closed bag. The messages before the bad item are written (they count, and
+            reach the file like any others); the bad one and those after it are not.
+        TypeError
+            If an item's data is not bytes-like (same rule: the ones before it are kept).
+        """
         with self._lock:
-            self._check_open()
-            info = self._by_channel.get(channel_id)
-            if info is None:
-                raise ValueError(f"unknown channel id {channel_id}")
-            self._writer.add_message(channel_id, int(log_time_ns), bytes(data), int(pub), int(sequence) & 0xFFFFFFFF)
-            info.count += 1
-            if self._start_ns is None or log_time_ns < self._start_ns:
-                self._start_ns = int(log_time_ns)
-            self._end_ns = max(self._end_ns, int(log_time_ns))
-            now = time.monotonic()
-            if self._pending == 0:
-                self._pending_since = now
-            self._pending += 1
-            if now - self._pending_since >= self._chunk_period:
-                self._flush_locked()
+            if self._closed:
+                raise ValueError(f"{self.path}: bag is closed")
+            writer = self._writer
+            try:
+                writer.add_messages(items)
+            finally:
+                # Also after a bad item: what was written before it follows the usual rules.
+                if writer.open_chunk_size:
+                    now = time.monotonic()
+                    if writer.chunk_count != self._timed_chunk:  # the open chunk began in this call
+                        self._timed_chunk = writer.chunk_count
+                        self._pending_since = now
+                    elif now - self._pending_since >= self._chunk_period:
+                        writer.flush()
 
     def flush_if_due(self) -> bool:
         """Write out the open chunk if its oldest message is ``chunk_period`` old.
@@ -313,22 +341,18 @@ class BagWriter:
             True if a chunk was written out.
         """
         with self._lock:
-            if self._closed or self._pending == 0:
+            if self._closed or self._writer.open_chunk_size == 0:
                 return False
             if time.monotonic() - self._pending_since < self._chunk_period:
                 return False
-            self._flush_locked()
+            self._writer.flush()  # the chunk and its message indexes, then the stream
             return True
 
     def flush(self) -> None:
         """Write out the open chunk now and flush the file to the kernel."""
         with self._lock:
             if not self._closed:
-                self._flush_locked()
-
-    def _flush_locked(self) -> None:
-        self._writer.flush()  # finalizes the chunk (+ message index) and flushes the stream
-        self._pending = 0
+                self._writer.flush()
 
     def _check_open(self) -> None:
         if self._closed:
@@ -342,11 +366,12 @@ class BagWriter:
         Safe to call twice; the second call only returns the summary.
         """
         with self._lock:
-            summary = BagSummary(self.path, self.counts, self._start_ns or 0, self._end_ns)
+            stats = self._writer.statistics()
+            summary = BagSummary(self.path, self._counts_locked(), stats.message_start_time, stats.message_end_time)
             if self._closed:
                 return summary
             self._closed = True
-            info = self._metadata()
+            info = self._metadata(summary)
             try:
                 self._writer.flush()
                 self._writer.add_metadata(
@@ -363,14 +388,13 @@ class BagWriter:
             )
             return summary
 
-    def _metadata(self) -> dict[str, Any]:
-        start = self._start_ns or 0
-        duration = max(0, self._end_ns - start)
+    def _metadata(self, summary: BagSummary) -> dict[str, Any]:
         return build_metadata(
             [self.mcap_path.name],
-            [(t.name, t.msgtype, t.serialization_format, t.qos, t.rihs01, t.count) for t in self._topics.values()],
-            start,
-            duration,
+            [(t.name, t.msgtype, t.serialization_format, t.qos, t.rihs01, summary.counts[t.name])
+             for t in self._topics.values()],
+            summary.start_ns,
+            max(0, summary.end_ns - summary.start_ns),
             self._custom_data,
         )
 

@@ -92,6 +92,8 @@ DEFAULT_TOPICS = ["joint_states", "ft_sensor/wrench", "tool_pose"]
 POLL_PERIOD = 0.005
 #: Taken but unwritten data beyond this (a disk stalled for minutes) is dropped and counted.
 MAX_QUEUED_BYTES = 512 * 1024 * 1024
+#: Queued messages handed to the bag per write_many call (one lock acquisition each).
+WRITE_BATCH = 512
 
 
 def message_class(type_name: str) -> Any:
@@ -388,6 +390,9 @@ class DemoRecorder(Node):
                 latched = s.latched
                 # A latched topic's state at the bag's start: its last message, written with the
                 # bag's start time once per bag (before the topic's first message in the bag).
+                if recording and not latched:
+                    queued += self._take_recording(sub, writer, channel)
+                    continue
                 replay = None
                 if latched and recording and s.replayed is not writer:
                     s.replayed, replay = writer, s.last
@@ -422,6 +427,34 @@ class DemoRecorder(Node):
             if queued:
                 self._have_data.set()
 
+    def _take_recording(self, sub: Any, writer: BagWriter, channel: int) -> int:
+        """The common case of :meth:`_take_all` (a stream, not latched, while recording): every
+        waiting message queued, in one handle context; the number queued. Its own loop because it
+        runs for every message of every 1 kHz stream."""
+        out: list[tuple[bytes, dict[str, Any]]] = []
+        handle, msg_type = sub.handle, sub.msg_type
+        take = handle.take_message
+        with handle:
+            while True:
+                taken = take(msg_type, True)
+                if taken is None:
+                    break
+                out.append(taken)
+        start_ns, queue = self._start_ns, self._queue
+        queued = 0
+        for data, info in out:
+            recv = info.get("received_timestamp") or time.time_ns()
+            if recv < start_ns:
+                continue  # waited in the DDS history from before the demonstration started
+            if self._bytes_in - self._bytes_out > MAX_QUEUED_BYTES:
+                self._overflow += 1  # the disk has stalled for long: count, never block
+                continue
+            queue.append((writer, channel, data, recv, info.get("source_timestamp") or recv,
+                          info.get("publication_sequence_number") or 0))
+            self._bytes_in += len(data)
+            queued += 1
+        return queued
+
     def _enqueue(self, writer: BagWriter, channel: int, data: bytes, recv: int, src: int, seq: int) -> int:
         """Queue one message for the writer thread (caller holds ``self._take_lock``); 1 if queued."""
         if self._bytes_in - self._bytes_out > MAX_QUEUED_BYTES:
@@ -432,21 +465,28 @@ class DemoRecorder(Node):
         return 1
 
     def _write_queued(self) -> None:
-        """Write the queued messages of the open bag (caller holds ``self._lock``)."""
+        """Write the queued messages of the open bag (caller holds ``self._lock``), up to
+        ``WRITE_BATCH`` per :meth:`BagWriter.write_many` call."""
         current = self._writer
-        while True:
+        queue = self._queue
+        while queue:
+            batch = []
+            size = 0
+            while queue and len(batch) < WRITE_BATCH:
+                item = queue.popleft()  # (writer, channel, data, recv, src, seq)
+                size += len(item[2])
+                if item[0] is current:
+                    batch.append(item[1:])
+                # else: taken just after its bag was closed
+            self._bytes_out += size
+            if not batch:
+                continue
             try:
-                writer, channel, data, recv, src, seq = self._queue.popleft()
-            except IndexError:
-                break
-            self._bytes_out += len(data)
-            if writer is not current:
-                continue  # taken just after its bag was closed
-            try:
-                writer.write(channel, data, recv, src, seq)
+                current.write_many(batch)
             except (OSError, ValueError) as exc:
-                # Disk full or similar: keep what was written, stop instead of failing per message.
-                self.get_logger().error(f"writing {writer.path} failed ({exc}); closing the bag")
+                # Disk full or similar: keep what was written (write_many keeps the messages before
+                # a bad one), stop instead of failing per message.
+                self.get_logger().error(f"writing {current.path} failed ({exc}); closing the bag")
                 self._close_locked()
                 return
         if current is not None:
