@@ -185,8 +185,10 @@ def test_replay_into_recorder_gives_same_bag(tmp_path: Path, ros_domain: int) ->
     plog, rlog = tmp_path / "player.log", tmp_path / "rec.log"
     rec = start_node("demo_recorder", ros_domain, {"output_dir": str(tmp_path / "out"), "reliability": "reliable"},
                      rlog)
+    # wait_for_subscribers: play only once every topic's publisher has matched the recorder (a
+    # fixed wait after the graph showed both lost every message once, under the suite's load).
     player = start_node("bag_player", ros_domain, {"bag": str(src), "start_paused": True, "reliability": "reliable",
-                                                   "exit_when_done": True}, plog)
+                                                   "exit_when_done": True, "wait_for_subscribers": 1}, plog)
     probe = Probe(ros_domain)
     try:
         topics = ["/ft_sensor/wrench", "/joint_states", "/tool_pose"]
@@ -195,7 +197,6 @@ def test_replay_into_recorder_gives_same_bag(tmp_path: Path, ros_domain: int) ->
                 any(e.node_name == "demo_recorder" for e in probe.node.get_subscriptions_info_by_topic(t))
                 and probe.node.get_publishers_info_by_topic(t) for t in topics
             ), 20.0)
-        probe.spin_until(lambda: False, 0.5)  # let the player's publishers match the recorder
         out = bag_path_of(probe.call("/demo_recorder/start"))
         assert probe.call("/bag_player/play").success
         code = wait_exit(player, 20.0)  # exit_when_done: leaves after the last message
