@@ -29,18 +29,16 @@ from mcap.records import ChunkIndex
 from mcap.summary import Summary
 from numpy.typing import NDArray
 
-_MAGIC_LEN = 8
+from .mcap_records import MAGIC, MESSAGE_INDEX_HEAD, OP_CHUNK, OP_DATA_END, OP_MESSAGE, OP_MESSAGE_INDEX, RECORD, U64
+
+_MAGIC_LEN = len(MAGIC)
 _FOOTER = struct.Struct("<BQQQI")  # opcode, length, summary_start, summary_offset_start, crc
-_RECORD = struct.Struct("<BQ")  # opcode, length of the body that follows
 _CHANNEL = struct.Struct("<H")
 _CHUNK = struct.Struct("<QQQII")  # start, end, uncompressed size, uncompressed crc, compression length
-_INDEX = struct.Struct("<BQHI")  # message index: opcode, length, channel_id, byte length of its entries
-_U64 = struct.Struct("<Q")
 #: A Message record's opcode, length and fixed fields; its data follow.
 _HEAD = np.dtype([("op", "u1"), ("length", "<u8"), ("channel", "<u2"), ("sequence", "<u4"),
                   ("log_time", "<u8"), ("publish_time", "<u8")])
-_FIXED = _HEAD.itemsize - _RECORD.size  # bytes of a Message body before its data
-_OP_MESSAGE, _OP_CHUNK, _OP_INDEX, _OP_DATA_END = 0x05, 0x06, 0x07, 0x0F
+_FIXED = _HEAD.itemsize - RECORD.size  # bytes of a Message body before its data
 _BATCH = 1 << 16  # message headers gathered at a time
 
 
@@ -168,12 +166,12 @@ def _indexed_chunks(fh: BinaryIO, summary: Summary, number: Mapping[int, int]) -
         fh.seek(start)
         blob = fh.read(ci.chunk_length + ci.message_index_length)
         where = f"chunk at byte {start}"
-        if len(blob) < ci.chunk_length or ci.chunk_length < _RECORD.size:
+        if len(blob) < ci.chunk_length or ci.chunk_length < RECORD.size:
             raise DamagedMcapError(f"{where}: truncated")
-        op, length = _RECORD.unpack_from(blob, 0)
-        if op != _OP_CHUNK or length != ci.chunk_length - _RECORD.size:
+        op, length = RECORD.unpack_from(blob, 0)
+        if op != OP_CHUNK or length != ci.chunk_length - RECORD.size:
             raise DamagedMcapError(f"{where}: not a chunk record as indexed (opcode {op:#04x}, length {length})")
-        records = _chunk_records(memoryview(blob)[_RECORD.size:ci.chunk_length], where)
+        records = _chunk_records(memoryview(blob)[RECORD.size:ci.chunk_length], where)
         segments.append(_indexed_messages(blob, ci, records, number) or _walk(records, number, where))
     return segments
 
@@ -189,13 +187,13 @@ def _indexed_messages(blob: bytes, ci: ChunkIndex, records: bytes, number: Mappi
         if cid not in number:
             continue
         at = file_offset - ci.chunk_start_offset
-        if not ci.chunk_length <= at <= len(blob) - _INDEX.size:
+        if not ci.chunk_length <= at <= len(blob) - MESSAGE_INDEX_HEAD.size:
             return None
-        op, length, channel, nbytes = _INDEX.unpack_from(blob, at)
-        if op != _OP_INDEX or channel != cid or nbytes % 16 or 2 + 4 + nbytes > length \
-                or at + _INDEX.size + nbytes > len(blob):
+        op, length, channel, nbytes = MESSAGE_INDEX_HEAD.unpack_from(blob, at)
+        if op != OP_MESSAGE_INDEX or channel != cid or nbytes % 16 or 2 + 4 + nbytes > length \
+                or at + MESSAGE_INDEX_HEAD.size + nbytes > len(blob):
             return None
-        entries = np.frombuffer(blob, dtype="<u8", count=nbytes // 8, offset=at + _INDEX.size).reshape(-1, 2)
+        entries = np.frombuffer(blob, dtype="<u8", count=nbytes // 8, offset=at + MESSAGE_INDEX_HEAD.size).reshape(-1, 2)
         if len(entries) and int(entries[:, 1].max()) > len(records) - _HEAD.itemsize:
             return None
         offsets.append(entries[:, 1].astype(np.int64))
@@ -206,8 +204,8 @@ def _indexed_messages(blob: bytes, ci: ChunkIndex, records: bytes, number: Mappi
     # Each must be a Message record of its channel, inside the chunk, none overlapping the next.
     head = _heads(np.frombuffer(records, dtype=np.uint8), at)
     length = head["length"].astype(np.int64)  # a damaged length >= 2**63 turns negative: refused
-    end = at + _RECORD.size + length
-    if not (np.all(head["op"] == _OP_MESSAGE) and np.array_equal(head["channel"], cid) and np.all(length >= _FIXED)
+    end = at + RECORD.size + length
+    if not (np.all(head["op"] == OP_MESSAGE) and np.array_equal(head["channel"], cid) and np.all(length >= _FIXED)
             and np.all(end <= len(records)) and np.all(end[:-1] <= at[1:])):
         return None
     lookup = np.zeros(1 << 16, dtype=np.int64)
@@ -245,18 +243,18 @@ def _read_linearly(fh: BinaryIO, number: Mapping[int, int]) -> list[_Segment]:
         pos = _MAGIC_LEN
         while pos < end:
             where = f"record at byte {pos}"
-            if pos + _RECORD.size > end:
+            if pos + RECORD.size > end:
                 raise DamagedMcapError(f"{where}: truncated")
-            op, length = _RECORD.unpack_from(mm, pos)
-            start, pos = pos, pos + _RECORD.size + length
+            op, length = RECORD.unpack_from(mm, pos)
+            start, pos = pos, pos + RECORD.size + length
             if pos > end:
                 raise DamagedMcapError(f"{where}: truncated ({length} bytes announced)")
-            if op == _OP_MESSAGE:
+            if op == OP_MESSAGE:
                 loose.append(mm[start:pos])
-            elif op == _OP_CHUNK:
+            elif op == OP_CHUNK:
                 close_loose()
-                segments.append(_walk(_chunk_records(memoryview(mm[start + _RECORD.size:pos]), where), number, where))
-            elif op == _OP_DATA_END:
+                segments.append(_walk(_chunk_records(memoryview(mm[start + RECORD.size:pos]), where), number, where))
+            elif op == OP_DATA_END:
                 break
         close_loose()
     return segments
@@ -268,10 +266,10 @@ def _chunk_records(body: memoryview, where: str) -> bytes:
         _, _, size, crc, name_len = _CHUNK.unpack_from(body, 0)
         name_end = _CHUNK.size + name_len
         compression = bytes(body[_CHUNK.size:name_end]).decode("utf-8")
-        (data_len,) = _U64.unpack_from(body, name_end)
+        (data_len,) = U64.unpack_from(body, name_end)
     except (struct.error, UnicodeDecodeError) as exc:
         raise DamagedMcapError(f"{where}: damaged chunk header ({exc})") from None
-    start = name_end + _U64.size
+    start = name_end + U64.size
     if start + data_len > len(body):
         raise DamagedMcapError(f"{where}: truncated ({data_len} bytes of records announced)")
     payload = body[start:start + data_len]
@@ -321,19 +319,19 @@ def _walk(records: bytes, number: Mapping[int, int], where: str) -> _Segment:
     numbers: list[int] = []
     offsets: list[int] = []
     size = 0
-    unpack_record, unpack_channel = _RECORD.unpack_from, _CHANNEL.unpack_from
+    unpack_record, unpack_channel = RECORD.unpack_from, _CHANNEL.unpack_from
     pos, end = 0, len(records)
     try:
         while pos < end:
             op, length = unpack_record(records, pos)
-            start, pos = pos, pos + _RECORD.size + length
+            start, pos = pos, pos + RECORD.size + length
             if pos > end:
                 raise DamagedMcapError(f"{where}: record at byte {start} of the records truncated")
-            if op != _OP_MESSAGE:
+            if op != OP_MESSAGE:
                 continue
             if length < _FIXED:
                 raise DamagedMcapError(f"{where}: message record of {length} bytes, too short")
-            k = number.get(unpack_channel(records, start + _RECORD.size)[0])
+            k = number.get(unpack_channel(records, start + RECORD.size)[0])
             if k is not None:
                 kept.append(records[start:pos])
                 numbers.append(k)

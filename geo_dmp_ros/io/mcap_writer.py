@@ -38,30 +38,25 @@ from typing import Any, BinaryIO, Callable, Iterable, Mapping, Sequence
 import lz4.frame
 import zstandard
 
-MAGIC = b"\x89MCAP0\r\n"
+from .mcap_records import (MAGIC, MESSAGE_INDEX_HEAD, OP_CHANNEL, OP_CHUNK, OP_CHUNK_INDEX, OP_DATA_END,
+                           OP_FOOTER, OP_HEADER, OP_MESSAGE, OP_MESSAGE_INDEX, OP_METADATA, OP_METADATA_INDEX,
+                           OP_SCHEMA, OP_STATISTICS, OP_SUMMARY_OFFSET, RECORD, U32, U64)
+
 #: Header ``library`` field written unless another is given.
 LIBRARY = "geo_dmp_ros mcap_writer"
 #: Chunk compressions: name accepted here -> name stored in the Chunk record.
 COMPRESSIONS = {"zstd": "zstd", "lz4": "lz4", "none": ""}
 
-OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_MESSAGE_INDEX = range(0x01, 0x08)
-OP_CHUNK_INDEX, OP_STATISTICS, OP_METADATA, OP_METADATA_INDEX = 0x08, 0x0B, 0x0C, 0x0D
-OP_SUMMARY_OFFSET, OP_DATA_END = 0x0E, 0x0F
-
-_RECORD = struct.Struct("<BQ")  # opcode, content length
 #: Message record: opcode, length, channel_id, sequence, log_time, publish_time; the data follow.
 _MESSAGE = struct.Struct("<BQHIQQ")
 _MESSAGE_BLANK = bytes(_MESSAGE.size)
-_MESSAGE_FIXED = _MESSAGE.size - _RECORD.size  # content bytes before the data (22)
+_MESSAGE_FIXED = _MESSAGE.size - RECORD.size  # content bytes before the data (22)
 _CHUNK_HEAD = struct.Struct("<QQQI")  # start, end, uncompressed size, uncompressed crc
-_MESSAGE_INDEX_HEAD = struct.Struct("<BQHI")  # opcode, length, channel_id, byte length of the entries
 _CHUNK_INDEX_HEAD = struct.Struct("<QQQQ")  # start, end, chunk offset, chunk length
 _STATISTICS_HEAD = struct.Struct("<QHIIIIQQ")
 _SUMMARY_OFFSET = struct.Struct("<BQBQQ")  # record opcode, length, group opcode, start, length
 _FOOTER_FIELDS = struct.Struct("<BQQQ")  # opcode, length, summary_start, summary_offset_start
 _U16_U64 = struct.Struct("<HQ")
-_U32 = struct.Struct("<I")
-_U64 = struct.Struct("<Q")
 _U64_PAIR = struct.Struct("<QQ")
 _BIG_ENDIAN = sys.byteorder == "big"  # array('Q') is native; MCAP is little-endian
 _MAX_ID = 0xFFFF
@@ -70,21 +65,21 @@ _MAX_TIME = 1 << 64
 
 def _string(text: str) -> bytes:
     raw = text.encode("utf-8")
-    return _U32.pack(len(raw)) + raw
+    return U32.pack(len(raw)) + raw
 
 
 def _string_map(entries: Mapping[str, str]) -> bytes:
     body = b"".join(_string(str(k)) + _string(str(v)) for k, v in entries.items())
-    return _U32.pack(len(body)) + body
+    return U32.pack(len(body)) + body
 
 
 def _u16_u64_map(entries: Iterable[tuple[int, int]]) -> bytes:
     body = b"".join(_U16_U64.pack(k, v) for k, v in entries)
-    return _U32.pack(len(body)) + body
+    return U32.pack(len(body)) + body
 
 
 def _record(opcode: int, content: bytes) -> bytes:
-    return _RECORD.pack(opcode, len(content)) + content
+    return RECORD.pack(opcode, len(content)) + content
 
 
 def _compressor(compression: str) -> Callable[[Any], bytes] | None:
@@ -207,7 +202,7 @@ class McapWriter:
         if schema_id > _MAX_ID:
             raise ValueError("too many schemas (an MCAP file holds at most 65535)")
         raw = bytes(data)
-        content = struct.pack("<H", schema_id) + _string(name) + _string(encoding) + _U32.pack(len(raw)) + raw
+        content = struct.pack("<H", schema_id) + _string(name) + _string(encoding) + U32.pack(len(raw)) + raw
         record = _record(OP_SCHEMA, content)
         self._write(record)
         self._schemas.append(record)
@@ -386,7 +381,7 @@ class McapWriter:
         self._check_writable()
         self._write_chunk()
         self._finished = True
-        self._write(_record(OP_DATA_END, _U32.pack(0)))  # data section CRC not computed
+        self._write(_record(OP_DATA_END, U32.pack(0)))  # data section CRC not computed
         summary_start = self._pos
         summary = bytearray()
         offsets = bytearray()
@@ -407,7 +402,7 @@ class McapWriter:
         summary += offsets
         footer = _FOOTER_FIELDS.pack(OP_FOOTER, 20, summary_start, summary_offset_start)
         crc = zlib.crc32(footer, zlib.crc32(summary))  # summary start through the footer's fields
-        self._write(bytes(summary) + footer + _U32.pack(crc) + MAGIC)
+        self._write(bytes(summary) + footer + U32.pack(crc) + MAGIC)
         self._stream.flush()
 
     # -- state --------------------------------------------------------------------------------
@@ -480,12 +475,12 @@ class McapWriter:
             if _BIG_ENDIAN:
                 flat.byteswap()
             raw = flat.tobytes()
-            indexes.append(_MESSAGE_INDEX_HEAD.pack(OP_MESSAGE_INDEX, 6 + len(raw), cid, len(raw)) + raw)
+            indexes.append(MESSAGE_INDEX_HEAD.pack(OP_MESSAGE_INDEX, 6 + len(raw), cid, len(raw)) + raw)
         assert start is not None  # a non-empty chunk holds a message
         payload = self._compress(buf) if self._compress is not None else bytes(buf)
         content_head = (_CHUNK_HEAD.pack(start, end, len(buf), zlib.crc32(buf)) + self._compression_field
-                        + _U64.pack(len(payload)))
-        head = _RECORD.pack(OP_CHUNK, len(content_head) + len(payload)) + content_head
+                        + U64.pack(len(payload)))
+        head = RECORD.pack(OP_CHUNK, len(content_head) + len(payload)) + content_head
         chunk_length = len(head) + len(payload)
         where, index_offsets = chunk_start + chunk_length, []
         for (cid, _), record in zip(counts, indexes):
@@ -499,7 +494,7 @@ class McapWriter:
         self._stream.flush()  # a complete chunk goes to the OS at once: a kill loses only the open one
         self._chunk_indexes.append(_record(OP_CHUNK_INDEX, (
             _CHUNK_INDEX_HEAD.pack(start, end, chunk_start, chunk_length) + _u16_u64_map(index_offsets)
-            + _U64.pack(len(message_index)) + self._compression_field + _U64_PAIR.pack(len(payload), len(buf))
+            + U64.pack(len(message_index)) + self._compression_field + _U64_PAIR.pack(len(payload), len(buf))
         )))
         for cid, n in counts:
             self._channel_counts[cid] = self._channel_counts.get(cid, 0) + n
