@@ -13,7 +13,6 @@ import io
 import random
 import shutil
 import struct
-import time
 import zlib
 from array import array
 from pathlib import Path
@@ -436,19 +435,28 @@ def test_write_many_with_a_bad_item_keeps_the_messages_before_it(tmp_path: Path)
     assert got == sorted((ids[c], log, d) for c, d, log, _, _ in msgs)
 
 
+class _Clock:
+    """A clock the test moves (BagWriter's ``clock``): the chunk period without sleeping."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
 def test_chunk_period_restarts_with_a_chunk_written_out_by_size(tmp_path: Path) -> None:
     """A call whose messages fill a chunk leaves an open chunk that holds only its own messages:
     its clock starts then, not with the earlier call's messages."""
-    bag = BagWriter(tmp_path / "p", chunk_period=1.0, chunk_size=5000)
+    clock = _Clock()
+    bag = BagWriter(tmp_path / "p", chunk_period=1.0, chunk_size=5000, clock=clock)
     _, msgs = _bag_messages(bag, 100)
     bag.write_many(msgs[:2])
-    time.sleep(0.6)
-    t = time.monotonic()
+    clock.t += 0.6
     bag.write_many(msgs[2:40])  # > 5000 bytes: the chunk with the first two goes out by size
-    time.sleep(0.6)
-    if time.monotonic() - t < 1.0:  # (a stalled machine could make the new chunk due too)
-        assert not bag.flush_if_due()
-    time.sleep(max(0.0, 1.05 - (time.monotonic() - t)))
+    clock.t += 0.6  # 1.2 s after the first two, 0.6 s after the open chunk's first message
+    assert not bag.flush_if_due()
+    clock.t += 0.45
     assert bag.flush_if_due()
     assert bag.close().message_count == 40
 
@@ -457,24 +465,24 @@ def test_write_many_follows_the_chunk_period(tmp_path: Path) -> None:
     """The open chunk goes to disk once its oldest message is chunk_period old (checked per
     write_many call); a kill then leaves it recoverable."""
     path = tmp_path / "live"
-    bag = BagWriter(path, chunk_period=0.2)
+    clock = _Clock()
+    bag = BagWriter(path, chunk_period=0.2, clock=clock)
     ids, msgs = _bag_messages(bag, 200)
     mcap = path / "live_0.mcap"
     start = mcap.stat().st_size  # header, schemas and channels may still sit in the stream buffer
-    t = time.monotonic()
     bag.write_many(msgs[:50])
+    clock.t += 0.1
     bag.write_many(msgs[50:60])
-    fast = time.monotonic() - t < 0.2
-    if fast:
-        assert mcap.stat().st_size == start  # not due yet
-    time.sleep(0.21)
+    assert mcap.stat().st_size == start  # not due yet
+    clock.t += 0.11
     bag.write_many(msgs[60:100])  # the oldest message is due: the chunk (with these) goes out
     flushed = mcap.stat().st_size
     assert flushed > start
-    t = time.monotonic()
+    clock.t += 0.1
     bag.write_many(msgs[100:150])  # a new chunk starts its own clock
-    if time.monotonic() - t < 0.2:
-        assert mcap.stat().st_size == flushed
+    clock.t += 0.1
+    bag.write_many(msgs[150:150])  # 0.1 s into the new chunk: not due
+    assert mcap.stat().st_size == flushed
     snapshot = tmp_path / "snap"
     shutil.copytree(path, snapshot)  # what a SIGKILL would leave
     bag.write_many(msgs[150:])

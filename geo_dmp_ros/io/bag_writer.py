@@ -28,7 +28,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import yaml
 from rosbags.interfaces import Qos
@@ -37,7 +37,7 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from .atomic_file import write_text_atomic
-from .mcap_writer import COMPRESSIONS, McapWriter
+from .mcap_writer import COMPRESSIONS, McapStatistics, McapWriter
 
 #: rosbag2 metadata format version written here (Jazzy).
 BAG_VERSION = 9
@@ -129,6 +129,9 @@ class BagWriter:
         MCAP chunk compression (storage-level; rosbag2 readers decompress it transparently).
     custom_data : mapping of str to str, optional
         Stored in ``metadata.yaml`` under ``custom_data``.
+    clock : callable, optional
+        Seconds, monotonic: what the chunk period is measured with (``time.monotonic``; a test
+        passes its own).
 
     Raises
     ------
@@ -147,6 +150,7 @@ class BagWriter:
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         compression: str = "zstd",
         custom_data: Mapping[str, str] | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         if not chunk_period > 0:
             raise ValueError(f"chunk_period must be > 0 s, got {chunk_period!r}")
@@ -162,6 +166,7 @@ class BagWriter:
         self.mcap_path = self.path / f"{self.path.name}_0.mcap"
         self._typestore = typestore or default_typestore()
         self._chunk_period = float(chunk_period)
+        self._clock = clock
         self._custom_data = dict(custom_data or {})
         self._lock = threading.Lock()
         self._stream = open(self.mcap_path, "xb")
@@ -257,10 +262,10 @@ class BagWriter:
     def counts(self) -> dict[str, int]:
         """Messages written so far per topic."""
         with self._lock:
-            return self._counts_locked()
+            return self._counts(self._writer.statistics())
 
-    def _counts_locked(self) -> dict[str, int]:
-        per_channel = self._writer.statistics().channel_message_counts
+    def _counts(self, stats: McapStatistics) -> dict[str, int]:
+        per_channel = stats.channel_message_counts
         return {t.name: per_channel.get(t.channel_id, 0) for t in self._topics.values()}
 
     # -- messages -----------------------------------------------------------------------------
@@ -317,15 +322,14 @@ class BagWriter:
             If an item's data is not bytes-like (same rule: the ones before it are kept).
         """
         with self._lock:
-            if self._closed:
-                raise ValueError(f"{self.path}: bag is closed")
+            self._check_open()
             writer = self._writer
             try:
                 writer.add_messages(items)
             finally:
                 # Also after a bad item: what was written before it follows the usual rules.
                 if writer.open_chunk_size:
-                    now = time.monotonic()
+                    now = self._clock()
                     if writer.chunk_count != self._timed_chunk:  # the open chunk began in this call
                         self._timed_chunk = writer.chunk_count
                         self._pending_since = now
@@ -343,7 +347,7 @@ class BagWriter:
         with self._lock:
             if self._closed or self._writer.open_chunk_size == 0:
                 return False
-            if time.monotonic() - self._pending_since < self._chunk_period:
+            if self._clock() - self._pending_since < self._chunk_period:
                 return False
             self._writer.flush()  # the chunk and its message indexes, then the stream
             return True
@@ -367,7 +371,7 @@ class BagWriter:
         """
         with self._lock:
             stats = self._writer.statistics()
-            summary = BagSummary(self.path, self._counts_locked(), stats.message_start_time, stats.message_end_time)
+            summary = BagSummary(self.path, self._counts(stats), stats.message_start_time, stats.message_end_time)
             if self._closed:
                 return summary
             self._closed = True

@@ -417,11 +417,6 @@ class McapWriter:
         """Chunks written out so far."""
         return len(self._chunk_indexes)
 
-    @property
-    def finished(self) -> bool:
-        """True once :meth:`finish` was called."""
-        return self._finished
-
     def statistics(self) -> McapStatistics:
         """Counts and times of everything added so far, the open chunk's messages included."""
         counts = dict(self._channel_counts)

@@ -96,6 +96,25 @@ MAX_QUEUED_BYTES = 512 * 1024 * 1024
 WRITE_BATCH = 512
 
 
+def _take_waiting(sub: Any) -> list[tuple[bytes, dict[str, Any]]]:
+    """Every message waiting on a raw subscription, with its rmw info, oldest first (one handle
+    context for all of them: this runs for every message of every 1 kHz stream)."""
+    out: list[tuple[bytes, dict[str, Any]]] = []
+    handle, msg_type = sub.handle, sub.msg_type
+    take = handle.take_message
+    with handle:
+        while (taken := take(msg_type, True)) is not None:
+            out.append(taken)
+    return out
+
+
+def _stamps(info: dict[str, Any]) -> tuple[int, int, int]:
+    """(receive time ns, source time ns, publisher sequence) of a taken message's rmw info; the
+    receive time is now if the middleware gave none, the source time the receive time."""
+    recv = info.get("received_timestamp") or time.time_ns()
+    return recv, info.get("source_timestamp") or recv, info.get("publication_sequence_number") or 0
+
+
 def message_class(type_name: str) -> Any:
     """The Python message class of ``pkg/msg/Type``.
 
@@ -388,35 +407,31 @@ class DemoRecorder(Node):
                     continue
                 recording = writer is not None and channel is not None
                 latched = s.latched
+                taken = _take_waiting(sub)
+                if not (recording or latched):
+                    continue  # not recording: dropped
+                if not latched:  # a stream while recording: the common case, every 1 kHz message
+                    start_ns = self._start_ns
+                    for data, info in taken:
+                        recv, src, seq = _stamps(info)
+                        if recv >= start_ns:  # else it waited in the DDS history from before the start
+                            queued += self._enqueue(writer, channel, data, recv, src, seq)
+                    continue
                 # A latched topic's state at the bag's start: its last message, written with the
                 # bag's start time once per bag (before the topic's first message in the bag).
-                if recording and not latched:
-                    queued += self._take_recording(sub, writer, channel)
-                    continue
                 replay = None
-                if latched and recording and s.replayed is not writer:
+                if recording and s.replayed is not writer:
                     s.replayed, replay = writer, s.last
-                while True:
-                    with sub.handle:
-                        taken = sub.handle.take_message(sub.msg_type, True)
-                    if taken is None:
-                        break
-                    if not (recording or latched):
-                        continue  # not recording: drop
-                    data, info = taken
-                    recv = info.get("received_timestamp") or time.time_ns()
-                    src = info.get("source_timestamp") or recv
-                    seq = info.get("publication_sequence_number") or 0
-                    if latched:
-                        last = s.last
-                        if last is not None and last[2] == src and last[3] == seq and last[0] == data:
-                            continue  # the same sample again (the history of a new subscription)
-                        s.last = (data, recv, src, seq)
+                for data, info in taken:
+                    recv, src, seq = _stamps(info)
+                    last = s.last
+                    if last is not None and last[2] == src and last[3] == seq and last[0] == data:
+                        continue  # the same sample again (the history of a new subscription)
+                    s.last = (data, recv, src, seq)
                     if not recording:
-                        continue  # not recording: only kept (latched)
+                        continue  # not recording: only kept
                     if recv < self._start_ns:
-                        if latched:
-                            replay = s.last  # newer than the one kept: the state at the start
+                        replay = s.last  # newer than the one kept: the state at the start
                         continue  # waited in the DDS history from before the demonstration started
                     if replay is not None:
                         queued += self._enqueue(writer, channel, replay[0], self._start_ns, replay[2], replay[3])
@@ -426,34 +441,6 @@ class DemoRecorder(Node):
                     queued += self._enqueue(writer, channel, replay[0], self._start_ns, replay[2], replay[3])
             if queued:
                 self._have_data.set()
-
-    def _take_recording(self, sub: Any, writer: BagWriter, channel: int) -> int:
-        """The common case of :meth:`_take_all` (a stream, not latched, while recording): every
-        waiting message queued, in one handle context; the number queued. Its own loop because it
-        runs for every message of every 1 kHz stream."""
-        out: list[tuple[bytes, dict[str, Any]]] = []
-        handle, msg_type = sub.handle, sub.msg_type
-        take = handle.take_message
-        with handle:
-            while True:
-                taken = take(msg_type, True)
-                if taken is None:
-                    break
-                out.append(taken)
-        start_ns, queue = self._start_ns, self._queue
-        queued = 0
-        for data, info in out:
-            recv = info.get("received_timestamp") or time.time_ns()
-            if recv < start_ns:
-                continue  # waited in the DDS history from before the demonstration started
-            if self._bytes_in - self._bytes_out > MAX_QUEUED_BYTES:
-                self._overflow += 1  # the disk has stalled for long: count, never block
-                continue
-            queue.append((writer, channel, data, recv, info.get("source_timestamp") or recv,
-                          info.get("publication_sequence_number") or 0))
-            self._bytes_in += len(data)
-            queued += 1
-        return queued
 
     def _enqueue(self, writer: BagWriter, channel: int, data: bytes, recv: int, src: int, seq: int) -> int:
         """Queue one message for the writer thread (caller holds ``self._take_lock``); 1 if queued."""
