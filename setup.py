@@ -65,6 +65,6 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [f"{n} = {PACKAGE}.nodes.{n}:main" for n in NODES]
-        + ["geo-dmp = geo_dmp_ros.cli.main:main"],
+        + ["geo-dmp = geo_dmp_ros.cli.main:console_main"],
     },
 )

@@ -84,5 +84,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
 
 
+def console_main() -> int:
+    """The ``geo-dmp`` program: :func:`main` under :func:`~geo_dmp_ros.tools.supervised_cli.run_supervised`
+    (a grind's answer never waits on its ROS teardown)."""
+    from ..tools.supervised_cli import run_supervised
+
+    return run_supervised("geo-dmp", main)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(console_main())

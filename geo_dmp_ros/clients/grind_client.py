@@ -30,6 +30,7 @@ from std_srvs.srv import Trigger
 from ..nodes.conversions import stamp_to_ns
 from ..nodes.grind_motion import call_service, hover_above, plan_request, scoped, set_parameter, start_and_wait
 from ..nodes.grind_sequencer import HISTORY
+from ..tools.client_node import client_node
 
 #: How long the sequencer may stay silent (no ``~/progress``, published at 5 Hz while a grind
 #: runs) before a following client gives up on it.
@@ -181,14 +182,10 @@ def _request(node: Node, sequencer: str, service: str, req: GetPlan.Request, tim
 @contextmanager
 def grind_client_node(name: str) -> Iterator[Node]:
     """rclpy initialised with Python's own SIGINT handling (Ctrl-C raises KeyboardInterrupt and
-    the context stays up to cancel the running grind) and a node ``name`` for the block."""
-    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(name)
-    try:
+    the context stays up to cancel the running grind) and a node ``name`` for the block
+    (:func:`~geo_dmp_ros.tools.client_node.client_node`)."""
+    with client_node(name, unique=False, signal_handler_options=SignalHandlerOptions.NO) as node:
         yield node
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
 
 
 def request_grind(start: Sequence[float], goal: Sequence[float], frame_id: str = "world",

@@ -26,6 +26,7 @@ import time
 from typing import Any, Sequence
 
 from .client_node import client_node
+from .supervised_cli import run_supervised
 
 
 def call(node: Any, service: str, timeout: float) -> tuple[int, str]:
@@ -106,4 +107,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_supervised("call_trigger", main))

@@ -33,6 +33,7 @@ from typing import Any, Sequence
 
 from .call_trigger import call
 from .client_node import client_node
+from .supervised_cli import run_supervised
 
 PREPARE = "/demonstrator/prepare"
 DEMONSTRATE = "/demonstrator/demonstrate"
@@ -159,4 +160,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_supervised("record_demos", main))

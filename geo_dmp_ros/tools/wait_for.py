@@ -17,6 +17,7 @@ import time
 from typing import Sequence
 
 from .client_node import client_node
+from .supervised_cli import run_supervised
 
 
 def _absolute(name: str) -> str:
@@ -59,4 +60,4 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(run_supervised("wait_for", main))
