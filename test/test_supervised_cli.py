@@ -18,8 +18,12 @@ from geo_dmp_ros.tools.supervised_cli import defer_teardown, exit_code, status_c
 ROOT = Path(__file__).resolve().parents[1]
 
 HELPER = textwrap.dedent('''
-    import ctypes, os, sys, time
+    import ctypes, os, signal, sys, time
     from geo_dmp_ros.tools.supervised_cli import defer_teardown, run_supervised
+
+    # Started as from a terminal, whatever the test runner ignores ("ignore": as a script's
+    # background job, which starts with SIGINT ignored).
+    signal.signal(signal.SIGINT, signal.SIG_IGN if "ignore" in sys.argv else signal.default_int_handler)
 
     def hang():
         print("answer", os.getpid(), flush=True)
@@ -60,7 +64,7 @@ HELPER = textwrap.dedent('''
         print("child", os.getpid(), flush=True)
         time.sleep(60)
 
-    grace = float(sys.argv[2]) if len(sys.argv) > 2 else 10.0
+    grace = float(sys.argv[2]) if len(sys.argv) > 2 and sys.argv[2] != "ignore" else 10.0
     raise SystemExit(run_supervised("helper", globals()[sys.argv[1]], grace_s=grace))
 ''')
 
@@ -132,6 +136,23 @@ def test_sigint_reaches_the_helper_once(helper, how) -> None:
             proc.kill()
     assert proc.returncode == 130, (out, err)
     assert out.split() == ["interrupts", "1"], (out, err)
+
+
+def test_a_helper_started_ignoring_sigint_keeps_ignoring_it(helper) -> None:
+    proc = subprocess.Popen(helper + ["interrupt", "ignore"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=_env(), start_new_session=True)
+    try:
+        assert proc.stdout.readline().split()[0] == "ready"
+        proc.send_signal(signal.SIGINT)
+        time.sleep(1.0)  # what is checked: that nothing happens
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGTERM)  # forwarded; the child has no handler for it and dies
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, (out, err)
+    assert "interrupts" not in out, out
 
 
 def test_a_helper_that_dies_without_an_answer_gives_its_own_status(helper) -> None:

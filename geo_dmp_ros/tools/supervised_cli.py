@@ -23,7 +23,8 @@ imported or started, and stays in the parent, which never touches ROS:
 Signals: the child runs in its own process group and the parent forwards SIGINT, SIGTERM and
 SIGHUP to it, so Ctrl-C in a terminal, ``kill -INT`` on the helper's PID and a ``killpg`` of
 the caller's group each reach the child exactly once (in one group, a terminal's Ctrl-C would
-reach it twice: directly and forwarded). The child dies with the parent (``PR_SET_PDEATHSIG``),
+reach it twice: directly and forwarded); a signal the helper was started ignoring (SIGINT in a
+script's background job, SIGHUP under nohup) stays ignored. The child dies with the parent (``PR_SET_PDEATHSIG``),
 so a caller that SIGKILLs the helper on a timeout leaves nothing behind.
 
 Only for the top level of a program (``if __name__ == "__main__"`` or a console script):
@@ -171,7 +172,10 @@ def _supervise(name: str, pid: int, read_fd: int, grace_s: float) -> int:
             pass
 
     for sig in FORWARDED_SIGNALS:
-        signal.signal(sig, forward)
+        # An ignored one stays ignored, by both (the child inherits SIG_IGN): a script's
+        # background job ignores SIGINT, nohup SIGHUP, as the helper did unsupervised.
+        if signal.getsignal(sig) != signal.SIG_IGN:
+            signal.signal(sig, forward)
     # Up to the report's newline, not EOF: a process the child forked may hold the pipe open.
     reported = b""
     while not reported.endswith(b"\n") and (chunk := os.read(read_fd, 64)):
