@@ -27,3 +27,4 @@
     lockstep: false            # true: set-points stamped and paced in simulated time (read-only)
     lockstep_timeout: 5.0      # lockstep: wall s without a new tool_pose -> the pass ends with a fault [0.1, 600]
     stall_timeout: 3.0         # s a geo pass's progress may stand still (0.1 mm) before a fault [0, 600] (0 = never)
+    pose_hold_after: 0.012     # s without a new tool_pose after which a geo pass's phase holds [0, 1] (0 = never)

@@ -306,6 +306,32 @@ def test_phase_stops_while_the_robot_is_held(stepper) -> None:
 
 
 @pytest.mark.cell
+@pytest.mark.parametrize("stepper", [{"speed": 2.0, "demo_csv": _csv(_CLEAN_SHORT)}], indirect=True)
+def test_phase_holds_while_no_tool_pose_comes(stepper) -> None:
+    """A stalled driver (no tool_pose at all, not a held robot): the stream goes on, the
+    set-point stands still from pose_hold_after (12 ms) on, and the pass resumes with the poses."""
+    _, probe = stepper
+    probe.wait_status("idle:", "geo skill learned from CSV")
+    mark = len(probe.status)
+    assert probe.call(f"{STEPPER}/start").success
+    assert probe.spin_until(lambda: bool(probe.progress) and probe.progress[-1][1] > 0.25, 20.0)
+    t_stop = time.monotonic()
+    probe.hold_pose = None
+    probe.echo = False  # no tool_pose from here
+    assert probe.spin_until(lambda: time.monotonic() > t_stop + 1.0, 2.0)  # the stall: 1 s without tool_pose
+    t_resume = time.monotonic()
+    probe.echo = True
+    held = np.array([p for t, p in probe.poses if t_stop + 0.2 < t < t_resume])
+    assert len(held) > 300, "the stream goes on without tool_pose"
+    assert np.ptp(held, axis=0).max() == 0.0, f"the set-point moved while no tool_pose came: {np.ptp(held, axis=0)}"
+    probe.wait_status("done:", timeout=20.0, since=mark)
+    done = [st for st in probe.parsed[mark:] if st.state == "done"][-1]
+    assert done.get("pose_holds") >= 1 and done.get("held_periods") > 300, done.text
+    assert "the phase held" in done.reason and "without a new tool_pose" in done.reason, done.reason
+    assert probe.spin_until(lambda: probe.progress[-1][1] == pytest.approx(1.0, abs=1e-9), 5.0)
+
+
+@pytest.mark.cell
 @pytest.mark.parametrize("stepper", [{}], indirect=True)
 def test_start_refused_without_a_skill(stepper) -> None:
     _, probe = stepper

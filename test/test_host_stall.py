@@ -48,19 +48,24 @@ def freeze(pids: list[int], seconds: float) -> float:
     return time.monotonic() - t0
 
 
-def stalled_grind(run: Path, domain: int) -> tuple[Path, float, list[tuple[float, str]], str]:
-    """One grind in a fresh real-time cell, every node frozen for FREEZE_S once the pass is at
-    FREEZE_AT: (its bag, the freeze's wall time in s since the epoch, the controller's faults as
-    (time, line), the grind client's error output or '' when it succeeded)."""
+def stalled_grind(run: Path, domain: int, nodes: tuple[str, ...] = (), seconds: float = FREEZE_S,
+                  stepper_params: tuple[str, ...] = ()) -> tuple[Path, float, list[tuple[float, str]], str]:
+    """One grind in a fresh real-time cell, frozen for ``seconds`` once the pass is at FREEZE_AT:
+    every node, or only ``nodes`` (names as in the run's pids/); ``stepper_params`` are the
+    stepper's extra ``NAME:=VALUE``. Returns (its bag, the freeze's wall time in s since the
+    epoch, the controller's faults as (time, line), the grind client's error output or '' when
+    it succeeded)."""
+    extra = [a for p in stepper_params for a in ("--with-param", f"dmp_stepper:{p}")]
     up = sh(ROOT / "scripts/cell_up.sh", run, "--part", "curved", "--tool", "disc", "--domain", domain,
             "--record-topics", TOPICS, "--with", "dmp_stepper", "--with-param", f"dmp_stepper:demo_bag:={DEMO}",
-            "--with-param", "dmp_stepper:tool_frame:=tool_disc_tcp", timeout=240)
+            "--with-param", "dmp_stepper:tool_frame:=tool_disc_tcp", *extra, timeout=240)
     env = cell_env(domain)
     grind, probe = None, None
     try:
         assert up.returncode == 0, up.stderr
-        pids = [int(p.read_text()) for p in sorted((run / "pids").glob("*.pid"))]
-        assert len(pids) >= 6, pids
+        pids = [int(p.read_text()) for p in sorted((run / "pids").glob("*.pid"))
+                if not nodes or p.stem in nodes]
+        assert len(pids) >= (len(nodes) or 6), pids
         probe = Probe(domain, "host_stall_probe")
         progress: list[float] = []
         probe.node.create_subscription(Float64, "grind/progress", lambda m: progress.append(m.data), 10)
@@ -68,8 +73,8 @@ def stalled_grind(run: Path, domain: int) -> tuple[Path, float, list[tuple[float
         grind = subprocess.Popen(REPRODUCE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
         assert probe.spin_until(lambda: bool(progress) and progress[-1] >= FREEZE_AT, 120.0), progress[-3:]
         t_freeze = time.time()
-        frozen = freeze(pids, FREEZE_S)
-        print(f"froze the cell for {frozen * 1e3:.0f} ms at progress {progress[-1]:.3f}")
+        frozen = freeze(pids, seconds)
+        print(f"froze {', '.join(nodes) or 'the cell'} for {frozen * 1e3:.0f} ms at progress {progress[-1]:.3f}")
         out, err = grind.communicate(timeout=300)
         stop_recording(env)
         log = (run / "logs" / "impedance_controller.log").read_text()
@@ -88,22 +93,27 @@ def stalled_grind(run: Path, domain: int) -> tuple[Path, float, list[tuple[float
         assert down.returncode == 0, down.stderr
 
 
-@pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
-def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(tmp_path, ros_domain):
-    # A real-time grind: this VM's host now and then stalls one process for 60-150 ms, which
-    # the controller's 50 ms watchdogs rightly retract on. Such a fault away from the freeze
-    # says nothing about it: that attempt is run again (at most three).
+def unfaulted_stalled_grind(tmp_path: Path, domain: int, *args) -> tuple[Path, Path]:
+    """:func:`stalled_grind` (extra ``args`` passed on) until a grind has no fault: (its bag, its
+    run folder). A real-time grind: this VM's host now and then stalls one process for 60-150
+    ms, which the controller's 50 ms watchdogs rightly retract on. Such a fault away from the
+    freeze says nothing about it: that attempt is run again (at most three). One at the freeze
+    fails the test."""
     for attempt in range(3):
-        bag, t_freeze, faults, failed = stalled_grind(tmp_path / f"cell{attempt}", ros_domain)
+        run = tmp_path / f"cell{attempt}"
+        bag, t_freeze, faults, failed = stalled_grind(run, domain, *args)
         at_freeze = [line for t, line in faults if t_freeze - 0.1 <= t <= t_freeze + 1.5]
         assert not at_freeze, f"the freeze faulted the grind: {at_freeze}"
         if not faults:
             assert not failed, failed
-            break
+            return bag, run
         print(f"attempt {attempt + 1}: a real-time fault away from the freeze, run again: {faults}")
-    else:
-        pytest.fail("three attempts, each faulted by a stall of this VM away from the freeze")
+    pytest.fail("three attempts, each faulted by a stall of this VM away from the freeze")
 
+
+@pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
+def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(tmp_path, ros_domain):
+    bag, _ = unfaulted_stalled_grind(tmp_path, ros_domain)
     s = read_streams(bag)
     window = pass_window(s)
     assert window is not None
@@ -131,3 +141,40 @@ def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(t
     assert near.any() and steady.any()
     print(f"force error: max {err[near].max():.2f} N around the resumption, {err[steady].max():.2f} N elsewhere")
     assert err[near].max() <= err[steady].max() + 1.0
+
+
+#: How long the bridge alone is frozen: the host once descheduled it for 56 ms mid-pass.
+BRIDGE_FREEZE_S = 0.06
+
+
+def _bridge_stall_errors(bag: Path) -> tuple[float, float, float]:
+    """(the bridge's longest silence while pressing, s; the force error's max around the
+    resumption and elsewhere in the steady part of the pass, N, as in the whole-cell test)."""
+    s = read_streams(bag)
+    window = pass_window(s)
+    assert window is not None
+    inside = np.flatnonzero((s.t_wrench > window[0]) & (s.t_wrench < window[1]))
+    gaps = np.diff(s.t_wrench[inside])
+    i = int(np.argmax(gaps))
+    t_resume = s.t_wrench[inside[i + 1]]
+    err = np.abs(moving_average(s.t_wrench, s.fn) - np.interp(s.t_wrench, s.t_des_wrench, s.fn_des))
+    near = (s.t_wrench >= t_resume - 0.05) & (s.t_wrench <= t_resume + 0.3)
+    steady = (s.t_wrench > window[0] + 3.0) & (s.t_wrench < window[0] + 9.0) & ~near
+    assert near.any() and steady.any()
+    return float(gaps[i]), float(err[near].max()), float(err[steady].max())
+
+
+@pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
+def test_a_stall_of_the_bridge_alone_mid_pass_is_not_run_ahead_of(tmp_path, ros_domain):
+    """Only the simulation stalls (SIGSTOP of sim_bridge, 60 ms): the stepper hears no tool_pose
+    and holds its phase (pose_hold_after) instead of running on from the last pose, so the
+    force stays with the commanded one when the arm moves again. Without the hold
+    (pose_hold_after 0) it was 12.7-15.5 N off against 7.1 N elsewhere (two runs each)."""
+    bag, run = unfaulted_stalled_grind(tmp_path, ros_domain, ("sim_bridge",), BRIDGE_FREEZE_S)
+    gap, near, steady = _bridge_stall_errors(bag)
+    print(f"bridge silent {gap * 1e3:.0f} ms; force error max {near:.2f} N around the resumption, "
+          f"{steady:.2f} N elsewhere")
+    assert gap >= 0.8 * BRIDGE_FREEZE_S, "the freeze did not fall inside the pass"
+    assert near <= steady + 1.0
+    stepper_log = (run / "logs" / "dmp_stepper.log").read_text()
+    assert "the phase held" in stepper_log, stepper_log[-2000:]

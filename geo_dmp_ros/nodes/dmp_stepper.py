@@ -108,8 +108,9 @@ Topics (relative names)
       ``fault``, ``idle`` when stopped) carry the field ``pass`` (N as in the ``~/start``
       answer, "started pass N: ...", and the reason starts with ``pass N:``), so a client can
       tell its pass from the latched history; how it ended also carries the pass's counts:
-      ``setpoints``, ``seconds`` (of streaming), ``missed_periods``, ``max_late_us`` and
-      ``progress``.
+      ``setpoints``, ``seconds`` (of streaming), ``missed_periods``, ``max_late_us``,
+      ``progress``, ``pose_holds`` and ``held_periods`` (the phase held for want of a new
+      ``tool_pose``: ``pose_hold_after``).
 
 Services (std_srvs/Trigger)
     - ``~/start``: refused (success false, reason) with no skill, while learning, while a
@@ -134,7 +135,9 @@ Parameters (doubles need a decimal point on the command line: ``-p rate_hz:=500.
     the controller status watched for faults, '' = do not watch), ``stall_timeout`` (s,
     double 0-600, default 3.0: a geo pass whose progress has not advanced for this long ends
     with a fault; 0 = never; read at each ``~/start``; in lockstep counted in simulated time),
-    ``legacy_io`` (bool, read-only, default false: publish message objects and take tool_pose
+    ``pose_hold_after`` (s, double 0-1, default 0.012: a geo pass's phase holds while no new
+    valid tool_pose has come for this long; 0 = never; read at each ``~/start``; not in
+    lockstep), ``legacy_io`` (bool, read-only, default false: publish message objects and take tool_pose
     deserialized, the design before the CDR path, for ``geo-dmp bench cell``), ``lockstep``
     (bool, read-only, default false: see below), ``lockstep_timeout`` (s, default 5: lockstep
     only, no new tool_pose for this long of wall time ends the pass with a fault).
@@ -202,6 +205,12 @@ MAX_CYCLE_NS = 50_000_000
 STALL_CHECK_PERIODS = 50
 #: Path progress (m of the combined progress lambda) below which a geo pass counts as stalled.
 STALL_EPSILON_M = 1e-4
+#: Default ``pose_hold_after``, s: one and a half of the controller's 8 ms cycles (tool_pose
+#: comes once per cycle). A 30-100 ms freeze of the bridge mid-pass (the host once stalled it
+#: for 56 ms) put the force up to 12.7-19.8 N off without the hold, 9.3-12.7 N holding after
+#: 25 ms, 5.1-6.9 N after 12 ms (the pass's worst elsewhere 4.7-5.7 N; /tmp-free numbers in
+#: docs/dmp_stepper.md). No hold came from tool_pose jitter in a pass beside a busy core.
+POSE_HOLD_AFTER_S = 0.012
 
 
 @dataclass
@@ -236,6 +245,7 @@ class _Run:
     priority: int
     stop: threading.Event
     stall_timeout: float = 0.0  # s; 0 = no stall check
+    pose_hold_after: float = 0.0  # s without a new tool_pose after which a geo pass's phase holds; 0 = never
     lockstep_timeout: float = 5.0  # s of wall time without a new tool_pose (lockstep only)
     stopped_by: str = "~/stop"
     controller_fault: str = ""  # set (before ``stop``) when the controller's fault ends the pass
@@ -243,6 +253,8 @@ class _Run:
     published: int = 0
     missed: int = 0
     max_late_ns: int = 0
+    held_periods: int = 0  # periods the phase held for want of a new tool_pose
+    holds: int = 0  # how many times it started holding
     seconds: float = 0.0  # of streaming, from the first set-point to the end
     outcome: str = ""
     number: int = 0  # the pass's number since the node started (in ~/status and the ~/start answer)
@@ -251,7 +263,8 @@ class _Run:
 def _counts(run: _Run) -> dict[str, float | int]:
     """The counts a pass's final ``~/status`` carries."""
     return {"setpoints": run.published, "seconds": round(run.seconds, 3), "missed_periods": run.missed,
-            "max_late_us": round(run.max_late_ns / 1e3), "progress": round(run.progress, 4)}
+            "max_late_us": round(run.max_late_ns / 1e3), "progress": round(run.progress, 4),
+            "pose_holds": run.holds, "held_periods": run.held_periods}
 
 
 def _range(lo: float, hi: float, text: str) -> ParameterDescriptor:
@@ -301,6 +314,9 @@ class DmpStepper(Node):
                                                        "ends the pass with a fault, s"))
         dp("stall_timeout", 3.0, _range(0.0, 600.0, "a geo pass whose progress has not advanced (0.1 mm) for this "
                                                     "long ends with a fault, s (0 = never)"))
+        dp("pose_hold_after", POSE_HOLD_AFTER_S, _range(0.0, 1.0, "a geo pass's phase holds while no new tool_pose "
+                                                                  "has come for this long (the robot's state is "
+                                                                  "unknown: a stalled driver), s (0 = never)"))
 
         self.frame_id = str(self.get_parameter("frame_id").value)
         self.tool_frame = str(self.get_parameter("tool_frame").value)
@@ -668,6 +684,7 @@ class DmpStepper(Node):
                     baseline_feedback=bool(gp("baseline_feedback").value),
                     priority=int(gp("thread_priority").value), stop=threading.Event(),
                     stall_timeout=float(gp("stall_timeout").value),
+                    pose_hold_after=float(gp("pose_hold_after").value),
                     lockstep_timeout=float(gp("lockstep_timeout").value))
                 self._passes += 1
                 run.number = self._passes
@@ -813,9 +830,17 @@ class DmpStepper(Node):
                     else 1 << 62)
         stall_eps = STALL_EPSILON_M / src.length if isinstance(src, GeoSource) else 0.0
         anchor = 0.0
+        # The pose hold (geo, real time): after hold_after periods without a new valid
+        # tool_pose the phase stands still until one comes. Phase stopping alone lets the
+        # set-point run on from the last pose of a stalled driver (this host once descheduled
+        # the bridge for 56 ms), and the arm's lunge when it moves again throws the force off.
+        hold_after = (max(1, round(run.pose_hold_after / dt)) if run.pose_hold_after > 0.0 and isinstance(src, GeoSource)
+                      else 1 << 62)
+        since_pose = 0
         self._set_status("running", f"pass {run.number}: {run.method} pass from {run.source}: "
                                     f"speed {run.speed:g}, {1e9 / period_ns:g} Hz" + (", lockstep" if lockstep else ""),
                          **{"pass": run.number})
+        m = self._measured
         gc.collect()
         gc.freeze()  # the long-lived objects leave the collector's view: short gen-2 pauses
         t0 = mono()
@@ -846,8 +871,14 @@ class DmpStepper(Node):
                     stamp = max(stamp, cycle + period_ns)
                 m = self._measured
             else:
-                m = take_measured()
-            if m is None:
+                m_last, m = m, take_measured()
+                # _take_measured returns a new tuple for a new valid pose, the same one otherwise.
+                since_pose = 0 if m is not m_last else since_pose + 1
+            if since_pose >= hold_after and m is not None:
+                run.holds += since_pose == hold_after
+                run.held_periods += 1
+                nxt = row
+            elif m is None:
                 nxt, progress, done = advance((row[0], row[1], row[2]), (row[3], row[4], row[5], row[6]), 1)
             else:
                 nxt, progress, done = advance(m[0], m[1], 1)
@@ -863,9 +894,11 @@ class DmpStepper(Node):
                 if progress - anchor > stall_eps:
                     anchor, t_anchor = progress, t_stream
                 elif t_stream - t_anchor > stall_ns:
+                    why = (f"no new tool_pose for {since_pose * dt:.1f} s" if since_pose >= hold_after
+                           else "the measured tool_pose does not follow the set-points")
                     outcome = (f"fault: progress stalled at {progress:.3f} for {(t_stream - t_anchor) * 1e-9:.1f} s "
                                f"(less than {STALL_EPSILON_M * 1e3:g} mm of path; stall_timeout "
-                               f"{run.stall_timeout:g} s): the measured tool_pose does not follow the set-points")
+                               f"{run.stall_timeout:g} s): {why}")
                     break
             if lockstep:
                 continue
@@ -900,7 +933,9 @@ class DmpStepper(Node):
         stats = (f"{run.published} set-points in {elapsed:.2f} s ({run.published / max(elapsed, 1e-9):.1f} Hz), "
                  f"{run.missed} missed periods, latest tick {late_max / 1e3:.0f} us late"
                  + (f", {self._ignored_poses} tool_pose messages ignored (frame, NaN or non-unit quaternion)"
-                    if self._ignored_poses else ""))
+                    if self._ignored_poses else "")
+                 + (f", the phase held {run.holds} time(s) for {run.held_periods * dt:.3f} s without a new tool_pose"
+                    if run.holds else ""))
         if outcome == "done":
             return "done", f"{run.method} pass complete (progress {progress:.3f}): {stats}"
         if outcome == "stopped":
