@@ -279,14 +279,21 @@ def test_learns_from_reference_streams_and_completes(stepper, chamfer) -> None:
     assert not probe.call(f"{STEPPER}/stop").success  # nothing runs any more
 
 
+def _start_csv_pass_past(probe: StepperProbe, progress: float) -> int:
+    """Once the skill from the CSV is learned, start a pass and spin until it is past
+    ``progress``; returns the status count before the start."""
+    probe.wait_status("idle:", "geo skill learned from CSV")
+    mark = len(probe.status)
+    assert probe.call(f"{STEPPER}/start").success
+    assert probe.spin_until(lambda: bool(probe.progress) and probe.progress[-1][1] > progress, 20.0)
+    return mark
+
+
 @pytest.mark.cell
 @pytest.mark.parametrize("stepper", [{"speed": 2.0, "demo_csv": _csv(_CLEAN_SHORT)}], indirect=True)
 def test_phase_stops_while_the_robot_is_held(stepper) -> None:
     _, probe = stepper
-    probe.wait_status("idle:", "geo skill learned from CSV")
-    mark = len(probe.status)
-    assert probe.call(f"{STEPPER}/start").success
-    assert probe.spin_until(lambda: bool(probe.progress) and probe.progress[-1][1] > 0.25, 20.0)
+    mark = _start_csv_pass_past(probe, 0.25)
     # The robot is held: tool_pose stays at the last set-point for 1 s.
     t_hold = time.monotonic()
     probe.hold_pose = probe.last_msg
@@ -311,10 +318,7 @@ def test_phase_holds_while_no_tool_pose_comes(stepper) -> None:
     """A stalled driver (no tool_pose at all, not a held robot): the stream goes on, the
     set-point stands still from pose_hold_after (12 ms) on, and the pass resumes with the poses."""
     _, probe = stepper
-    probe.wait_status("idle:", "geo skill learned from CSV")
-    mark = len(probe.status)
-    assert probe.call(f"{STEPPER}/start").success
-    assert probe.spin_until(lambda: bool(probe.progress) and probe.progress[-1][1] > 0.25, 20.0)
+    mark = _start_csv_pass_past(probe, 0.25)
     t_stop = time.monotonic()
     probe.hold_pose = None
     probe.echo = False  # no tool_pose from here

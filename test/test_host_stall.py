@@ -111,6 +111,25 @@ def unfaulted_stalled_grind(tmp_path: Path, domain: int, *args) -> tuple[Path, P
     pytest.fail("three attempts, each faulted by a stall of this VM away from the freeze")
 
 
+def longest_silence(t: np.ndarray, window: tuple[float, float]) -> tuple[int, int]:
+    """The indices of the two messages (times ``t``, s) around their longest gap inside
+    ``window`` (the pass, s)."""
+    inside = np.flatnonzero((t > window[0]) & (t < window[1]))
+    i = int(np.argmax(np.diff(t[inside])))
+    return int(inside[i]), int(inside[i + 1])
+
+
+def force_error_maxima(s, window: tuple[float, float], t_resume: float) -> tuple[float, float]:
+    """The measured force's (25 ms centred mean) worst distance from the commanded one, N: from
+    50 ms before ``t_resume`` to 300 ms after it, and while pressing steadily elsewhere (3-9 s
+    into the pass: this demonstration's force steps; 7 N here)."""
+    err = np.abs(moving_average(s.t_wrench, s.fn) - np.interp(s.t_wrench, s.t_des_wrench, s.fn_des))
+    near = (s.t_wrench >= t_resume - 0.05) & (s.t_wrench <= t_resume + 0.3)
+    steady = (s.t_wrench > window[0] + 3.0) & (s.t_wrench < window[0] + 9.0) & ~near
+    assert near.any() and steady.any()
+    return float(err[near].max()), float(err[steady].max())
+
+
 @pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
 def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(tmp_path, ros_domain):
     bag, _ = unfaulted_stalled_grind(tmp_path, ros_domain)
@@ -118,50 +137,27 @@ def test_a_stall_of_the_whole_cell_mid_pass_neither_jolts_nor_faults_the_grind(t
     window = pass_window(s)
     assert window is not None
     # The freeze: the longest silence of the set-point stream while pressing.
-    inside = np.flatnonzero((s.t_des > window[0]) & (s.t_des < window[1]))
-    gaps = np.diff(s.t_des[inside])
-    i = int(np.argmax(gaps))
-    before, after = inside[i], inside[i + 1]
-    t_resume = s.t_des[after]
-    print(f"set-point gap {gaps[i] * 1e3:.0f} ms at {s.t_des[before] - window[0]:.2f} s into the pass")
-    assert gaps[i] >= 0.8 * FREEZE_S, "the freeze did not fall inside the pass"
+    before, after = longest_silence(s.t_des, window)
+    gap = s.t_des[after] - s.t_des[before]
+    print(f"set-point gap {gap * 1e3:.0f} ms at {s.t_des[before] - window[0]:.2f} s into the pass")
+    assert gap >= 0.8 * FREEZE_S, "the freeze did not fall inside the pass"
     # One period on, not the stalled time made up: at this pass's feed (<= 30 mm/s) one 1 ms
     # period is <= 0.03 mm; 50 ms made up would be ~1 mm. (The first set-point after a stall was
     # computed before it; a make-up shows in the next ones.)
     steps = np.linalg.norm(np.diff(s.p_des[before:after + 10], axis=0), axis=1)
+    inside = (s.t_des > window[0]) & (s.t_des < window[1])
     typical = float(np.median(np.linalg.norm(np.diff(s.p_des[inside], axis=0), axis=1)))
     print(f"largest set-point step across the freeze {steps.max() * 1e3:.3f} mm (typical {typical * 1e3:.3f} mm)")
     assert steps.max() < 0.1e-3, steps
-    # The measured force (25 ms centred mean) stays with the commanded one through the
-    # resumption: no further off than the pass's own worst while pressing steadily elsewhere
-    # (3-9 s into it: this demonstration's force steps; 7 N here). Made-up time: 11.5 N.
-    err = np.abs(moving_average(s.t_wrench, s.fn) - np.interp(s.t_wrench, s.t_des_wrench, s.fn_des))
-    near = (s.t_wrench >= t_resume - 0.05) & (s.t_wrench <= t_resume + 0.3)
-    steady = (s.t_wrench > window[0] + 3.0) & (s.t_wrench < window[0] + 9.0) & ~near
-    assert near.any() and steady.any()
-    print(f"force error: max {err[near].max():.2f} N around the resumption, {err[steady].max():.2f} N elsewhere")
-    assert err[near].max() <= err[steady].max() + 1.0
+    # The measured force stays with the commanded one through the resumption: no further off
+    # than the pass's own worst while pressing steadily elsewhere. Made-up time: 11.5 N.
+    near, steady = force_error_maxima(s, window, s.t_des[after])
+    print(f"force error: max {near:.2f} N around the resumption, {steady:.2f} N elsewhere")
+    assert near <= steady + 1.0
 
 
 #: How long the bridge alone is frozen: the host once descheduled it for 56 ms mid-pass.
 BRIDGE_FREEZE_S = 0.06
-
-
-def _bridge_stall_errors(bag: Path) -> tuple[float, float, float]:
-    """(the bridge's longest silence while pressing, s; the force error's max around the
-    resumption and elsewhere in the steady part of the pass, N, as in the whole-cell test)."""
-    s = read_streams(bag)
-    window = pass_window(s)
-    assert window is not None
-    inside = np.flatnonzero((s.t_wrench > window[0]) & (s.t_wrench < window[1]))
-    gaps = np.diff(s.t_wrench[inside])
-    i = int(np.argmax(gaps))
-    t_resume = s.t_wrench[inside[i + 1]]
-    err = np.abs(moving_average(s.t_wrench, s.fn) - np.interp(s.t_wrench, s.t_des_wrench, s.fn_des))
-    near = (s.t_wrench >= t_resume - 0.05) & (s.t_wrench <= t_resume + 0.3)
-    steady = (s.t_wrench > window[0] + 3.0) & (s.t_wrench < window[0] + 9.0) & ~near
-    assert near.any() and steady.any()
-    return float(gaps[i]), float(err[near].max()), float(err[steady].max())
 
 
 @pytest.mark.skipif(not DEMO.is_dir(), reason="bags/curved_raster not shipped")
@@ -169,9 +165,16 @@ def test_a_stall_of_the_bridge_alone_mid_pass_is_not_run_ahead_of(tmp_path, ros_
     """Only the simulation stalls (SIGSTOP of sim_bridge, 60 ms): the stepper hears no tool_pose
     and holds its phase (pose_hold_after) instead of running on from the last pose, so the
     force stays with the commanded one when the arm moves again. Without the hold
-    (pose_hold_after 0) it was 12.7-15.5 N off against 7.1 N elsewhere (two runs each)."""
+    (pose_hold_after 0) it was 12.7-15.5 N off against 7.1 N elsewhere (two runs)."""
     bag, run = unfaulted_stalled_grind(tmp_path, ros_domain, ("sim_bridge",), BRIDGE_FREEZE_S)
-    gap, near, steady = _bridge_stall_errors(bag)
+    s = read_streams(bag)
+    window = pass_window(s)
+    assert window is not None
+    # The freeze: the longest silence of the simulation's wrench while pressing (the stepper's
+    # set-points go on).
+    before, after = longest_silence(s.t_wrench, window)
+    gap = s.t_wrench[after] - s.t_wrench[before]
+    near, steady = force_error_maxima(s, window, s.t_wrench[after])
     print(f"bridge silent {gap * 1e3:.0f} ms; force error max {near:.2f} N around the resumption, "
           f"{steady:.2f} N elsewhere")
     assert gap >= 0.8 * BRIDGE_FREEZE_S, "the freeze did not fall inside the pass"
