@@ -42,7 +42,7 @@ import traceback
 from typing import Callable
 
 #: Seconds the parent waits for the child's teardown after it has reported its exit code. The
-#: teardown (node destroyed, rclpy shut down, the context collected) took 25-55 ms in five runs
+#: teardown (node destroyed, rclpy shut down, the context collected) took 24-58 ms in five runs
 #: here; the rest is room for a host that stalls the machine for seconds now and then.
 TEARDOWN_GRACE_S = 10.0
 #: Seconds between the SIGTERM of a hung child and its SIGKILL.
