@@ -90,6 +90,18 @@ def _alive(pid: int) -> bool:
     return stat.exists() and stat.read_text().rsplit(")", 1)[1].split()[0] != "Z"
 
 
+def _signal_mask(pid: int, field: str) -> int:
+    """A signal mask of ``pid`` from /proc (SigIgn: ignored, SigCgt: caught by a handler)."""
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith(field + ":"):
+            return int(line.split()[1], 16)
+    raise AssertionError(f"no {field} for {pid}")
+
+
+def _bit(sig: int) -> int:
+    return 1 << (sig - 1)
+
+
 def _gone_within(pid: int, seconds: float) -> bool:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
@@ -142,10 +154,17 @@ def test_a_helper_started_ignoring_sigint_keeps_ignoring_it(helper) -> None:
     proc = subprocess.Popen(helper + ["interrupt", "ignore"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=_env(), start_new_session=True)
     try:
-        assert proc.stdout.readline().split()[0] == "ready"
+        word, child = proc.stdout.readline().split()
+        assert word == "ready"
+        # Read from the kernel, no waiting: SIGINT is ignored by the child and not caught
+        # (forwarded) by the parent; SIGTERM is forwarded.
+        assert _signal_mask(int(child), "SigIgn") & _bit(signal.SIGINT)
+        assert not _signal_mask(proc.pid, "SigCgt") & _bit(signal.SIGINT)
+        deadline = time.monotonic() + 10.0  # the parent installs its forwarding right after the fork
+        while not _signal_mask(proc.pid, "SigCgt") & _bit(signal.SIGTERM) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert _signal_mask(proc.pid, "SigCgt") & _bit(signal.SIGTERM)
         proc.send_signal(signal.SIGINT)
-        time.sleep(1.0)  # what is checked: that nothing happens
-        assert proc.poll() is None
         proc.send_signal(signal.SIGTERM)  # forwarded; the child has no handler for it and dies
         out, err = proc.communicate(timeout=30)
     finally:
