@@ -38,16 +38,14 @@ HELPER = textwrap.dedent('''
         return 0
 
     def interrupt():
+        seen = []
+        if "ignore" not in sys.argv:  # count in a handler: a KeyboardInterrupt can land anywhere
+            signal.signal(signal.SIGINT, lambda *_: seen.append(time.monotonic()))
         print("ready", os.getpid(), flush=True)
-        seen = 0
         end = time.monotonic() + 30
-        while time.monotonic() < end:
-            try:
-                time.sleep(0.05)
-            except KeyboardInterrupt:
-                seen += 1
-                end = min(end, time.monotonic() + 1.0)  # a second one would arrive in this second
-        print("interrupts", seen, flush=True)
+        while time.monotonic() < end and not (seen and time.monotonic() > seen[0] + 1.0):
+            time.sleep(0.05)  # a second one would arrive within a second of the first
+        print("interrupts", len(seen), flush=True)
         return 130
 
     def crash():

@@ -113,8 +113,12 @@ def run_supervised(name: str, main: Callable[[], int | None], grace_s: float = T
     sys.stdout.flush()
     sys.stderr.flush()
     read_fd, write_fd = os.pipe()
+    # Blocked across the fork: a signal that comes before the parent's forwarding is installed
+    # waits for it instead of ending the parent (the child's output may already be out).
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, FORWARDED_SIGNALS)
     pid = os.fork()
     if pid == 0:
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
         os.close(read_fd)
         return _run_child(main, write_fd)
     os.close(write_fd)
@@ -122,7 +126,7 @@ def run_supervised(name: str, main: Callable[[], int | None], grace_s: float = T
         os.setpgid(pid, pid)
     except OSError:  # the child has done it, or is gone
         pass
-    return _supervise(name, pid, read_fd, grace_s)
+    return _supervise(name, pid, read_fd, grace_s, blocked)
 
 
 def _run_child(main: Callable[[], int | None], write_fd: int) -> int:
@@ -165,7 +169,7 @@ def _report(code: int) -> None:
             _report_fd = None
 
 
-def _supervise(name: str, pid: int, read_fd: int, grace_s: float) -> int:
+def _supervise(name: str, pid: int, read_fd: int, grace_s: float, blocked: set) -> int:
     def forward(signum: int, _frame: object) -> None:
         try:
             os.kill(pid, signum)
@@ -177,6 +181,7 @@ def _supervise(name: str, pid: int, read_fd: int, grace_s: float) -> int:
         # background job ignores SIGINT, nohup SIGHUP, as the helper did unsupervised.
         if signal.getsignal(sig) != signal.SIG_IGN:
             signal.signal(sig, forward)
+    signal.pthread_sigmask(signal.SIG_SETMASK, blocked)  # what came meanwhile is forwarded now
     # Up to the report's newline, not EOF: a process the child forked may hold the pipe open.
     reported = b""
     while not reported.endswith(b"\n") and (chunk := os.read(read_fd, 64)):
