@@ -86,8 +86,13 @@ fi
 mkdir -p "$run_dir/logs" "$run_dir/pids" "$run_dir/bags"
 run_dir="$(cd "$run_dir" && pwd)"
 export ROS_DOMAIN_ID=$domain
-printf 'export ROS_DOMAIN_ID=%s\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST\nexport GEO_DMP_LOCKSTEP=%s\nexport GEO_DMP_LOW_PRIORITY=%s\n' \
-  "$domain" "$lockstep" "$low" > "$run_dir/env.sh"
+{  # what a client needs to talk to this cell: its domain and DDS settings (env.sh's)
+  printf 'export ROS_DOMAIN_ID=%s\nexport ROS_AUTOMATIC_DISCOVERY_RANGE=%s\n' "$domain" "$ROS_AUTOMATIC_DISCOVERY_RANGE"
+  if [ -n "${FASTRTPS_DEFAULT_PROFILES_FILE:-}" ]; then
+    printf 'export FASTRTPS_DEFAULT_PROFILES_FILE=%q\n' "$FASTRTPS_DEFAULT_PROFILES_FILE"
+  fi
+  printf 'export GEO_DMP_LOCKSTEP=%s\nexport GEO_DMP_LOW_PRIORITY=%s\n' "$lockstep" "$low"
+} > "$run_dir/env.sh"
 trap 'echo "cell_up: interrupted: bringing the cell down" >&2; "$here/cell_down.sh" "$run_dir"; exit 130' INT TERM
 
 config="$here/../config"

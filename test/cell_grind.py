@@ -27,7 +27,7 @@ def sh(*args, timeout: float = 180, env: dict | None = None) -> subprocess.Compl
 
 def cell_env(domain: int, lockstep: bool = False) -> dict:
     """The environment of a process talking to the cell on ``domain``."""
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     if lockstep:
         env["GEO_DMP_LOCKSTEP"] = "1"
     return env

@@ -10,6 +10,10 @@ A test that starts ROS 2 processes takes its ROS_DOMAIN_ID from a fixture, never
 
 Each id is held with a lock file in /tmp/geo_dmp_ros_domains (ros_domains.py) until the fixture
 is torn down, so no other test and no other run of the suite on this machine has it meanwhile.
+
+DDS stays on this machine, over UDP loopback, for this process's probes and every process a test
+starts with this environment (``apply_local_dds``: what scripts/env.sh sets, also when pytest
+runs without it).
 """
 import os
 import warnings
@@ -17,7 +21,10 @@ import warnings
 import pytest
 
 from geo_dmp_ros.core.craftsman import CHAMFER_EXPERIMENT_STYLE, chamfer_demonstration
+from geo_dmp_ros.dds_env import apply_local_dds
 from ros_domains import DomainPool
+
+apply_local_dds(os.environ)  # before any test initializes rclpy
 
 #: The chamfer experiment's craftsman, faster and with shorter rests: a short demonstration.
 SHORT_CHAMFER = CHAMFER_EXPERIMENT_STYLE.replace(feed_speed=(0.06, 0.06), rest=0.4)

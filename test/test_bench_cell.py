@@ -35,7 +35,7 @@ def _running(pid: int, name: str) -> bool:
 def test_bench_cell_smoke(tmp_path: Path, ros_domain: int) -> None:
     out = tmp_path / "bench_cell.json"
     work = tmp_path / "work"
-    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
     # The demonstration's pace (the pass 23 s, the bench 35 s on a quiet machine; at half pace, which
     # an older controller needed to get past the demonstration's force dip, 60 s and 110 s in the suite).
     r = subprocess.run([GEO_DMP, "bench", "cell", "--variants", "new", "--domains", str(ros_domain), "--speed", "1.0",

@@ -25,6 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 
 from geo_dmp_ros.bench.cell_probe import CellProbe  # noqa: E402
 from geo_dmp_ros.bench.faults import Grinder, bridge_process, command_stream_ok, controller_process  # noqa: E402
+from geo_dmp_ros.dds_env import may_use_shared_memory  # noqa: E402
 from geo_dmp_ros.robot.kinematics import RobotModel  # noqa: E402
 
 pytestmark = pytest.mark.cell
@@ -118,7 +119,11 @@ def test_bad_messages_never_reach_a_joint_command(cell) -> None:
     assert abs(probe.fn_fresh() - f) < 2.0
     st = probe.state()
     assert st["state"] == "running", st
-    assert expected <= set(st["rejected"]), expected - set(st["rejected"])
+    # Seen once in 22 runs of this module beside a busy loop (on UDP and on shared memory alike):
+    # the probe's latest status listed no rejection at all. The log says whether the controller
+    # rejected anything.
+    assert expected <= set(st["rejected"]), (f"{sorted(expected - set(st['rejected']))} not rejected; "
+                                             f"{len(probe.status)} statuses heard\n{cell['ctl'].log_tail()}")
     # The counters are on diagnostics (about 1 Hz).
     n_diag = len(cell["diags"])
     assert probe.wait_until(lambda: len(cell["diags"]) > n_diag, 15.0)
@@ -288,12 +293,11 @@ def test_controller_sigkill_while_pressing_and_restart(cell) -> None:
         t_check = time.monotonic()
         restarted = ctl.log_tail().rsplit("--- start", 1)[-1]  # the restarted process's own log
         deaf = "state waiting" in restarted and "state running" not in restarted
-        if deaf and probe.wait_until(lambda: probe.driver_alive_since(t_check), 2.0):
+        if deaf and may_use_shared_memory() and probe.wait_until(lambda: probe.driver_alive_since(t_check), 2.0):
             # The bridge publishes (this probe hears it) and the restarted process, up and
             # waiting for its sensors, hears nothing (nor does this probe hear its status): Fast
-            # DDS 2.14 after a SIGKILL, most likely its shared-memory bug eProsima/Fast-DDS#5053
-            # (the restart reopens the dead process's port and removes the segment the bridge
-            # still writes to). Seen in two of this session's five suite runs, never alone.
+            # DDS 2.14's shared memory after a SIGKILL (eProsima/Fast-DDS#5053), which the
+            # project's UDP profile (dds_env) avoids; on it, this is a failure.
             pytest.xfail("the controller restarted after its SIGKILL hears nothing while the bridge publishes "
                          "(Fast DDS after SIGKILL, eProsima/Fast-DDS#5053): " + restarted[-600:])
         pytest.fail(ctl.log_tail())

@@ -42,8 +42,7 @@ SERVICES = {"surface_encoder": "/surface_encoder/encode", "trajectory_generator"
 
 
 def _env(domain: int) -> dict[str, str]:
-    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(domain),
-                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(domain))
 
 
 def sh(domain: int, *args, timeout: float = 180) -> subprocess.CompletedProcess:

@@ -34,6 +34,7 @@ def test_colcon_build_gives_ros2_run_layout(tmp_path):
         assert path.is_file() and os.access(path, os.X_OK), exe
     for node in NODES:  # each node's parameters file, where config_paths finds it
         assert (prefix / "share" / "geo_dmp_ros" / "config" / f"{node}.yaml").is_file(), node
+    assert (prefix / "share" / "geo_dmp_ros" / "config" / "fastdds_localhost_udp.xml").is_file()  # dds_env's profile
     site = next((prefix / "lib").glob("python3*/site-packages"))
     env["PYTHONPATH"] = f"{site}:{env.get('PYTHONPATH', '')}"
     res = subprocess.run([str(prefix / "lib" / "geo_dmp_ros" / "geo-dmp"), "--help"], env=env,

@@ -353,7 +353,7 @@ def test_grind_coverage_runs_two_passes_in_the_cell(tmp_path, ros_domain) -> Non
             for p in params:
                 args += ["-p", p]
             assert _sh(*args).returncode == 0
-        env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
                    GEO_DMP_LOCKSTEP="1")
         py = [sys.executable, "-m"]
         assert _sh(*py, "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",

@@ -42,7 +42,7 @@ def test_plan_and_execute_a_short_grind_in_the_cell(tmp_path, ros_domain):
             assert sh(*args).returncode == 0
         env_py = [sys.executable, "-m", "geo_dmp_ros.tools.wait_for", "--quiet", "--timeout", "90", "--services",
                   "/surface_encoder/encode", "/trajectory_generator/plan_grind", "/dmp_stepper/start"]
-        env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
         assert subprocess.run(env_py, env=env, timeout=120).returncode == 0
         enc = subprocess.run([sys.executable, "-m", "geo_dmp_ros.tools.call_trigger", "/surface_encoder/encode",
                               "--timeout", "300"], env=env, capture_output=True, text=True, timeout=320)

@@ -33,8 +33,7 @@ SEQ = "/grind_sequencer"
 
 
 def _env(domain: int) -> dict[str, str]:
-    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(domain),
-                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(domain))
 
 
 def _sh(domain: int, *args, timeout: float = 240) -> subprocess.CompletedProcess:

@@ -61,7 +61,7 @@ NODES = _nodes()
 def declared(tmp_path_factory: pytest.TempPathFactory, module_ros_domain: int) -> dict:
     """node -> what test/node_defaults.py found (its docstring)."""
     cwd = tmp_path_factory.mktemp("node_config")  # relative default paths land here, not in the tree
-    env = dict(os.environ, ROS_DOMAIN_ID=str(module_ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+    env = dict(os.environ, ROS_DOMAIN_ID=str(module_ros_domain),
                PYTHONPATH=os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
     r = subprocess.run([sys.executable, str(ROOT / "test" / "node_defaults.py"), str(BAG), str(CONFIG), *NODES],
                        capture_output=True, text=True, timeout=300, cwd=cwd, env=env)

@@ -41,8 +41,7 @@ TOPICS = {"default": "ft_sensor/wrench,joint_commands," + COMMON,
 
 
 def _env(domain: int) -> dict[str, str]:
-    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(domain),
-                ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", ROS_DOMAIN_ID=str(domain))
 
 
 def _sh(domain: int, *args, timeout: float = 240) -> subprocess.CompletedProcess:

@@ -34,7 +34,7 @@ def test_geo_then_quat_in_one_cell_reset_between(tmp_path, ros_domain):
              "--with-param", "dmp_stepper:tool_frame:=tool_pen_tcp", timeout=300)
     try:
         assert up.returncode == 0, up.stderr
-        env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain),
                    GEO_DMP_LOCKSTEP="1")
         out = _sh(sys.executable, "-m", "geo_dmp_ros.tools.reproduce_in_cell", "--demo-bag", DEMO, "--methods",
                   "geo", "quat", "--tool-frame", "tool_pen_tcp", "--record", env=env, timeout=600)

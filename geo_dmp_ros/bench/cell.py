@@ -53,6 +53,7 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 import numpy as np
 
 from ..config_paths import SOURCE_TREE, config_dir
+from ..dds_env import apply_local_dds
 from .measure import cpu_seconds, steal_seconds, stream_stats
 from .output import BenchError, print_rows, write_json
 from .processes import BIN, ros_env, start_process, stop_processes
@@ -453,7 +454,7 @@ def run_cell_bench(args: argparse.Namespace, variants: Sequence[str], domains: S
     demo_bag = DEMO_BAG
     if not demo_bag.is_dir():
         raise BenchError(f"the demonstration bag {demo_bag} is missing")
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    apply_local_dds(os.environ)  # before rclpy: DDS on this machine, as the nodes get it
     try:
         from geometry_msgs.msg import PoseStamped  # rclpy's message packages from here on
         from ..nodes.conversions import pose_to_msg
@@ -519,6 +520,8 @@ def run_cell_bench(args: argparse.Namespace, variants: Sequence[str], domains: S
     print(f"CPU over the pass (from the stepper's running to its done) in cores of {os.cpu_count()}; rates as "
           f"received by the external subscriber; load average at the end "
           f"{', '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    # A node that exited uncleanly is named above with its log: keep the folder that holds it.
+    kept_for = [r for r in results if not r.completed or r.details.get("unclean_exits")]
     results_json: dict[str, Any] = {
         "machine": {"cpus": os.cpu_count(), "load_avg_end": list(os.getloadavg())},
         "config": {"variants": variants, "runs": args.runs, "method": args.method, "speed": args.speed,
@@ -526,7 +529,7 @@ def run_cell_bench(args: argparse.Namespace, variants: Sequence[str], domains: S
                    "variant_args": {v: variant_args(v, extra) for v in variants}, "initial_joints": q0,
                    "demo_bag": str(demo_bag), "recorded_topics": list(RECORDED_TOPICS)},
         "seconds": time.monotonic() - t_start,
-        "work": str(work) if keep or any(not r.completed for r in results) else None,
+        "work": str(work) if keep or kept_for else None,
         "targets": {"cpu_nodes_sum_cores": CPU_SUM_TARGET, "real_time_factor": RTF_TARGET, "missed_periods": 0,
                     "joint_commands_hz": [COMMANDS_HZ - COMMANDS_TOL_HZ, COMMANDS_HZ + COMMANDS_TOL_HZ],
                     "recorder_completeness_pct": COMPLETENESS_TARGET},
@@ -536,8 +539,8 @@ def run_cell_bench(args: argparse.Namespace, variants: Sequence[str], domains: S
     }
     write_json(results_json, args.out)
     if not keep:
-        if all(r.completed for r in results):
+        if not kept_for:
             shutil.rmtree(work, ignore_errors=True)
         else:
-            print(f"kept {work} for the logs of the failed run(s)")
+            print(f"kept {work} for the logs of the failed run(s) or unclean exit(s)")
     return 0 if all(r.completed for r in results) else 1

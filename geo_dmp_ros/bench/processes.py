@@ -18,16 +18,17 @@ import time
 from pathlib import Path
 from typing import IO, Any, Mapping, Sequence
 
+from ..dds_env import local_dds_env
+
 #: The console scripts of the nodes sit next to this interpreter.
 BIN = Path(sys.executable).parent
 
 
 def ros_env(domain: int, unbuffered: bool = True) -> dict[str, str]:
-    """This process's environment with ROS_DOMAIN_ID ``domain``, discovery on localhost and
-    (``unbuffered``) PYTHONUNBUFFERED=1, so that a child's log is complete when it is read."""
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    """This process's environment with ROS_DOMAIN_ID ``domain``, DDS on this machine
+    (:func:`~geo_dmp_ros.dds_env.local_dds_env`) and (``unbuffered``) PYTHONUNBUFFERED=1, so
+    that a child's log is complete when it is read."""
+    env = local_dds_env(ROS_DOMAIN_ID=str(domain))
     if unbuffered:
         env["PYTHONUNBUFFERED"] = "1"
     return env

@@ -22,6 +22,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..dds_env import apply_local_dds
 from .measure import cpu_seconds, sleep_loop_baseline, steal_seconds, stream_stats
 from .output import BenchError, print_rows, write_json
 from .processes import BIN, ros_env, start_process, stop_process
@@ -41,7 +42,7 @@ def run_stepper_stream_bench(args: argparse.Namespace) -> int:
     from ..core.parts import CHAMFER_PART
     from ..io.csv_io import write_demo_csv
 
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    apply_local_dds(os.environ)  # before rclpy: DDS on this machine, as the nodes get it
     from .stream_monitor import StreamMonitor  # rclpy only from here on
 
     arc = CHAMFER_PART.radius * CHAMFER_PART.sweep
