@@ -8,8 +8,8 @@ adds that transport, so the project's scripts, benches and tests do not use it: 
 ``SYSTEM_DEFAULT`` (rmw leaves the participant to Fast DDS) and load
 ``config/fastdds_localhost_udp.xml`` (UDPv4 on 127.0.0.1 only, unicast discovery of up to 32
 participants per domain on this machine, no multicast), which keeps discovery on this machine
-as ``LOCALHOST`` does. Measured cost (docs/faults.md, "DDS on this machine"): a few hundredths
-of a core for the whole cell.
+as ``LOCALHOST`` does. Measured cost (docs/faults.md, "DDS on this machine"): none beyond the
+spread of the bench for the whole cell; per node about 0.03 of a core more or less.
 
 An environment that already chooses a discovery range, or its own Fast DDS profile, is left as
 it is: a real cell across machines sets ``SUBNET`` or ``ROS_STATIC_PEERS`` itself.
