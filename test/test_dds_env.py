@@ -101,32 +101,24 @@ def _shm_ports(domain: int) -> dict[str, float]:
 
 
 def _talk(domain: int, env: dict[str, str]) -> tuple[int, set[str]]:
-    """Run the talker with ``env`` on ``domain`` while a subscriber in this process (on this
+    """Run the talker with ``env`` on ``domain`` while a probe in this process (on this
     process's environment: the profile) listens: (messages heard, shared-memory port files of
     the domain created or written meanwhile)."""
-    rclpy = pytest.importorskip("rclpy")
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+    pytest.importorskip("rclpy")
     from std_msgs.msg import String
+
+    from bag_ros_helpers import Probe
 
     before = _shm_ports(domain)
     t0 = time.time()
-    context = Context()
-    rclpy.init(context=context, domain_id=domain, signal_handler_options=SignalHandlerOptions.NO)
+    probe = Probe(domain, "dds_env_listener")
     heard: list[str] = []
     talker = None
     try:
-        node = rclpy.create_node("dds_env_listener", context=context)
-        node.create_subscription(String, "dds_env_chatter", lambda m: heard.append(m.data), 10)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+        probe.node.create_subscription(String, "dds_env_chatter", lambda m: heard.append(m.data), 10)
         talker = subprocess.Popen([sys.executable, "-c", TALKER, "30"], env=dict(env, ROS_DOMAIN_ID=str(domain)))
-        end = time.monotonic() + 30.0
-        while time.monotonic() < end and len(heard) < 20:
-            executor.spin_once(timeout_sec=0.05)
+        probe.spin_until(lambda: len(heard) >= 20, 30.0)
         touched = {name for name, mtime in _shm_ports(domain).items() if before.get(name) != mtime or mtime >= t0}
-        executor.shutdown()
     finally:
         if talker is not None:
             talker.terminate()
@@ -135,7 +127,7 @@ def _talk(domain: int, env: dict[str, str]) -> tuple[int, set[str]]:
             except subprocess.TimeoutExpired:
                 talker.kill()
                 talker.wait(10)
-        rclpy.shutdown(context=context)
+        probe.close()
     return len(heard), touched
 
 

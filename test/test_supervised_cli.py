@@ -60,7 +60,8 @@ HELPER = textwrap.dedent('''
 
     def orphan():
         print("child", os.getpid(), flush=True)
-        time.sleep(60)
+        signal.alarm(60)  # ends it if the parent's death did not
+        signal.pause()  # until a signal: the SIGKILL that follows the parent's
 
     grace = float(sys.argv[2]) if len(sys.argv) > 2 and sys.argv[2] != "ignore" else 10.0
     raise SystemExit(run_supervised("helper", globals()[sys.argv[1]], grace_s=grace))
